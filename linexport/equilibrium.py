@@ -1,0 +1,405 @@
+r"""Operating points: static equilibria (constrained and penalty) and given states.
+
+The constrained static equilibrium solves the static form of Eq. 7,
+
+.. math::
+
+    \mathbf G(\mathbf q, \boldsymbol\lambda) =
+    \begin{bmatrix} \mathbf f(\mathbf q, \mathbf 0, \mathbf u) -
+        \boldsymbol\Phi_{\mathbf q}^{\mathrm T}\boldsymbol\lambda \\
+        \boldsymbol\Phi(\mathbf q) \end{bmatrix} = \mathbf 0,
+
+by Newton's method on (q, λ) with an Armijo line search on ‖G‖.  The Newton
+steps are minimum-norm least-squares steps, so a rank-deficient Φ_q at the
+solution (a singular configuration, Section 5.1) does not stop the iteration;
+once q has converged the multipliers are recomputed as the minimum-norm
+solution of Φ_qᵀλ = f, which is the choice that reproduces the paper's
+singular-case spectrum.
+
+The penalty formulation (Eq. 12) has its own static equilibrium,
+f(q) = Φ_qᵀ Ξ Ω Φ(q), with a small constraint violation; see
+:func:`penalty_equilibrium`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+import scipy.linalg as sla
+
+from .errors import ConvergenceError, OperatingPointError
+from .terms import constraint_rates, first_order_terms
+from .model import Mechanism
+
+__all__ = ["OperatingPoint", "static_equilibrium", "penalty_equilibrium", "operating_point"]
+
+
+def _frozen(x) -> np.ndarray:
+    a = np.array(x, dtype=float).reshape(-1)
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class OperatingPoint:
+    """A state of a mechanism about which it can be linearized.
+
+    Attributes
+    ----------
+    q, qd, qdd : ndarray
+        Coordinates, velocities and accelerations (n each).
+    u : ndarray
+        Inputs.
+    t : float
+        Time.
+    lam : ndarray
+        Lagrange multipliers (m); minimum-norm where Φ_q is rank deficient.
+        For a penalty equilibrium, λ = Ξ Ω Φ (Eq. 11 at rest).
+    kind : str
+        ``"constrained"`` (static equilibrium of Eq. 7), ``"penalty"`` (static
+        equilibrium of Eq. 12) or ``"state"`` (a given, possibly moving state).
+    static : bool
+        True if q̇ = q̈ = 0, so that Eqs. 16–18 apply.
+    constraint_rank : int
+        Numerical rank of Φ_q at q (relative tolerance ``rank_tol``).
+    residuals : Mapping[str, float]
+        ``force``: ‖f − M q̈ − Φ_qᵀλ‖∞; ``constraint``: ‖Φ‖∞;
+        ``velocity``: ‖Φ̇‖∞.
+    iterations : int
+        Newton iterations used (0 for a given state).
+    seconds : float
+        Wall time of the computation.
+    coordinates : tuple of str
+        Names of q, in order.
+    parameter_values : ndarray
+        Parameter values of the mechanism the point was computed for.
+    options : Mapping
+        Tolerances and settings used.
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    u: np.ndarray
+    t: float
+    lam: np.ndarray
+    kind: str
+    static: bool
+    constraint_rank: int
+    residuals: Mapping[str, float]
+    iterations: int
+    seconds: float
+    coordinates: tuple[str, ...]
+    parameter_values: np.ndarray
+    options: Mapping[str, object] = field(default_factory=dict)
+
+    @property
+    def residual(self) -> float:
+        """The largest of the residuals."""
+        return max(self.residuals.values()) if self.residuals else 0.0
+
+    def check(self, mech: Mechanism) -> None:
+        """Raise :class:`OperatingPointError` unless this point belongs to ``mech``."""
+        if self.coordinates != mech.coordinates:
+            raise OperatingPointError(
+                f"operating point has coordinates {self.coordinates[:4]}..., "
+                f"expected those of model {mech.name!r}"
+            )
+        if not np.array_equal(self.parameter_values, mech.parameter_values):
+            raise OperatingPointError(
+                "operating point was computed for other parameter values than the mechanism's; "
+                "recompute it with lx.static_equilibrium(mech)"
+            )
+
+
+def constraint_rank(phi_q, rank_tol: float) -> int:
+    """Numerical rank of Φ_q: singular values above ``rank_tol`` times the largest."""
+    if phi_q.shape[0] == 0:
+        return 0
+    s = sla.svdvals(phi_q.toarray() if hasattr(phi_q, "toarray") else phi_q)
+    return int(np.sum(s > rank_tol * s[0])) if s.size and s[0] > 0 else 0
+
+
+def min_norm_multipliers(phi_q, rhs: np.ndarray, rank_tol: float) -> np.ndarray:
+    """λ of minimum norm among the least-squares solutions of Φ_qᵀλ = rhs."""
+    if phi_q.shape[0] == 0:
+        return np.zeros(0)
+    A = phi_q.toarray().T if hasattr(phi_q, "toarray") else np.asarray(phi_q).T
+    lam, *_ = sla.lstsq(A, rhs, cond=rank_tol, lapack_driver="gelsd")
+    return lam
+
+
+def _inputs(mech: Mechanism, u) -> np.ndarray:
+    if u is None:
+        return np.zeros(mech.n_inputs)
+    if isinstance(u, Mapping):
+        out = np.zeros(mech.n_inputs)
+        for key, value in u.items():
+            if key not in mech.inputs:
+                raise OperatingPointError(
+                    f"model {mech.name!r} has no input {key!r}; expected one of {', '.join(mech.inputs) or '(none)'}"
+                )
+            out[mech.inputs.index(key)] = float(value)
+        return out
+    out = np.asarray(u, dtype=float).reshape(-1)
+    if out.shape != (mech.n_inputs,) or not np.all(np.isfinite(out)):
+        raise OperatingPointError(f"u: expected {mech.n_inputs} finite values, received {np.asarray(u).tolist()}")
+    return out
+
+
+def _newton(
+    residual: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    x0: np.ndarray,
+    converged: Callable[[np.ndarray, np.ndarray], bool],
+    max_iter: int,
+    rank_tol: float,
+    what: str,
+    xtol: float,
+) -> tuple[np.ndarray, int]:
+    """Damped Newton with minimum-norm least-squares steps and Armijo backtracking on ‖G‖.
+
+    Stops when ``converged`` holds or when a full step is below ``xtol``
+    relative to ‖x‖∞ (the residual can then not decrease further).
+    """
+    x = np.array(x0, dtype=float)
+    G, J = residual(x)
+    for it in range(max_iter + 1):
+        if not np.all(np.isfinite(G)):
+            raise ConvergenceError(f"{what}: the residual became non-finite at iteration {it}")
+        if converged(x, G):
+            return x, it
+        if it == max_iter:
+            break
+        step, *_ = sla.lstsq(J, -G, cond=rank_tol * 1e-3, lapack_driver="gelsd")
+        if np.linalg.norm(step, np.inf) <= xtol * (1.0 + np.linalg.norm(x, np.inf)):
+            # the residual is at its rounding floor (e.g. α ω² times the rounding of Φ)
+            return x + step, it + 1
+        norm0 = np.linalg.norm(G)
+        alpha = 1.0
+        for _ in range(40):
+            x_try = x + alpha * step
+            G_try, J_try = residual(x_try)
+            if np.all(np.isfinite(G_try)) and np.linalg.norm(G_try) <= (1.0 - 1e-4 * alpha) * norm0:
+                break
+            alpha *= 0.5
+        else:
+            raise ConvergenceError(
+                f"{what}: line search failed at iteration {it} with residual {norm0:.3e}; "
+                "the equations may have no solution near the initial guess"
+            )
+        x, G, J = x_try, G_try, J_try
+    raise ConvergenceError(
+        f"{what}: no convergence in {max_iter} iterations, residual {np.linalg.norm(G, np.inf):.3e}"
+    )
+
+
+def static_equilibrium(
+    mech: Mechanism,
+    q_guess: Sequence[float] | Mapping[str, float] | None = None,
+    *,
+    u=None,
+    t: float = 0.0,
+    tol: float = 1e-11,
+    max_iter: int = 100,
+    rank_tol: float = 1e-8,
+) -> OperatingPoint:
+    r"""Static equilibrium of the constrained mechanism (static form of Eq. 7).
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The mechanism, with its parameter values.
+    q_guess : array or mapping, optional
+        Initial guess: the model's default, a full vector, or overrides by
+        coordinate name.  It need not satisfy the constraints.
+    u : array or mapping, optional
+        Constant inputs (default zero).
+    t : float
+        Time at which a time-dependent model is evaluated.
+    tol : float
+        Convergence when ‖Φ‖∞ ≤ tol·(1 + ‖q‖∞) and
+        ‖f − Φ_qᵀλ‖∞ ≤ tol·(1 + ‖f‖∞).
+    max_iter : int
+        Newton iterations allowed.
+    rank_tol : float
+        Relative singular-value threshold for the rank of Φ_q and for the
+        minimum-norm multipliers.
+
+    Returns
+    -------
+    OperatingPoint
+        With ``kind="constrained"``, the constraint rank, residuals and the
+        number of iterations.
+
+    Raises
+    ------
+    ConvergenceError
+        If Newton's method does not converge; the message names the residual.
+    """
+    start = time.perf_counter()
+    n, m = mech.n, mech.m
+    uu = _inputs(mech, u)
+    zero = np.zeros(n)
+
+    def terms(q, lam):
+        return first_order_terms(mech, q, zero, uu, t, lam)
+
+    def residual(x):
+        q, lam = x[:n], x[n:]
+        T = terms(q, lam)
+        G = np.concatenate([T.f - T.phi_q.T @ lam, T.phi])
+        J = np.block([[(T.f_q - T.H).toarray(), -T.phi_q.T.toarray()], [T.phi_q.toarray(), np.zeros((m, m))]])
+        return G, J
+
+    def converged(x, G):
+        fs = np.linalg.norm(terms(x[:n], x[n:]).f, np.inf) if m else np.linalg.norm(G, np.inf)
+        ok_phi = np.linalg.norm(G[n:], np.inf) <= tol * (1.0 + np.linalg.norm(x[:n], np.inf)) if m else True
+        return ok_phi and np.linalg.norm(G[:n], np.inf) <= tol * (1.0 + fs)
+
+    q0 = mech.guess(q_guess)
+    T0 = terms(q0, np.zeros(m))
+    lam0 = min_norm_multipliers(T0.phi_q, T0.f, rank_tol)
+    x, iterations = _newton(residual, np.concatenate([q0, lam0]), converged, max_iter, rank_tol,
+                            f"static equilibrium of {mech.name!r}", 1e-3 * tol)
+    q = x[:n]
+    T = terms(q, np.zeros(m))
+    lam = min_norm_multipliers(T.phi_q, T.f, rank_tol)
+    residuals = {
+        "force": float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf)),
+        "constraint": float(np.linalg.norm(T.phi, np.inf)) if m else 0.0,
+        "velocity": 0.0,
+    }
+    return OperatingPoint(
+        q=_frozen(q), qd=_frozen(zero), qdd=_frozen(zero), u=_frozen(uu), t=float(t), lam=_frozen(lam),
+        kind="constrained", static=True, constraint_rank=constraint_rank(T.phi_q, rank_tol),
+        residuals=residuals, iterations=iterations, seconds=time.perf_counter() - start,
+        coordinates=mech.coordinates, parameter_values=mech.parameter_values,
+        options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol},
+    )
+
+
+def penalty_equilibrium(
+    mech: Mechanism,
+    op: OperatingPoint,
+    xi: np.ndarray,
+    omega: np.ndarray,
+    *,
+    tol: float = 1e-11,
+    max_iter: int = 50,
+    rank_tol: float = 1e-8,
+) -> OperatingPoint:
+    r"""Static equilibrium of the penalty formulation, Eq. 12 at rest.
+
+    Solves f(q) − Φ_qᵀ Ξ Ω Φ(q) = 0 by Newton from the constrained
+    equilibrium ``op``; its Jacobian is −K_p of Eq. 18.  The constraints are
+    then violated by O(‖λ‖/(αω²)).
+
+    Parameters
+    ----------
+    xi, omega : ndarray (m,)
+        Diagonals of Ξ and Ω (Ξ = αI, Ω = ω²I in the paper).
+    tol, max_iter, rank_tol : see :func:`static_equilibrium`.
+    """
+    start = time.perf_counter()
+    op.check(mech)
+    n = mech.n
+    zero = np.zeros(n)
+    k = np.asarray(xi, dtype=float) * np.asarray(omega, dtype=float)
+
+    def terms(q):
+        lam = k * first_order_terms(mech, q, zero, op.u, op.t, np.zeros(mech.m)).phi
+        return first_order_terms(mech, q, zero, op.u, op.t, lam), lam
+
+    def residual(q):
+        T, lam = terms(q)
+        G = T.f - T.phi_q.T @ lam
+        J = (T.f_q - T.H - T.phi_q.T @ (T.phi_q.multiply(k[:, None]))).toarray()
+        return G, J
+
+    def converged(q, G):
+        return np.linalg.norm(G, np.inf) <= tol * (1.0 + np.linalg.norm(terms(q)[0].f, np.inf))
+
+    q, iterations = _newton(residual, np.array(op.q), converged, max_iter, rank_tol,
+                            f"penalty equilibrium of {mech.name!r}", 1e-3 * tol)
+    T, lam = terms(q)
+    residuals = {
+        "force": float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf)),
+        "constraint": float(np.linalg.norm(T.phi, np.inf)),
+        "velocity": 0.0,
+    }
+    return OperatingPoint(
+        q=_frozen(q), qd=_frozen(zero), qdd=_frozen(zero), u=op.u, t=op.t, lam=_frozen(lam),
+        kind="penalty", static=True, constraint_rank=constraint_rank(T.phi_q, rank_tol),
+        residuals=residuals, iterations=iterations, seconds=time.perf_counter() - start,
+        coordinates=mech.coordinates, parameter_values=mech.parameter_values,
+        options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol},
+    )
+
+
+def operating_point(
+    mech: Mechanism,
+    q: Sequence[float],
+    qd: Sequence[float] | None = None,
+    *,
+    u=None,
+    t: float = 0.0,
+    tol: float = 1e-8,
+    rank_tol: float = 1e-8,
+) -> OperatingPoint:
+    r"""A given (possibly moving) state, completed with q̈ and λ by forward dynamics.
+
+    Solves the augmented system
+
+    .. math::
+        \begin{bmatrix}\mathbf M & \boldsymbol\Phi_{\mathbf q}^{\mathrm T}\\
+        \boldsymbol\Phi_{\mathbf q} & \mathbf 0\end{bmatrix}
+        \begin{bmatrix}\ddot{\mathbf q}\\ \boldsymbol\lambda\end{bmatrix} =
+        \begin{bmatrix}\mathbf f\\ \boldsymbol\gamma\end{bmatrix}
+
+    (minimum-norm if singular), so that the general linearization formulas of
+    Eqs. 5, 10 and 15 are evaluated at a dynamically consistent point.
+
+    Raises
+    ------
+    OperatingPointError
+        If q or q̇ violate the position or velocity constraints by more than
+        ``tol`` (relative to 1 + ‖q‖∞, resp. 1 + ‖q̇‖∞).
+    """
+    start = time.perf_counter()
+    n, m = mech.n, mech.m
+    q = np.asarray(q, dtype=float).reshape(-1)
+    qd = np.zeros(n) if qd is None else np.asarray(qd, dtype=float).reshape(-1)
+    for arr, what in ((q, "q"), (qd, "qd")):
+        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+            raise OperatingPointError(f"{what}: expected {n} finite values, received {arr.size}")
+    uu = _inputs(mech, u)
+    phi, phi_dot, gamma = constraint_rates(mech, q, qd, t)
+    if m and np.linalg.norm(phi, np.inf) > tol * (1 + np.linalg.norm(q, np.inf)):
+        raise OperatingPointError(
+            f"q violates the constraints: ‖Φ‖∞ = {np.linalg.norm(phi, np.inf):.3e}, expected ≤ {tol:g}"
+        )
+    if m and np.linalg.norm(phi_dot, np.inf) > tol * (1 + np.linalg.norm(qd, np.inf)):
+        raise OperatingPointError(
+            f"qd violates the velocity constraints: ‖Φ̇‖∞ = {np.linalg.norm(phi_dot, np.inf):.3e}, "
+            f"expected ≤ {tol:g}"
+        )
+    T = first_order_terms(mech, q, qd, uu, t, np.zeros(m))
+    Aug = np.block([[T.M.toarray(), T.phi_q.T.toarray()], [T.phi_q.toarray(), np.zeros((m, m))]])
+    sol, *_ = sla.lstsq(Aug, np.concatenate([T.f, gamma]), cond=rank_tol, lapack_driver="gelsd")
+    qdd, lam = sol[:n], sol[n:]
+    residuals = {
+        "force": float(np.linalg.norm(T.f - T.M @ qdd - T.phi_q.T @ lam, np.inf)),
+        "constraint": float(np.linalg.norm(phi, np.inf)) if m else 0.0,
+        "velocity": float(np.linalg.norm(phi_dot, np.inf)) if m else 0.0,
+    }
+    static = not np.any(qd) and np.linalg.norm(qdd, np.inf) <= tol * (1 + np.linalg.norm(T.f, np.inf))
+    return OperatingPoint(
+        q=_frozen(q), qd=_frozen(qd), qdd=_frozen(np.zeros(n) if static else qdd), u=_frozen(uu), t=float(t),
+        lam=_frozen(lam), kind="state", static=bool(static), constraint_rank=constraint_rank(T.phi_q, rank_tol),
+        residuals=residuals, iterations=0, seconds=time.perf_counter() - start,
+        coordinates=mech.coordinates, parameter_values=mech.parameter_values,
+        options={"tol": tol, "rank_tol": rank_tol},
+    )

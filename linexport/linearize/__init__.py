@@ -1,0 +1,126 @@
+r"""Linearization of a constrained mechanism about an operating point.
+
+:func:`linearize` is the single entry point for the three approaches of the
+paper: ``"mcs"`` (velocity projection, Section 3.1), ``"rcs"`` (Lagrange
+multipliers, descriptor form, Section 3.2) and ``"ucs"`` (penalty, Section
+3.3).  All return a :class:`Linearization`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import fields
+from types import MappingProxyType
+
+import numpy as np
+
+from ..equilibrium import OperatingPoint, static_equilibrium
+from ..errors import MethodError
+from ..model import Mechanism
+from ..spectrum import Spectrum, classify_descriptor, classify_penalty, pencil_eigenvalues, sort_eigenvalues
+from .mcs import MCSOptions, linearize_mcs
+from .rcs import RCSOptions, linearize_rcs
+from .result import Linearization
+from .ucs import UCSOptions, linearize_ucs
+
+__all__ = ["METHODS", "Linearization", "MCSOptions", "RCSOptions", "UCSOptions", "linearize"]
+
+METHODS = ("mcs", "rcs", "ucs")
+_OPTIONS = {"mcs": MCSOptions, "rcs": RCSOptions, "ucs": UCSOptions}
+
+
+def _options(method: str, given: dict):
+    cls = _OPTIONS[method]
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(given) - names)
+    if unknown:
+        raise MethodError(f"unknown option(s) {', '.join(unknown)} for method {method!r}; "
+                          f"expected some of {', '.join(sorted(names))}")
+    return cls(**given)
+
+
+def linearize(
+    mech: Mechanism,
+    op: OperatingPoint | None = None,
+    method: str = "mcs",
+    *,
+    eigs: str | None = "all",
+    **options,
+) -> Linearization:
+    """Linearize ``mech`` about ``op`` with one of the paper's three methods.
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The mechanism, with its parameter values.
+    op : OperatingPoint, optional
+        From :func:`static_equilibrium` (default: computed now) or
+        :func:`operating_point` for a moving state.
+    method : {"mcs", "rcs", "ucs"}
+        Linearization method.
+    eigs : {"all", None}
+        ``"all"`` computes the whole finite spectrum and separates the
+        spurious eigenvalues; None skips the eigen-solution.
+    **options
+        Method options: see :class:`MCSOptions`, :class:`RCSOptions`,
+        :class:`UCSOptions` (e.g. ``independent=("phi",)``, ``alpha=1e7``).
+
+    Returns
+    -------
+    Linearization
+    """
+    if not isinstance(method, str) or method.lower() not in METHODS:
+        raise MethodError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    method = method.lower()
+    if eigs not in ("all", None):
+        raise MethodError(f"eigs: expected 'all' or None, received {eigs!r}")
+    opts = _options(method, options)
+    if op is None:
+        op = static_equilibrium(mech, rank_tol=opts.rank_tol)
+    op.check(mech)
+    times = {}
+    t0 = time.perf_counter()
+    R = G = phi_q = None
+    notes = ()
+    if method == "mcs":
+        M, C, K, F, R, states, rank, notes, residuals = linearize_mcs(mech, op, opts)
+    elif method == "rcs":
+        M, C, K, F, G, rank, notes, residuals = linearize_rcs(mech, op, opts)
+        states = mech.coordinates
+    else:
+        op_used = op
+        M, C, K, F, op, phi_q, residuals = linearize_ucs(mech, op, opts)
+        if op is not op_used:
+            times["equilibrium"] = op.seconds
+        rank = op.constraint_rank
+        states = mech.coordinates
+    times["terms"] = time.perf_counter() - t0 - times.get("equilibrium", 0.0)
+    dof = mech.n - rank
+    residuals = {**{f"operating_point_{k}": v for k, v in op.residuals.items()}, **residuals}
+    lin = Linearization(
+        method=method, model=mech.name, parameters=MappingProxyType(mech.parameter_dict),
+        coordinates=mech.coordinates, states=tuple(states), operating_point=op,
+        options=MappingProxyType({f.name: getattr(opts, f.name) for f in fields(opts)}),
+        M=M, C=C, K=K, F=F, G=G, R=R, n=mech.n, m=mech.m, constraint_rank=rank, dof=dof,
+        spectrum=None, residuals=MappingProxyType(residuals), times=MappingProxyType(times), notes=tuple(notes),
+    )
+    if eigs is None:
+        return lin
+    t1 = time.perf_counter()
+    spectrum = _spectrum(lin, phi_q)
+    times["eigen"] = time.perf_counter() - t1
+    object.__setattr__(lin, "spectrum", spectrum)
+    return lin
+
+
+def _spectrum(lin: Linearization, phi_q) -> Spectrum:
+    E, A, _ = lin.pencil()
+    if lin.method == "mcs":
+        alpha, beta = pencil_eigenvalues(A, E)
+        s = sort_eigenvalues(alpha / beta)
+        return Spectrum(s, np.zeros(0, dtype=complex), "none", np.inf, np.zeros(s.size))
+    if lin.method == "rcs":
+        alpha, beta = pencil_eigenvalues(A, E)
+        return classify_descriptor(alpha, beta, 2 * lin.dof)
+    alpha, beta, V = pencil_eigenvalues(A, E, vectors=True)
+    return classify_penalty(alpha / beta, V[: lin.n], phi_q, 2 * lin.dof)

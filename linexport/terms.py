@@ -1,0 +1,269 @@
+r"""Exact derivative terms of the equations of motion, as cached CasADi functions.
+
+This module is the one contract between a :class:`~linexport.Mechanism` and
+the three linearizers: each function below is built once per mechanism graph
+(shared by every parameter value), evaluates all the terms a method needs in
+a single call, and returns them as ``scipy.sparse`` matrices whose pattern
+comes from CasADi's sparsity.  All derivatives are CasADi's algorithmic
+differentiation; no finite differences are used anywhere in linexport.
+
+Notation follows the paper (Gonzalez et al. 2017): :math:`\mathbf f_{\mathbf q}
+= \partial\mathbf f/\partial\mathbf q`, and
+
+.. math:: \mathbf H(\boldsymbol\lambda) =
+   \frac{\partial(\boldsymbol\Phi_{\mathbf q}^{\mathrm T}\boldsymbol\lambda)}{\partial\mathbf q}
+   = \sum_i \lambda_i \nabla^2\Phi_i ,
+
+the term :math:`\partial\boldsymbol\Phi_{\mathbf q}^{\mathrm T}/\partial\mathbf q\,\boldsymbol\lambda`
+of Eqs. 10, 15, 17 and 18.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from .model import Mechanism
+
+__all__ = [
+    "FirstOrderTerms",
+    "as_csc",
+    "first_order_terms",
+    "mass_acceleration_jacobian",
+    "constraint_rates",
+    "penalty_function",
+    "projected_function",
+]
+
+
+def as_csc(x: ca.DM) -> sp.csc_array:
+    """A CasADi ``DM`` as a ``scipy.sparse.csc_array`` with the same pattern."""
+    nrow, ncol = x.shape
+    colind, row = x.sparsity().get_ccs()
+    return sp.csc_array(
+        (np.array(x.nonzeros(), dtype=float), np.array(row, dtype=np.int64), np.array(colind, dtype=np.int64)),
+        shape=(nrow, ncol),
+    )
+
+
+def _cached(mech: Mechanism, key: tuple, build) -> ca.Function:
+    functions = mech.graph.functions
+    if key not in functions:
+        functions[key] = build(mech.graph)
+    return functions[key]
+
+
+def _symbols(graph):
+    S = graph.sym
+    n, nu, npar, m = graph.q.numel(), graph.u.numel(), graph.p.numel(), graph.phi.numel()
+    return (
+        S.sym("q", n),
+        S.sym("qd", n),
+        S.sym("u", nu),
+        S.sym("p", npar),
+        S.sym("t"),
+        S.sym("lam", m),
+    )
+
+
+@dataclass(frozen=True)
+class FirstOrderTerms:
+    """The terms shared by every method at a given state (Eqs. 16–18).
+
+    Attributes
+    ----------
+    M : sparse (n, n)
+        Mass matrix.
+    f : ndarray (n,)
+        Applied and velocity-dependent forces.
+    f_q, f_qd, f_u : sparse
+        Their Jacobians with respect to q, q̇ and u.
+    phi : ndarray (m,)
+        Constraint values.
+    phi_q : sparse (m, n)
+        Constraint Jacobian.
+    H : sparse (n, n)
+        ∂(Φ_qᵀλ)/∂q at the λ that was passed.
+    """
+
+    M: sp.csc_array
+    f: np.ndarray
+    f_q: sp.csc_array
+    f_qd: sp.csc_array
+    f_u: sp.csc_array
+    phi: np.ndarray
+    phi_q: sp.csc_array
+    H: sp.csc_array
+
+
+def _build_first_order(graph) -> ca.Function:
+    q, qd, u, p, t, lam = _symbols(graph)
+    M = graph.M_fun(q, p)
+    f = graph.f_fun(q, qd, u, p, t)
+    phi = graph.phi_fun(q, p, t)
+    phi_q = ca.jacobian(phi, q)
+    H = ca.jacobian(ca.mtimes(phi_q.T, lam), q)
+    outs = [M, f, ca.jacobian(f, q), ca.jacobian(f, qd), ca.jacobian(f, u), phi, phi_q, H]
+    return ca.Function(
+        "first_order_terms",
+        [q, qd, u, p, t, lam],
+        outs,
+        ["q", "qd", "u", "p", "t", "lam"],
+        ["M", "f", "f_q", "f_qd", "f_u", "Phi", "Phi_q", "H"],
+    )
+
+
+def first_order_terms(mech: Mechanism, q, qd, u, t, lam) -> FirstOrderTerms:
+    """Evaluate M, f and the first derivatives of f and Φ, plus H(λ), in one call.
+
+    These are all the terms the three methods need at a static operating
+    point (Eqs. 16–18 of the paper), and all the RCS method needs at any
+    operating point except ∂(M q̈)/∂q (see :func:`mass_acceleration_jacobian`).
+    """
+    fun = _cached(mech, ("first_order",), _build_first_order)
+    out = fun(q, qd, u, mech.parameter_values, t, lam)
+    M, f, f_q, f_qd, f_u, phi, phi_q, H = out
+    return FirstOrderTerms(
+        M=as_csc(M),
+        f=np.array(f, dtype=float).reshape(-1),
+        f_q=as_csc(f_q),
+        f_qd=as_csc(f_qd),
+        f_u=as_csc(f_u),
+        phi=np.array(phi, dtype=float).reshape(-1),
+        phi_q=as_csc(phi_q),
+        H=as_csc(H),
+    )
+
+
+def _build_mass_acceleration(graph) -> ca.Function:
+    q, qd, u, p, t, lam = _symbols(graph)
+    qdd = graph.sym.sym("qdd", q.numel())
+    Mqdd = ca.mtimes(graph.M_fun(q, p), qdd)
+    return ca.Function("dMqdd_dq", [q, qdd, p], [ca.jacobian(Mqdd, q)], ["q", "qdd", "p"], ["dMqdd_dq"])
+
+
+def mass_acceleration_jacobian(mech: Mechanism, q, qdd) -> sp.csc_array:
+    """∂(M(q) q̈)/∂q at fixed q̈ — the term of Eqs. 5, 10 and 15 that vanishes when q̈ = 0."""
+    fun = _cached(mech, ("mass_acceleration",), _build_mass_acceleration)
+    return as_csc(fun(q, qdd, mech.parameter_values))
+
+
+def _time_derivative(expr, q, qd, t, qdd=None, vel=None):
+    """Total time derivative of ``expr(q, t[, vel])`` along q̇ (and v̇ = q̈ if ``vel`` is given)."""
+    out = ca.jtimes(expr, q, qd) + ca.jacobian(expr, t) if expr.numel() else expr
+    if vel is not None and expr.numel():
+        out = out + ca.jtimes(expr, vel, qdd)
+    return out
+
+
+def _build_constraint_rates(graph) -> ca.Function:
+    q, qd, u, p, t, _ = _symbols(graph)
+    phi = graph.phi_fun(q, p, t)
+    phi_dot = _time_derivative(phi, q, qd, t)
+    gamma = -_time_derivative(phi_dot, q, qd, t)  # Φ_q q̈ = γ makes Φ̈ = 0
+    return ca.Function("constraint_rates", [q, qd, p, t], [phi, phi_dot, gamma],
+                       ["q", "qd", "p", "t"], ["Phi", "Phi_dot", "gamma"])
+
+
+def constraint_rates(mech: Mechanism, q, qd, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Φ, Φ̇ = Φ_q q̇ + Φ_t and γ = −(Φ̇_q q̇ + Φ̇_t), the right side of Φ_q q̈ = γ."""
+    fun = _cached(mech, ("constraint_rates",), _build_constraint_rates)
+    return tuple(np.array(x, dtype=float).reshape(-1) for x in fun(q, qd, mech.parameter_values, t))
+
+
+def _build_penalty(graph) -> ca.Function:
+    r"""H3 of Eq. 12 and its exact Jacobians (Eqs. 13–15).
+
+    Ξ, Θ, Ω are diagonal (m×m), given by their diagonals ``xi, theta, omega``.
+    """
+    q, qd, u, p, t, _ = _symbols(graph)
+    m = graph.phi.numel()
+    S = graph.sym
+    qdd = S.sym("qdd", q.numel())
+    xi, theta, omega = S.sym("xi", m), S.sym("theta", m), S.sym("omega", m)
+    M = graph.M_fun(q, p)
+    f = graph.f_fun(q, qd, u, p, t)
+    phi = graph.phi_fun(q, p, t)
+    phi_q = ca.jacobian(phi, q)
+    phi_dot = _time_derivative(phi, q, qd, t)  # Φ_q q̇ + Φ_t
+    phi_ddot = _time_derivative(phi_dot, q, qd, t, qdd=qdd, vel=qd)  # Φ_q q̈ + Φ̇_q q̇ + Φ̇_t
+    lam = xi * (phi_ddot + theta * phi_dot + omega * phi)  # Eq. 11
+    H3 = ca.mtimes(M, qdd) + ca.mtimes(phi_q.T, lam) - f  # Eq. 12
+    outs = [H3, ca.jacobian(H3, q), ca.jacobian(H3, qd), ca.jacobian(H3, qdd), -ca.jacobian(H3, u), lam]
+    return ca.Function(
+        "penalty_terms",
+        [q, qd, qdd, u, p, t, xi, theta, omega],
+        outs,
+        ["q", "qd", "qdd", "u", "p", "t", "xi", "theta", "omega"],
+        ["H3", "K_p", "C_p", "M_p", "F_p", "lam"],
+    )
+
+
+def penalty_function(mech: Mechanism) -> ca.Function:
+    """The cached function of the general penalty linearization (Eq. 15)."""
+    return _cached(mech, ("penalty",), _build_penalty)
+
+
+def _build_projected(rows: tuple[int, ...], dependent: tuple[int, ...], independent: tuple[int, ...]):
+    r"""H1 of Eq. 3 with R by coordinate partitioning, and its exact Jacobians (Eq. 5).
+
+    With the retained constraint rows Φ_r, dependent coordinates d and
+    independent z = q_z,
+
+    .. math::
+        \mathbf R(\mathbf q) = \mathbf P\begin{bmatrix}\mathbf I\\
+        -\boldsymbol\Phi_{r,d}^{-1}\boldsymbol\Phi_{r,z}\end{bmatrix},\quad
+        \dot{\mathbf q} = \mathbf R\dot{\mathbf z} + \mathbf s,\quad
+        \mathbf s = -\mathbf P_d\boldsymbol\Phi_{r,d}^{-1}\boldsymbol\Phi_{r,t},\quad
+        \ddot{\mathbf q} = \mathbf R\ddot{\mathbf z} + \frac{d}{dt}(\mathbf R)\dot{\mathbf z}
+        + \dot{\mathbf s},
+
+    and H1 = Rᵀ(M q̈ − f) is a function of (q, ż, z̈).  Because q(z) lies on
+    the constraint manifold with ∂q/∂z = R, K_r = (∂H1/∂q) R exactly: this is
+    Eq. 5 with every ∂R/∂z, ∂(Ṙż)/∂z term produced by the chain rule.
+    """
+
+    def build(graph):
+        q, qd_unused, u, p, t, _ = _symbols(graph)
+        S = graph.sym
+        n, k = q.numel(), len(independent)
+        zd, zdd = S.sym("zd", k), S.sym("zdd", k)
+        phi = graph.phi_fun(q, p, t)[list(rows)]
+        phi_q = ca.jacobian(phi, q)
+        phi_d = phi_q[:, list(dependent)]
+        phi_z = phi_q[:, list(independent)]
+        phi_t = ca.jacobian(phi, t)
+        Rd = -ca.solve(phi_d, phi_z)
+        sd = -ca.solve(phi_d, phi_t)
+        R = S.zeros(n, k)
+        s = S.zeros(n, 1)
+        R[list(independent), :] = S.eye(k)
+        R[list(dependent), :] = Rd
+        s[list(dependent), :] = sd
+        qd = ca.mtimes(R, zd) + s
+        qdd = ca.mtimes(R, zdd) + _time_derivative(ca.mtimes(R, zd), q, qd, t) + _time_derivative(s, q, qd, t)
+        M = graph.M_fun(q, p)
+        f = graph.f_fun(q, qd, u, p, t)
+        H1 = ca.mtimes(R.T, ca.mtimes(M, qdd) - f)
+        K_r = ca.mtimes(ca.jacobian(H1, q), R)
+        outs = [H1, K_r, ca.jacobian(H1, zd), ca.jacobian(H1, zdd), -ca.jacobian(H1, u), R, qd, qdd]
+        return ca.Function(
+            "projected_terms",
+            [q, zd, zdd, u, p, t],
+            outs,
+            ["q", "zd", "zdd", "u", "p", "t"],
+            ["H1", "K_r", "C_r", "M_r", "F_r", "R", "qd", "qdd"],
+        )
+
+    return build
+
+
+def projected_function(
+    mech: Mechanism, rows: tuple[int, ...], dependent: tuple[int, ...], independent: tuple[int, ...]
+) -> ca.Function:
+    """The cached function of the general MCS linearization for one partition (Eq. 5)."""
+    key = ("projected", tuple(rows), tuple(dependent), tuple(independent))
+    return _cached(mech, key, _build_projected(tuple(rows), tuple(dependent), tuple(independent)))

@@ -1,0 +1,152 @@
+r"""The N-loop four-bar linkage of Gonzalez et al. (2017), Section 4.1.
+
+Geometry (the paper's Figure 1 is not in the text; this is inferred from the
+description and confirmed by Table 1, see ``tests/test_fourbar.py``): the
+ground points :math:`A_i = (i\,l, 0)`, i = 0..N, are fixed; the points
+:math:`B_0..B_N` move.  Rods of length ``l`` and mass ``m`` join every
+:math:`A_i` to :math:`B_i` (N+1 "cranks") and every :math:`B_{i-1}` to
+:math:`B_i` (N "couplers"), so each loop is a parallelogram and the linkage
+has one degree of freedom.  In loop i a spring (stiffness ``k``, natural
+length ``l0`` = √2 m) and, optionally, a damper ``c`` join :math:`B_i` to
+:math:`A_{i-1}`, along the loop's diagonal.
+
+Coordinates (n = 2N + 3): ``xB0, yB0, ..., xBN, yBN`` and ``phi``, the angle
+from the global x-axis to the rod :math:`A_N B_N`.
+
+Constraints (m = 2N + 2), in the natural-coordinate form of García de Jalón &
+Bayo (the paper's ref. [22]): constant squared rod lengths
+
+.. math:: |B_i - A_i|^2 - l^2 = 0, \qquad |B_i - B_{i-1}|^2 - l^2 = 0,
+
+and the angle equation
+
+.. math:: (x_{B_N} - N l)\sin\varphi - y_{B_N}\cos\varphi = 0,
+
+the cross product of the rod direction with :math:`(\cos\varphi, \sin\varphi)`.
+Its derivative with respect to φ is :math:`-l` on the solution branch, so it
+stays regular at every angle, φ = 0 included (``x - l cos φ`` would be
+singular there, ``y - l sin φ`` at φ = π/2).
+
+Inertia: a uniform rod in natural coordinates has the exact mass matrix
+:math:`\tfrac m6\begin{bmatrix}2I & I\\ I & 2I\end{bmatrix}` on its end
+points (a crank keeps only the :math:`\tfrac m3 I` block of its moving end);
+gravity acts as :math:`\tfrac m2 \mathbf g` on each end point.  The angle φ is a
+kinematic coordinate without inertia (its row of M is zero).
+
+Input ``tau``: a torque on the crank :math:`A_0B_0`, applied as the force
+:math:`\tau/l^2\,(-(y_{B_0}), x_{B_0})` on :math:`B_0` (exact for a rigid rod).
+Outputs: ``phi`` and the position ``xBN, yBN`` of :math:`B_N`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from linexport import Parameter, mechanism
+from linexport.errors import ParameterError
+
+NAME = "fourbar"
+DESCRIPTION = "N-loop four-bar linkage with diagonal springs (paper Section 4.1)"
+STRUCTURE = {"N": (int, 1, "number of loops (n = 2N+3, m = 2N+2)")}
+PARAMETERS = (
+    Parameter("l", 1.0, "rod length [m]", lower=0.0, positive=True),
+    Parameter("mass", 1.0, "rod mass, uniformly distributed [kg]", lower=0.0, positive=True),
+    Parameter("k", 25.0, "spring stiffness [N/m]", lower=0.0),
+    Parameter("l0", math.sqrt(2.0), "spring natural length [m]", lower=0.0),
+    Parameter("c", 0.0, "damping along the springs [N s/m]", lower=0.0),
+    Parameter("gx", 0.0, "gravity, x component [m/s^2]"),
+    Parameter("gy", -9.81, "gravity, y component [m/s^2]"),
+)
+
+
+def build(N: int = 1, phi_guess: float = 2.0, **params: float):
+    """Build the N-loop four-bar.
+
+    Parameters
+    ----------
+    N : int
+        Number of loops, N >= 1.
+    phi_guess : float
+        Crank angle of the default equilibrium guess [rad]; the guess places
+        every crank at this angle, which satisfies the constraints.
+    **params : float
+        Values for the symbolic parameters (see ``PARAMETERS``).
+
+    Returns
+    -------
+    linexport.Mechanism
+    """
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
+        raise ParameterError(f"four-bar: N must be an integer >= 1, received {N!r}")
+    N = int(N)
+    n = 2 * N + 3
+    q = ca.SX.sym("q", n)
+    qd = ca.SX.sym("qd", n)
+    u = ca.SX.sym("tau")
+    p = ca.SX.sym("p", len(PARAMETERS))
+    l, m, k, l0, c, gx, gy = (p[i] for i in range(len(PARAMETERS)))
+    g = ca.vertcat(gx, gy)
+
+    B = [q[2 * i : 2 * i + 2] for i in range(N + 1)]
+    Bd = [qd[2 * i : 2 * i + 2] for i in range(N + 1)]
+    A = [ca.vertcat(i * l, 0) for i in range(N + 1)]
+    phi = q[n - 1]
+
+    M = ca.SX.zeros(n, n)
+    f = ca.SX.zeros(n, 1)
+    I2 = ca.SX.eye(2)
+
+    def block(i, j, value):
+        M[2 * i : 2 * i + 2, 2 * j : 2 * j + 2] += value * I2
+
+    for i in range(N + 1):  # cranks A_i B_i
+        block(i, i, m / 3)
+        f[2 * i : 2 * i + 2] += m / 2 * g
+    for i in range(1, N + 1):  # couplers B_{i-1} B_i
+        block(i - 1, i - 1, m / 3)
+        block(i, i, m / 3)
+        block(i - 1, i, m / 6)
+        block(i, i - 1, m / 6)
+        f[2 * (i - 1) : 2 * i] += m / 2 * g
+        f[2 * i : 2 * i + 2] += m / 2 * g
+    for i in range(1, N + 1):  # spring-damper B_i -- A_{i-1}
+        d = B[i] - A[i - 1]
+        L = ca.norm_2(d)
+        Ldot = ca.dot(d, Bd[i]) / L
+        f[2 * i : 2 * i + 2] += -(k * (L - l0) + c * Ldot) * d / L
+    # crank torque on A_0 B_0
+    f[0:2] += u / l**2 * ca.vertcat(-B[0][1], B[0][0] - A[0][0])
+
+    rods = [ca.sumsqr(B[i] - A[i]) - l**2 for i in range(N + 1)]
+    rods += [ca.sumsqr(B[i] - B[i - 1]) - l**2 for i in range(1, N + 1)]
+    angle = (B[N][0] - A[N][0]) * ca.sin(phi) - (B[N][1] - A[N][1]) * ca.cos(phi)
+    Phi = ca.vertcat(*rods, angle)
+
+    defaults = {prm.name: prm.default for prm in PARAMETERS}
+    lval = float(params.get("l", defaults["l"]))
+    guess = []
+    for i in range(N + 1):
+        guess += [i * lval + lval * math.cos(phi_guess), lval * math.sin(phi_guess)]
+    guess.append(phi_guess)
+    coords = [f"{a}B{i}" for i in range(N + 1) for a in ("x", "y")] + ["phi"]
+
+    mech = mechanism(
+        NAME,
+        q=q,
+        qd=qd,
+        M=M,
+        f=f,
+        phi=Phi,
+        u=u,
+        inputs=["tau"],
+        p=p,
+        parameters=PARAMETERS,
+        coordinates=coords,
+        q_guess=guess,
+        outputs={"phi": phi, "xBN": B[N][0], "yBN": B[N][1]},
+        structure={"N": N},
+    )
+    return mech.with_parameters(**params)
