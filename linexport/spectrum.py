@@ -8,8 +8,9 @@ eigen-solver; no inverse of E is ever formed (E is singular for RCS, Eq. 9).
 * RCS (Eqs. 8–9): the pencil of size 2n+m (2n+r after removing redundant
   constraint rows) has 2(n−r) finite eigenvalues and 3r infinite ones.  QZ
   returns pairs (α, β) with s = α/β; the 2(n−r) pairs of largest chordal
-  ``|β|/hypot(α, β)`` are the physical eigenvalues, and the gap between the
-  last kept and the first rejected chordal value is reported.
+  ``|β|/hypot(α, β)`` are the physical eigenvalues, the others are reported
+  as ``inf``, and the gap between the last kept and the first rejected
+  chordal value is reported as ``separation``.
 * UCS (Eq. 14): 2n finite eigenvalues, of which 2m (2r) are spurious.  As in
   Section 3.3, an eigenvector v = [δq; δq̇] of a physical eigenvalue nearly
   satisfies the velocity constraint Φ_q δq̇ = 0; the measure
@@ -95,7 +96,9 @@ def classify_descriptor(alpha: np.ndarray, beta: np.ndarray, n_finite: int) -> S
     last_kept = chord[keep].min() if keep.size else 1.0
     separation = float(last_kept / first_rejected) if first_rejected > 0 else np.inf
     order_sorted = np.lexsort((physical.imag, np.round(np.abs(physical), 12)))
-    spurious = np.where(np.isfinite(s[drop]), s[drop], np.inf)
+    # by construction these are the 3r infinite eigenvalues of the pencil; the finite
+    # values QZ may print for some of them are rounding artefacts, the chordal gap shows it
+    spurious = np.full(drop.size, np.inf, dtype=complex)
     return Spectrum(physical[order_sorted], spurious, "chordal", separation, chord[keep][order_sorted])
 
 

@@ -62,6 +62,14 @@ PARAMETERS = (
 )
 
 
+def configuration(N: int, phi: float, l: float = 1.0) -> np.ndarray:
+    """The coordinates q of the linkage with every crank at angle ``phi`` (satisfies Φ = 0)."""
+    q = []
+    for i in range(int(N) + 1):
+        q += [i * l + l * math.cos(phi), l * math.sin(phi)]
+    return np.array(q + [phi])
+
+
 def build(N: int = 1, phi_guess: float = 2.0, **params: float):
     """Build the N-loop four-bar.
 
@@ -125,12 +133,11 @@ def build(N: int = 1, phi_guess: float = 2.0, **params: float):
     angle = (B[N][0] - A[N][0]) * ca.sin(phi) - (B[N][1] - A[N][1]) * ca.cos(phi)
     Phi = ca.vertcat(*rods, angle)
 
-    defaults = {prm.name: prm.default for prm in PARAMETERS}
-    lval = float(params.get("l", defaults["l"]))
-    guess = []
-    for i in range(N + 1):
-        guess += [i * lval + lval * math.cos(phi_guess), lval * math.sin(phi_guess)]
-    guess.append(phi_guess)
+    lval = PARAMETERS[0].check(params.get("l", PARAMETERS[0].default))
+    try:
+        guess = configuration(N, float(phi_guess), lval)
+    except (TypeError, ValueError):
+        raise ParameterError(f"four-bar: phi_guess must be a real number, received {phi_guess!r}") from None
     coords = [f"{a}B{i}" for i in range(N + 1) for a in ("x", "y")] + ["phi"]
 
     mech = mechanism(

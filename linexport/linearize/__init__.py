@@ -23,10 +23,17 @@ from .rcs import RCSOptions, linearize_rcs
 from .result import Linearization
 from .ucs import UCSOptions, linearize_ucs
 
-__all__ = ["METHODS", "Linearization", "MCSOptions", "RCSOptions", "UCSOptions", "linearize"]
+__all__ = ["METHODS", "Linearization", "MCSOptions", "RCSOptions", "UCSOptions", "linearize", "options_class"]
 
 METHODS = ("mcs", "rcs", "ucs")
 _OPTIONS = {"mcs": MCSOptions, "rcs": RCSOptions, "ucs": UCSOptions}
+
+
+def options_class(method: str) -> type:
+    """The options dataclass of a method (:class:`MCSOptions`, :class:`RCSOptions`, :class:`UCSOptions`)."""
+    if not isinstance(method, str) or method.lower() not in METHODS:
+        raise MethodError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    return _OPTIONS[method.lower()]
 
 
 def _options(method: str, given: dict):

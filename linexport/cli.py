@@ -1,0 +1,203 @@
+"""The ``linexport`` command line.
+
+Commands
+--------
+``linexport models``
+    The gallery models and their parameters.
+``linexport linearize MODEL -p NAME=VALUE ... --method mcs|rcs|ucs|all [--json]``
+    Static equilibrium and linearization; ``--json`` prints one object
+    (documented in the README): ``model``, ``parameters``, ``equilibrium``
+    and ``results``, one entry per method.
+``linexport reproduce [--json]``
+    The paper's Tables 1 and 2 and the singular case beside ours.
+``linexport bench [--json]``
+    Timings of the three methods (see ``linexport.bench``).
+
+Errors print one line on stderr and exit with status 1 (2 for usage errors).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import fields
+
+import numpy as np
+
+from . import __version__
+from .equilibrium import static_equilibrium
+from .errors import LinexportError, MethodError, ParameterError
+from .linearize import METHODS, linearize, options_class
+
+__all__ = ["main"]
+
+
+def _pairs(items: list[str], what: str) -> dict[str, str]:
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ParameterError(f"{what}: expected NAME=VALUE, received {item!r}")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def _number(text: str, what: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise ParameterError(f"{what}: expected a number, received {text!r}") from None
+    if not math.isfinite(v):
+        raise ParameterError(f"{what}: expected a finite number, received {text!r}")
+    return v
+
+
+def _complex_pairs(values) -> list[list[float]]:
+    return [[float(v.real), float(v.imag)] for v in values if np.isfinite(v)]
+
+
+def _method_options(method: str, given: dict[str, str]) -> dict:
+    out = {}
+    for f in fields(options_class(method)):
+        if f.name in given:
+            text = given[f.name]
+            if f.name == "independent":
+                out[f.name] = tuple(s for s in text.split(",") if s)
+            elif f.type in ("bool", bool):
+                out[f.name] = text.lower() in ("1", "true", "yes")
+            elif f.type in ("str", str):
+                out[f.name] = text
+            else:
+                out[f.name] = _number(text, f"option {f.name}")
+    return out
+
+
+def _linearize(args) -> dict:
+    import models
+
+    params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
+    mech = models.build(args.model, **params)
+    methods = METHODS if args.method == "all" else (args.method,)
+    given = _pairs(args.option, "--option")
+    known = {f.name for m in methods for f in fields(options_class(m))}
+    unknown = sorted(set(given) - known)
+    if unknown:
+        raise MethodError(f"unknown option(s) {', '.join(unknown)} for method(s) {', '.join(methods)}; "
+                          f"expected some of {', '.join(sorted(known))}")
+    guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
+    op = static_equilibrium(mech, guess or None)
+    doc = {
+        "model": mech.name,
+        "parameters": mech.parameter_dict,
+        "equilibrium": {
+            "q0": op.q.tolist(), "lambda0": op.lam.tolist(), "iterations": op.iterations,
+            "residual": op.residual, "constraint_rank": op.constraint_rank, "seconds": op.seconds,
+        },
+        "results": [],
+    }
+    for meth in methods:
+        lin = linearize(mech, op, meth, **_method_options(meth, given))
+        lop = lin.operating_point
+        times = {"equilibrium": op.seconds, **dict(lin.times)}
+        if "equilibrium" in lin.times:
+            times["penalty_equilibrium"] = times.pop("equilibrium")
+            times["equilibrium"] = op.seconds
+        spur = lin.spectrum.spurious
+        doc["results"].append({
+            "method": meth, "n": lin.n, "m": lin.m, "dof": lin.dof, "constraint_rank": lin.constraint_rank,
+            "coordinates": list(lin.coordinates), "states": list(lin.states),
+            "q0": lop.q.tolist(), "lambda0": lop.lam.tolist(), "residual": lop.residual,
+            "eigenvalues": _complex_pairs(lin.eigenvalues()),
+            "spurious": _complex_pairs(spur), "spurious_infinite": int(np.sum(~np.isfinite(spur))),
+            "separation": lin.spectrum.separation if np.isfinite(lin.spectrum.separation) else None,
+            "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in lin.options.items()},
+            "notes": list(lin.notes), "times": times,
+        })
+    return doc
+
+
+def _print_linearize(doc: dict) -> None:
+    eq = doc["equilibrium"]
+    print(f"{doc['model']}  " + " ".join(f"{k}={v:g}" for k, v in doc["parameters"].items()))
+    print(f"equilibrium: {eq['iterations']} Newton iterations, residual {eq['residual']:.2e}, "
+          f"constraint rank {eq['constraint_rank']}")
+    for r in doc["results"]:
+        vals = ", ".join(f"{a:+.6g}{b:+.6g}i" for a, b in r["eigenvalues"])
+        ms = ", ".join(f"{k} {1e3 * v:.3f} ms" for k, v in r["times"].items())
+        print(f"{r['method'].upper()}: n={r['n']} m={r['m']} dof={r['dof']}  eigenvalues: {vals}")
+        print(f"     spurious: {len(r['spurious'])} finite, {r['spurious_infinite']} infinite; {ms}")
+        for note in r["notes"]:
+            print(f"     note: {note}")
+
+
+def _models(args) -> None:
+    import models
+
+    for name in models.available():
+        mod = models.get(name)
+        print(f"{name}: {mod.DESCRIPTION}")
+        for key, (kind, default, text) in mod.STRUCTURE.items():
+            print(f"    {key:<8} {kind.__name__:<6} default {default:<10g} {text}")
+        for p in mod.PARAMETERS:
+            print(f"    {p.name:<8} {'float':<6} default {p.default:<10g} {p.description}")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="linexport", description="Exact linearization of constrained mechanisms.")
+    ap.add_argument("--version", action="version", version=f"linexport {__version__}")
+    ap.add_argument("--traceback", action="store_true", help="show Python tracebacks on errors")
+    sub = ap.add_subparsers(dest="command", required=True)
+    sub.add_parser("models", help="list the gallery models and their parameters")
+    lp = sub.add_parser("linearize", help="static equilibrium and linearization of a gallery model")
+    lp.add_argument("model")
+    lp.add_argument("-p", "--param", action="append", metavar="NAME=VALUE", help="model parameter (repeatable)")
+    lp.add_argument("--method", default="all", choices=(*METHODS, "all"))
+    lp.add_argument("-O", "--option", action="append", metavar="NAME=VALUE",
+                    help="method option, e.g. alpha=1e7, independent=phi (repeatable)")
+    lp.add_argument("--guess", action="append", metavar="COORD=VALUE", help="initial guess for a coordinate")
+    lp.add_argument("--json", action="store_true", help="print one JSON object")
+    rp = sub.add_parser("reproduce", help="the paper's Tables 1, 2 and the singular case beside ours")
+    rp.add_argument("--json", action="store_true")
+    rp.add_argument("--repeats", type=int, default=21, help="timing repeats (median)")
+    bp = sub.add_parser("bench", help="time the three methods")
+    bp.add_argument("--json", action="store_true")
+    bp.add_argument("--repeats", type=int, default=21)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "models":
+            _models(args)
+        elif args.command == "linearize":
+            doc = _linearize(args)
+            print(json.dumps(doc, indent=1)) if args.json else _print_linearize(doc)
+        elif args.command == "reproduce":
+            from .reproduce import format_report, reproduce
+
+            res = reproduce(repeats=max(1, args.repeats))
+            print(json.dumps(res, indent=1)) if args.json else print(format_report(res))
+        elif args.command == "bench":
+            from .bench import bench, format_bench
+
+            res = bench(repeats=max(1, args.repeats))
+            print(json.dumps(res, indent=1)) if args.json else print(format_bench(res))
+    except LinexportError as exc:
+        if args.traceback:
+            raise
+        print(f"linexport: error: {exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # an unexpected failure: still one line, and say it is a bug
+        if args.traceback:
+            raise
+        print(f"linexport: internal error ({type(exc).__name__}): {exc} (rerun with --traceback and report it)",
+              file=sys.stderr)
+        return 3
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
