@@ -31,6 +31,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .errors import ConvergenceError, OperatingPointError
+from .matrices import block, scale_rows, solve_or_lstsq, to_dense, use_dense
 from .terms import constraint_rates, first_order_terms
 from .model import Mechanism
 
@@ -119,7 +120,7 @@ def constraint_rank(phi_q, rank_tol: float) -> int:
     """Numerical rank of Φ_q: singular values above ``rank_tol`` times the largest."""
     if phi_q.shape[0] == 0:
         return 0
-    s = sla.svdvals(phi_q.toarray() if hasattr(phi_q, "toarray") else phi_q)
+    s = sla.svdvals(to_dense(phi_q))
     return int(np.sum(s > rank_tol * s[0])) if s.size and s[0] > 0 else 0
 
 
@@ -127,8 +128,7 @@ def min_norm_multipliers(phi_q, rhs: np.ndarray, rank_tol: float) -> np.ndarray:
     """λ of minimum norm among the least-squares solutions of Φ_qᵀλ = rhs."""
     if phi_q.shape[0] == 0:
         return np.zeros(0)
-    A = phi_q.toarray().T if hasattr(phi_q, "toarray") else np.asarray(phi_q).T
-    lam, *_ = sla.lstsq(A, rhs, cond=rank_tol, lapack_driver="gelsd")
+    lam, *_ = sla.lstsq(to_dense(phi_q).T, rhs, cond=rank_tol, lapack_driver="gelsd")
     return lam
 
 
@@ -159,7 +159,7 @@ def _newton(
     what: str,
     xtol: float,
 ) -> tuple[np.ndarray, int]:
-    """Damped Newton with minimum-norm least-squares steps and Armijo backtracking on ‖G‖.
+    """Damped Newton with Armijo backtracking on ‖G‖; minimum-norm steps where J is singular.
 
     Stops when ``converged`` holds or when a full step is below ``xtol``
     relative to ‖x‖∞ (the residual can then not decrease further).
@@ -173,7 +173,7 @@ def _newton(
             return x, it
         if it == max_iter:
             break
-        step, *_ = sla.lstsq(J, -G, cond=rank_tol * 1e-3, lapack_driver="gelsd")
+        step = solve_or_lstsq(J, -G, rank_tol * 1e-3)
         if np.linalg.norm(step, np.inf) <= xtol * (1.0 + np.linalg.norm(x, np.inf)):
             # the residual is at its rounding floor (e.g. α ω² times the rounding of Φ)
             return x + step, it + 1
@@ -243,6 +243,7 @@ def static_equilibrium(
     n, m = mech.n, mech.m
     uu = _inputs(mech, u)
     zero = np.zeros(n)
+    dense = use_dense(n)
 
     def terms(q, lam):
         return first_order_terms(mech, q, zero, uu, t, lam)
@@ -251,7 +252,7 @@ def static_equilibrium(
         q, lam = x[:n], x[n:]
         T = terms(q, lam)
         G = np.concatenate([T.f - T.phi_q.T @ lam, T.phi])
-        J = np.block([[(T.f_q - T.H).toarray(), -T.phi_q.T.toarray()], [T.phi_q.toarray(), np.zeros((m, m))]])
+        J = block([[T.f_q - T.H, -T.phi_q.T], [T.phi_q, None]], dense)
         return G, J
 
     def converged(x, G):
@@ -316,8 +317,7 @@ def penalty_equilibrium(
     def residual(q):
         T, lam = terms(q)
         G = T.f - T.phi_q.T @ lam
-        J = (T.f_q - T.H - T.phi_q.T @ (T.phi_q.multiply(k[:, None]))).toarray()
-        return G, J
+        return G, T.f_q - T.H - T.phi_q.T @ scale_rows(k, T.phi_q)
 
     def converged(q, G):
         return np.linalg.norm(G, np.inf) <= tol * (1.0 + np.linalg.norm(terms(q)[0].f, np.inf))
@@ -387,8 +387,8 @@ def operating_point(
             f"expected ≤ {tol:g}"
         )
     T = first_order_terms(mech, q, qd, uu, t, np.zeros(m))
-    Aug = np.block([[T.M.toarray(), T.phi_q.T.toarray()], [T.phi_q.toarray(), np.zeros((m, m))]])
-    sol, *_ = sla.lstsq(Aug, np.concatenate([T.f, gamma]), cond=rank_tol, lapack_driver="gelsd")
+    Aug = block([[T.M, T.phi_q.T], [T.phi_q, None]], use_dense(n))
+    sol = solve_or_lstsq(Aug, np.concatenate([T.f, gamma]), rank_tol)
     qdd, lam = sol[:n], sol[n:]
     residuals = {
         "force": float(np.linalg.norm(T.f - T.M @ qdd - T.phi_q.T @ lam, np.inf)),

@@ -26,9 +26,11 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from .matrices import use_dense
 from .model import Mechanism
 
 __all__ = [
+    "Evaluator",
     "FirstOrderTerms",
     "as_csc",
     "first_order_terms",
@@ -49,10 +51,59 @@ def as_csc(x: ca.DM) -> sp.csc_array:
     )
 
 
-def _cached(mech: Mechanism, key: tuple, build) -> ca.Function:
+class Evaluator:
+    """A ``casadi.Function`` evaluated into preallocated NumPy buffers.
+
+    Uses CasADi's zero-copy ``Function.buffer`` interface (about 10× less
+    call overhead than ``Function.__call__`` with ``DM`` conversion).  Column
+    outputs named in ``vectors`` come back as 1-D arrays; matrix outputs as dense arrays or as
+    ``csc_array`` with CasADi's sparsity pattern.  Results are fresh arrays,
+    never views of the buffers.  Not thread-safe (one buffer per function).
+    """
+
+    def __init__(self, fun: ca.Function, vectors: tuple[str, ...] = ()):
+        self.fun = fun
+        self._buffer, self._eval = fun.buffer()
+        self._args = []
+        for i in range(fun.n_in()):
+            a = np.zeros(fun.sparsity_in(i).nnz())
+            self._buffer.set_arg(i, memoryview(a))
+            self._args.append(a)
+        self._res, self._patterns = [], []
+        for j in range(fun.n_out()):
+            spj = fun.sparsity_out(j)
+            r = np.zeros(spj.nnz())
+            self._buffer.set_res(j, memoryview(r))
+            self._res.append(r)
+            colind, row = spj.get_ccs()
+            row, colind = np.array(row, dtype=np.int64), np.array(colind, dtype=np.int64)
+            cols = np.repeat(np.arange(spj.size2()), np.diff(colind))
+            is_vector = fun.name_out(j) in vectors
+            self._patterns.append((spj.shape, row, colind, row * spj.size2() + cols, is_vector))
+
+    def __call__(self, *args, dense: bool = True) -> list:
+        for buf, a in zip(self._args, args):
+            buf[:] = np.ravel(a)
+        self._eval()
+        out = []
+        for r, (shape, row, colind, flat, is_vector) in zip(self._res, self._patterns):
+            if is_vector:
+                v = np.zeros(shape[0])
+                v[row] = r
+                out.append(v)
+            elif dense:
+                D = np.zeros(shape[0] * shape[1])
+                D[flat] = r
+                out.append(D.reshape(shape))
+            else:
+                out.append(sp.csc_array((r.copy(), row, colind), shape=shape))
+        return out
+
+
+def _cached(mech: Mechanism, key: tuple, build, vectors: tuple[str, ...] = ()) -> Evaluator:
     functions = mech.graph.functions
     if key not in functions:
-        functions[key] = build(mech.graph)
+        functions[key] = Evaluator(build(mech.graph), vectors)
     return functions[key]
 
 
@@ -73,6 +124,9 @@ def _symbols(graph):
 class FirstOrderTerms:
     """The terms shared by every method at a given state (Eqs. 16–18).
 
+    Matrices are dense ``ndarray`` when ``matrices.use_dense(n)``, else
+    ``scipy.sparse.csc_array`` with CasADi's sparsity pattern.
+
     Attributes
     ----------
     M : sparse (n, n)
@@ -89,14 +143,14 @@ class FirstOrderTerms:
         ∂(Φ_qᵀλ)/∂q at the λ that was passed.
     """
 
-    M: sp.csc_array
+    M: np.ndarray | sp.csc_array
     f: np.ndarray
-    f_q: sp.csc_array
-    f_qd: sp.csc_array
-    f_u: sp.csc_array
+    f_q: np.ndarray | sp.csc_array
+    f_qd: np.ndarray | sp.csc_array
+    f_u: np.ndarray | sp.csc_array
     phi: np.ndarray
-    phi_q: sp.csc_array
-    H: sp.csc_array
+    phi_q: np.ndarray | sp.csc_array
+    H: np.ndarray | sp.csc_array
 
 
 def _build_first_order(graph) -> ca.Function:
@@ -123,19 +177,9 @@ def first_order_terms(mech: Mechanism, q, qd, u, t, lam) -> FirstOrderTerms:
     point (Eqs. 16–18 of the paper), and all the RCS method needs at any
     operating point except ∂(M q̈)/∂q (see :func:`mass_acceleration_jacobian`).
     """
-    fun = _cached(mech, ("first_order",), _build_first_order)
-    out = fun(q, qd, u, mech.parameter_values, t, lam)
-    M, f, f_q, f_qd, f_u, phi, phi_q, H = out
-    return FirstOrderTerms(
-        M=as_csc(M),
-        f=np.array(f, dtype=float).reshape(-1),
-        f_q=as_csc(f_q),
-        f_qd=as_csc(f_qd),
-        f_u=as_csc(f_u),
-        phi=np.array(phi, dtype=float).reshape(-1),
-        phi_q=as_csc(phi_q),
-        H=as_csc(H),
-    )
+    fun = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
+    out = fun(q, qd, u, mech.parameter_values, t, lam, dense=use_dense(mech.n))
+    return FirstOrderTerms(*out)
 
 
 def _build_mass_acceleration(graph) -> ca.Function:
@@ -148,7 +192,7 @@ def _build_mass_acceleration(graph) -> ca.Function:
 def mass_acceleration_jacobian(mech: Mechanism, q, qdd) -> sp.csc_array:
     """∂(M(q) q̈)/∂q at fixed q̈ — the term of Eqs. 5, 10 and 15 that vanishes when q̈ = 0."""
     fun = _cached(mech, ("mass_acceleration",), _build_mass_acceleration)
-    return as_csc(fun(q, qdd, mech.parameter_values))
+    return fun(q, qdd, mech.parameter_values, dense=use_dense(mech.n))[0]
 
 
 def _time_derivative(expr, q, qd, t, qdd=None, vel=None):
@@ -170,8 +214,8 @@ def _build_constraint_rates(graph) -> ca.Function:
 
 def constraint_rates(mech: Mechanism, q, qd, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Φ, Φ̇ = Φ_q q̇ + Φ_t and γ = −(Φ̇_q q̇ + Φ̇_t), the right side of Φ_q q̈ = γ."""
-    fun = _cached(mech, ("constraint_rates",), _build_constraint_rates)
-    return tuple(np.array(x, dtype=float).reshape(-1) for x in fun(q, qd, mech.parameter_values, t))
+    fun = _cached(mech, ("constraint_rates",), _build_constraint_rates, ("Phi", "Phi_dot", "gamma"))
+    return tuple(fun(q, qd, mech.parameter_values, t))
 
 
 def _build_penalty(graph) -> ca.Function:
@@ -202,9 +246,9 @@ def _build_penalty(graph) -> ca.Function:
     )
 
 
-def penalty_function(mech: Mechanism) -> ca.Function:
+def penalty_function(mech: Mechanism) -> Evaluator:
     """The cached function of the general penalty linearization (Eq. 15)."""
-    return _cached(mech, ("penalty",), _build_penalty)
+    return _cached(mech, ("penalty",), _build_penalty, ("H3", "lam"))
 
 
 def _build_projected(rows: tuple[int, ...], dependent: tuple[int, ...], independent: tuple[int, ...]):
@@ -263,7 +307,8 @@ def _build_projected(rows: tuple[int, ...], dependent: tuple[int, ...], independ
 
 def projected_function(
     mech: Mechanism, rows: tuple[int, ...], dependent: tuple[int, ...], independent: tuple[int, ...]
-) -> ca.Function:
+) -> Evaluator:
     """The cached function of the general MCS linearization for one partition (Eq. 5)."""
     key = ("projected", tuple(rows), tuple(dependent), tuple(independent))
-    return _cached(mech, key, _build_projected(tuple(rows), tuple(dependent), tuple(independent)))
+    return _cached(mech, key, _build_projected(tuple(rows), tuple(dependent), tuple(independent)),
+                   ("H1", "qd", "qdd"))

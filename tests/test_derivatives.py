@@ -10,6 +10,7 @@ import pytest
 import linexport as lx
 from linexport import terms
 from linexport.linearize.partition import partition
+from linexport.matrices import to_dense
 from mechanisms import swinging_bar, swinging_bar_state
 from models import fourbar
 
@@ -120,7 +121,7 @@ def test_projected_terms_fourbar_closed_form():
     phi0, phid, phidd = 2.0, 0.8, -0.3
     q = fourbar.configuration(N, phi0)
     T = terms.first_order_terms(mech, q, np.zeros(mech.n), np.zeros(1), 0.0, np.zeros(mech.m))
-    part = partition(T.phi_q.toarray(), mech.coordinates, ("phi",), "raise", 1e-8)
+    part = partition(to_dense(T.phi_q), mech.coordinates, ("phi",), "raise", 1e-8)
     fun = terms.projected_function(mech, part.rows, part.dependent, part.independent)
     I = m * l**2 * ((N + 1) / 3 + N)
 
@@ -132,13 +133,13 @@ def test_projected_terms_fourbar_closed_form():
 
     args = (np.array([phid]), np.array([phidd]), np.zeros(1), mech.parameter_values, 0.0)
     H1, K, C, M, F, R, qd, qdd = fun(q, *args)
-    assert float(H1) == pytest.approx(closed(phi0, phid, phidd), rel=1e-12)
+    assert H1.item() == pytest.approx(closed(phi0, phid, phidd), rel=1e-12)
     h = 1e-6
-    assert float(K) == pytest.approx((closed(phi0 + h, phid, phidd) - closed(phi0 - h, phid, phidd)) / (2 * h),
+    assert K.item() == pytest.approx((closed(phi0 + h, phid, phidd) - closed(phi0 - h, phid, phidd)) / (2 * h),
                                      rel=1e-7)
-    assert float(C) == pytest.approx((closed(phi0, phid + h, phidd) - closed(phi0, phid - h, phidd)) / (2 * h),
+    assert C.item() == pytest.approx((closed(phi0, phid + h, phidd) - closed(phi0, phid - h, phidd)) / (2 * h),
                                      rel=1e-7)
-    assert float(M) == pytest.approx(I, rel=1e-12)
+    assert M.item() == pytest.approx(I, rel=1e-12)
 
 
 def test_projected_terms_rheonomic():
@@ -148,7 +149,7 @@ def test_projected_terms_rheonomic():
     op = lx.operating_point(mech, q, qd, u=[0.2], t=t)
     lin = lx.linearize(mech, op, "mcs", independent=("y", "th"), eigs=None)
     part = partition(
-        terms.first_order_terms(mech, q, qd, op.u, t, op.lam).phi_q.toarray(), mech.coordinates,
+        to_dense(terms.first_order_terms(mech, q, qd, op.u, t, op.lam).phi_q), mech.coordinates,
         ("y", "th"), "raise", 1e-8)
     fun = terms.projected_function(mech, part.rows, part.dependent, part.independent)
     from mechanisms import A, RADIUS, W

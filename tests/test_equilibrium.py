@@ -55,7 +55,8 @@ def test_penalty_equilibrium_violation_scales_with_alpha():
         k = alpha * 100.0 * np.ones(mech.m)
         pen = lx.penalty_equilibrium(mech, op, alpha * np.ones(mech.m), 100.0 * np.ones(mech.m))
         T = lx.terms.first_order_terms(mech, pen.q, np.zeros(mech.n), pen.u, 0.0, np.zeros(mech.m))
-        assert pen.kind == "penalty" and pen.residuals["force"] < 1e-7
+        # rounding floor of f - Phi_q^T (alpha omega^2 Phi): eps * alpha omega^2 * |Phi_q| |q| ~ 1e-7
+        assert pen.kind == "penalty" and pen.residuals["force"] < 1e-6
         np.testing.assert_allclose(T.phi, op.lam / k, rtol=1e-3, atol=1e-14)
         viol.append(np.abs(T.phi).max())
     assert viol[0] / viol[1] == pytest.approx(10.0, rel=1e-3)

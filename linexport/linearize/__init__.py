@@ -20,7 +20,8 @@ from ..model import Mechanism
 from ..spectrum import Spectrum, classify_descriptor, classify_penalty, pencil_eigenvalues, sort_eigenvalues
 from .mcs import MCSOptions, linearize_mcs
 from .rcs import RCSOptions, linearize_rcs
-from .result import Linearization
+from ..matrices import to_csc, to_dense, use_dense
+from .result import Linearization, first_order_pencil
 from .ucs import UCSOptions, linearize_ucs
 
 __all__ = ["METHODS", "Linearization", "MCSOptions", "RCSOptions", "UCSOptions", "linearize", "options_class"]
@@ -108,20 +109,22 @@ def linearize(
         method=method, model=mech.name, parameters=MappingProxyType(mech.parameter_dict),
         coordinates=mech.coordinates, states=tuple(states), operating_point=op,
         options=MappingProxyType({f.name: getattr(opts, f.name) for f in fields(opts)}),
-        M=M, C=C, K=K, F=F, G=G, R=R, n=mech.n, m=mech.m, constraint_rank=rank, dof=dof,
+        M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F), G=None if G is None else to_csc(G),
+        R=None if R is None else to_csc(R), n=mech.n, m=mech.m, constraint_rank=rank, dof=dof,
         spectrum=None, residuals=MappingProxyType(residuals), times=MappingProxyType(times), notes=tuple(notes),
     )
     if eigs is None:
         return lin
     t1 = time.perf_counter()
-    spectrum = _spectrum(lin, phi_q)
+    dense = use_dense(mech.n)
+    E, A, _ = first_order_pencil(M, C, K, F, G, dense)
+    spectrum = _spectrum(lin, E, A, phi_q)
     times["eigen"] = time.perf_counter() - t1
     object.__setattr__(lin, "spectrum", spectrum)
     return lin
 
 
-def _spectrum(lin: Linearization, phi_q) -> Spectrum:
-    E, A, _ = lin.pencil()
+def _spectrum(lin: Linearization, E, A, phi_q) -> Spectrum:
     if lin.method == "mcs":
         alpha, beta = pencil_eigenvalues(A, E)
         s = sort_eigenvalues(alpha / beta)
@@ -130,4 +133,4 @@ def _spectrum(lin: Linearization, phi_q) -> Spectrum:
         alpha, beta = pencil_eigenvalues(A, E)
         return classify_descriptor(alpha, beta, 2 * lin.dof)
     alpha, beta, V = pencil_eigenvalues(A, E, vectors=True)
-    return classify_penalty(alpha / beta, V[: lin.n], phi_q, 2 * lin.dof)
+    return classify_penalty(alpha / beta, V[: lin.n], to_dense(phi_q), 2 * lin.dof)

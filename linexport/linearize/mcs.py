@@ -39,7 +39,8 @@ from ..equilibrium import OperatingPoint
 from ..errors import MethodError
 from ..model import Mechanism
 from .partition import independent_rows, partition
-from ..terms import as_csc, first_order_terms, projected_function
+from ..matrices import to_dense, use_dense
+from ..terms import first_order_terms, projected_function
 
 __all__ = ["MCSOptions", "linearize_mcs"]
 
@@ -81,9 +82,14 @@ class MCSOptions:
 
 
 def linearize_mcs(mech: Mechanism, op: OperatingPoint, opts: MCSOptions):
-    """Return (M_r, C_r, K_r, F_r, R, state names, rank, notes, residuals)."""
+    """Return (M_r, C_r, K_r, F_r, R, state names, rank, notes, residuals).
+
+    Matrices are dense for small mechanisms and sparse for large ones
+    (:func:`linexport.matrices.use_dense`).
+    """
+    dense = use_dense(mech.n)
     T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
-    G = T.phi_q.toarray()
+    G = to_dense(T.phi_q)
     n, m = mech.n, mech.m
     notes = []
     if opts.basis == "nullspace":
@@ -91,7 +97,7 @@ def linearize_mcs(mech: Mechanism, op: OperatingPoint, opts: MCSOptions):
             raise MethodError("MCS basis='nullspace' defines quasi-velocities and is offered at static operating "
                               "points only; use basis='partition' at a moving operating point")
         rows = independent_rows(G, opts.rank_tol)
-        R = sp.csc_array(sla.null_space(G[list(rows)]) if rows else np.eye(n))
+        R = sla.null_space(G[list(rows)]) if rows else np.eye(n)
         names = tuple(f"z{i}" for i in range(R.shape[1]))
     else:
         part = partition(G, mech.coordinates, opts.independent, opts.on_singular, opts.rank_tol)
@@ -107,25 +113,27 @@ def linearize_mcs(mech: Mechanism, op: OperatingPoint, opts: MCSOptions):
     if opts.basis == "partition" and not op.static:
         fun = projected_function(mech, part.rows, part.dependent, part.independent)
         idx = list(part.independent)
-        H1, K, C, M, F, Rm, qd, qdd = fun(op.q, op.qd[idx], op.qdd[idx], op.u, mech.parameter_values, op.t)
-        K, C, M, F, R = (as_csc(x) for x in (K, C, M, F, Rm))
-        residuals = {"H1": float(np.linalg.norm(np.array(H1), np.inf)),
-                     "velocity_reconstruction": float(np.linalg.norm(np.array(qd).ravel() - op.qd, np.inf))}
+        H1, K, C, M, F, R, qd, _ = fun(op.q, op.qd[idx], op.qdd[idx], op.u, mech.parameter_values, op.t,
+                                       dense=dense)
+        residuals = {"H1": float(np.linalg.norm(H1, np.inf)),
+                     "velocity_reconstruction": float(np.linalg.norm(qd - op.qd, np.inf))}
     else:
         if opts.basis == "partition":
             dep, ind = list(part.dependent), list(part.independent)
             Gr = G[list(rows)]
-            R = np.zeros((n, len(ind)))
-            R[ind, :] = np.eye(len(ind))
-            if dep:
-                R[dep, :] = -sla.solve(Gr[:, dep], Gr[:, ind])
-            R = sp.csc_array(R)
+            Rd = -sla.solve(Gr[:, dep], Gr[:, ind]) if dep else np.zeros((0, len(ind)))
+            if dense:
+                R = np.zeros((n, len(ind)))
+                R[ind, :] = np.eye(len(ind))
+                R[dep, :] = Rd
+            else:  # identity rows for z, the (dense, r × (n−r)) solved block for d
+                P = sp.csc_array((np.ones(n), (np.array(ind + dep), np.arange(n))), shape=(n, n))
+                R = sp.csc_array(P @ sp.vstack([sp.identity(len(ind), format="csc"), sp.csc_array(Rd)]))
         RT = R.T
         K = RT @ (T.H - T.f_q) @ R
         C = -(RT @ T.f_qd @ R)
         M = RT @ T.M @ R
         F = RT @ T.f_u
         residuals = {}
-    residuals["projection"] = float(np.abs(T.phi_q[list(rows)] @ R).max()) if r else 0.0
-    return (sp.csc_array(M), sp.csc_array(C), sp.csc_array(K), sp.csc_array(F), sp.csc_array(R), names, r,
-            tuple(notes), residuals)
+    residuals["projection"] = float(np.abs(to_dense(G[list(rows)] @ R)).max()) if r else 0.0
+    return M, C, K, F, R, names, r, tuple(notes), residuals

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from ..equilibrium import OperatingPoint
 from ..model import Mechanism
 from .partition import independent_rows
+from ..matrices import to_dense
 from ..terms import first_order_terms, mass_acceleration_jacobian
 
 __all__ = ["RCSOptions", "linearize_rcs"]
@@ -41,12 +42,12 @@ class RCSOptions:
 
 
 def linearize_rcs(mech: Mechanism, op: OperatingPoint, opts: RCSOptions):
-    """Return (M_q, C_q, K_q, F, G, rank, notes, residuals, full Φ_q)."""
+    """Return (M_q, C_q, K_q, F, G, rank, notes, residuals)."""
     T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
     K = T.H - T.f_q
     if not op.static:
         K = K + mass_acceleration_jacobian(mech, op.q, op.qdd)
-    rows = independent_rows(T.phi_q.toarray(), opts.rank_tol)
+    rows = independent_rows(to_dense(T.phi_q), opts.rank_tol)
     notes = ()
     if len(rows) < mech.m:
         notes = (f"singular configuration: Φ_q has rank {len(rows)} < m = {mech.m}; "

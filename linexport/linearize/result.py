@@ -21,9 +21,10 @@ import scipy.sparse as sp
 
 from ..equilibrium import OperatingPoint
 from ..errors import MethodError
+from ..matrices import block
 from ..spectrum import Spectrum
 
-__all__ = ["Linearization"]
+__all__ = ["Linearization", "first_order_pencil"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,25 +102,26 @@ class Linearization:
         return self.spectrum.physical
 
     def pencil(self) -> tuple[sp.csc_array, sp.csc_array, sp.csc_array]:
-        r"""First-order form (E, A, B) with E ẋ = A x + B u.
+        r"""First-order form (E, A, B) with E ẋ = A x + B u, as sparse matrices.
 
         RCS: the descriptor of Eq. 9 with y = [δq; δq̇; δλ] (rows of
         redundant constraints removed).  MCS and UCS:
         E = diag(I, M), A = [[0, I], [−K, −C]], B = [0; F].
         """
-        k = self.M.shape[0]
-        I = sp.identity(k, format="csc")
-        Z = sp.csc_array((k, k))
-        if self.method == "rcs":
-            r = self.G.shape[0]
-            E = sp.block_array([[I, None, None], [None, self.M, None], [None, None, sp.csc_array((r, r))]],
-                               format="csc")
-            A = sp.block_array([[Z, I, None], [-self.K, -self.C, -self.G.T], [-self.G, None, sp.csc_array((r, r))]],
-                               format="csc")
-            B = sp.block_array([[sp.csc_array((k, self.F.shape[1]))], [self.F],
-                                [sp.csc_array((r, self.F.shape[1]))]], format="csc")
-        else:
-            E = sp.block_array([[I, None], [None, self.M]], format="csc")
-            A = sp.block_array([[Z, I], [-self.K, -self.C]], format="csc")
-            B = sp.block_array([[sp.csc_array((k, self.F.shape[1]))], [self.F]], format="csc")
-        return E, A, B
+        return first_order_pencil(self.M, self.C, self.K, self.F, self.G if self.method == "rcs" else None, False)
+
+
+def first_order_pencil(M, C, K, F, G, dense: bool):
+    """(E, A, B) of Eq. 9 (if G, the retained Φ_q rows, is given) or of a second-order ODE."""
+    k = M.shape[0]
+    I = np.eye(k) if dense else sp.identity(k, format="csc")
+    Z = np.zeros((k, k)) if dense else sp.csc_array((k, k))
+    if G is not None:
+        E = block([[I, None, None], [None, M, None], [None, None, Z[: G.shape[0], : G.shape[0]]]], dense)
+        A = block([[Z, I, None], [-K, -C, -G.T], [-G, None, Z[: G.shape[0], : G.shape[0]]]], dense)
+        B = block([[Z[:, : F.shape[1]]], [F], [Z[: G.shape[0], : F.shape[1]]]], dense)
+    else:
+        E = block([[I, None], [None, M]], dense)
+        A = block([[Z, I], [-K, -C]], dense)
+        B = block([[Z[:, : F.shape[1]]], [F]], dense)
+    return E, A, B

@@ -22,12 +22,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..equilibrium import OperatingPoint, penalty_equilibrium
 from ..errors import MethodError
 from ..model import Mechanism
-from ..terms import as_csc, first_order_terms, penalty_function
+from ..matrices import scale_rows, use_dense
+from ..terms import first_order_terms, penalty_function
 
 __all__ = ["UCSOptions", "linearize_ucs"]
 
@@ -82,15 +82,15 @@ def linearize_ucs(mech: Mechanism, op: OperatingPoint, opts: UCSOptions):
         lam = Xi * Omega * first_order_terms(mech, op.q, op.qd, op.u, op.t, np.zeros(mech.m)).phi
         T = first_order_terms(mech, op.q, op.qd, op.u, op.t, lam)
         G = T.phi_q
-        K = T.H + G.T @ G.multiply((Xi * Omega)[:, None]) - T.f_q
-        C = G.T @ G.multiply((Xi * Theta)[:, None]) - T.f_qd
-        M = T.M + G.T @ G.multiply(Xi[:, None])
+        K = T.H + G.T @ scale_rows(Xi * Omega, G) - T.f_q
+        C = G.T @ scale_rows(Xi * Theta, G) - T.f_qd
+        M = T.M + G.T @ scale_rows(Xi, G)
         F = T.f_u
         residuals = {"penalty_force": float(np.linalg.norm(T.f - G.T @ lam, np.inf))}
     else:
-        out = penalty_function(mech)(op.q, op.qd, op.qdd, op.u, mech.parameter_values, op.t, Xi, Theta, Omega)
+        out = penalty_function(mech)(op.q, op.qd, op.qdd, op.u, mech.parameter_values, op.t, Xi, Theta, Omega,
+                                     dense=use_dense(mech.n))
         H3, K, C, M, F, _ = out
-        K, C, M, F = (as_csc(x) for x in (K, C, M, F))
         G = first_order_terms(mech, op.q, op.qd, op.u, op.t, np.zeros(mech.m)).phi_q
-        residuals = {"H3": float(np.linalg.norm(np.array(H3), np.inf))}
-    return sp.csc_array(M), sp.csc_array(C), sp.csc_array(K), sp.csc_array(F), op, G, residuals
+        residuals = {"H3": float(np.linalg.norm(H3, np.inf))}
+    return M, C, K, F, op, G, residuals
