@@ -192,12 +192,19 @@ class Mechanism:
             out = np.array(self.q_guess, dtype=float)
             for key, value in q.items():
                 out[self.index(key)] = float(value)
+            if not np.all(np.isfinite(out)):
+                raise ModelError(f"initial guess for {self.name!r}: expected finite values")
             return out
-        out = np.asarray(q, dtype=float).reshape(-1)
+        try:
+            out = np.asarray(q, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ModelError(f"initial guess for {self.name!r}: expected {self.n} numbers") from None
         if out.shape != (self.n,):
             raise ModelError(
                 f"initial guess for {self.name!r}: expected {self.n} values, received {out.size}"
             )
+        if not np.all(np.isfinite(out)):
+            raise ModelError(f"initial guess for {self.name!r}: expected finite values, received {out.tolist()}")
         return out
 
 

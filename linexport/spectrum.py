@@ -29,6 +29,8 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from .errors import ConvergenceError
+
 __all__ = ["Spectrum", "sort_eigenvalues", "pencil_eigenvalues", "classify_descriptor", "classify_penalty"]
 
 
@@ -77,10 +79,15 @@ def pencil_eigenvalues(A, E, vectors: bool = False):
     Returns ``(alpha, beta)`` or ``(alpha, beta, V)`` with right eigenvectors.
     """
     A, E = _dense(A), _dense(E)
-    if vectors:
-        (alpha, beta), V = sla.eig(A, E, right=True, homogeneous_eigvals=True, check_finite=False)
-        return alpha, beta, V
-    alpha, beta = sla.eig(A, E, right=False, homogeneous_eigvals=True, check_finite=False)
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(E))):
+        raise ConvergenceError("the linearized matrices contain non-finite entries; check the operating point")
+    try:
+        if vectors:
+            (alpha, beta), V = sla.eig(A, E, right=True, homogeneous_eigvals=True, check_finite=False)
+            return alpha, beta, V
+        alpha, beta = sla.eig(A, E, right=False, homogeneous_eigvals=True, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ConvergenceError(f"the QZ eigen-solution failed ({exc})") from None
     return alpha, beta
 
 

@@ -108,3 +108,26 @@ def test_result_is_frozen_and_complete(fb):
     assert lin.operating_point.kind == "penalty"
     assert set(lin.times) >= {"terms", "eigen", "equilibrium"}
     assert lin.parameters["N"] == mech.structure["N"]
+
+
+def test_parameter_change_reuses_the_graph():
+    """One graph serves every parameter value: with_parameters shares the compiled functions."""
+    base = fourbar.build(N=1)
+    lx.linearize(base, lx.static_equilibrium(base), "rcs")
+    singular = base.with_parameters(k=0.0, gx=9.81, gy=0.0)
+    assert singular.graph is base.graph
+    built = set(base.graph.functions)
+    op = lx.static_equilibrium(singular, fourbar.configuration(1, 0.2))
+    s = lx.linearize(singular, op, "rcs").eigenvalues()
+    assert set(base.graph.functions) == built  # nothing rebuilt
+    assert sorted(np.round(s.imag[s.imag > 0], 4)) == [3.4310, 4.4294]  # Section 5.1
+
+
+def test_static_point_skips_the_general_terms():
+    """At rest only the Eq. 16-18 terms are built and evaluated (no Eq. 5/15 functions)."""
+    mech = fourbar.build(N=3)
+    op = lx.static_equilibrium(mech)
+    for method in ("mcs", "rcs", "ucs"):
+        lx.linearize(mech, op, method)
+    kinds = {key[0] for key in mech.graph.functions}
+    assert kinds == {"first_order"}

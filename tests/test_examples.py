@@ -1,0 +1,28 @@
+"""The examples run headless (MPLBACKEND=Agg) and produce their plots."""
+
+import importlib.util
+import pathlib
+
+import numpy as np
+import pytest
+
+EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / "examples"
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_stability_fourbar(tmp_path):
+    res = load("stability_fourbar").main(["--out", str(tmp_path), "--N", "2"])
+    assert (tmp_path / "stability_fourbar.png").stat().st_size > 10_000
+    # closed form k_c = g m (3N+1) / (N l), independent of linexport
+    assert res["k_critical"] == pytest.approx(9.81 * 7 / 2, rel=1e-7)
+    phi0 = np.array([row[1] for row in res["leaning"]])
+    s1 = np.array([row[2] for row in res["leaning"]])
+    # stiffer: more upright, and slower as the branch approaches the pitchfork at k_c
+    assert np.all(np.diff(phi0) < 0) and np.all(np.diff(s1.imag) < 0)
+    assert np.all(s1.real < 0)
