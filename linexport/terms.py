@@ -33,6 +33,7 @@ __all__ = [
     "Evaluator",
     "FirstOrderTerms",
     "as_csc",
+    "jacobian",
     "first_order_terms",
     "mass_acceleration_jacobian",
     "constraint_rates",
@@ -107,6 +108,71 @@ def _cached(mech: Mechanism, key: tuple, build, vectors: tuple[str, ...] = ()) -
     return functions[key]
 
 
+def _pattern(sp_: ca.Sparsity) -> tuple[np.ndarray, np.ndarray]:
+    colind, row = sp_.get_ccs()
+    col = np.repeat(np.arange(sp_.size2()), np.diff(colind))
+    return np.array(row, dtype=np.int64), col
+
+
+def jacobian(expr, x, dense_factor: float = 8.0):
+    r"""Exact Jacobian ∂expr/∂x by CasADi AD, with dense rows and columns split off.
+
+    CasADi compresses a sparse Jacobian by colouring either its columns
+    (forward mode) or its rows (reverse mode).  Multibody models in floating
+    frames have both dense rows (a reference coordinate's equation depends on
+    every elastic coordinate) and dense columns, so either colouring needs
+    about n directions.  This routine computes the dense rows in reverse mode,
+    the dense columns in forward mode (:func:`casadi.jtimes`), and the
+    remaining sparse part by forward mode with a column colouring of its own
+    pattern — a few dozen directions instead of n — and reassembles the exact
+    sparse Jacobian.  A row or column is dense if it has more than
+    ``dense_factor`` times the median count of non-zeros (and at least 32).
+    """
+    sp_ = ca.jacobian_sparsity(expr, x)
+    nr, nc = sp_.shape
+    row, col = _pattern(sp_)
+    if isinstance(expr, ca.SX) or row.size == 0 or min(nr, nc) < 64:
+        return ca.jacobian(expr, x)
+    row_nnz = np.bincount(row, minlength=nr)
+    col_nnz = np.bincount(col, minlength=nc)
+    limit_r = max(32.0, dense_factor * np.median(row_nnz[row_nnz > 0]))
+    limit_c = max(32.0, dense_factor * np.median(col_nnz[col_nnz > 0]))
+    dense_rows = np.flatnonzero(row_nnz > limit_r)
+    dense_cols = np.flatnonzero(col_nnz > limit_c)
+    if dense_rows.size == 0 and dense_cols.size == 0:
+        return ca.jacobian(expr, x)
+    is_dr = np.zeros(nr, bool)
+    is_dr[dense_rows] = True
+    is_dc = np.zeros(nc, bool)
+    is_dc[dense_cols] = True
+    parts = []
+    if dense_rows.size:  # reverse mode on the dense rows
+        Jr = ca.jacobian(expr[dense_rows.tolist()], x)
+        P = ca.DM(ca.Sparsity.triplet(nr, dense_rows.size, dense_rows.tolist(), list(range(dense_rows.size))),
+                  1.0)
+        parts.append(ca.mtimes(P, Jr))
+    if dense_cols.size:  # forward mode on the dense columns, without the dense rows
+        keep = ~is_dr[row] & is_dc[col]
+        seeds = ca.DM(ca.Sparsity.triplet(nc, dense_cols.size, dense_cols.tolist(), list(range(dense_cols.size))),
+                      1.0)
+        Jc = ca.densify(ca.jtimes(expr, x, seeds))
+        k = {c: i for i, c in enumerate(dense_cols)}
+        lin = [int(r + nr * k[c]) for r, c in zip(row[keep], col[keep])]
+        parts.append(ca.MX(ca.Sparsity.triplet(nr, nc, row[keep].tolist(), col[keep].tolist()), Jc.nz[lin]))
+    keep = ~is_dr[row] & ~is_dc[col]
+    if np.any(keep):  # forward mode with a column colouring of the remaining pattern
+        rest = ca.Sparsity.triplet(nr, nc, row[keep].tolist(), col[keep].tolist())
+        coloring = rest.uni_coloring()  # nc x colours, one 1 per column
+        c_row, c_col = _pattern(coloring)
+        color = np.empty(nc, dtype=np.int64)
+        color[c_row] = c_col
+        Jk = ca.densify(ca.jtimes(expr, x, ca.DM(coloring, 1.0)))
+        r_rest, k_rest = _pattern(rest)
+        lin = (r_rest + nr * color[k_rest]).tolist()
+        parts.append(ca.MX(rest, Jk.nz[lin]))
+    return sum(parts[1:], parts[0])
+
+
 def _symbols(graph):
     S = graph.sym
     n, nu, npar, m = graph.q.numel(), graph.u.numel(), graph.p.numel(), graph.phi.numel()
@@ -158,9 +224,9 @@ def _build_first_order(graph) -> ca.Function:
     M = graph.M_fun(q, p)
     f = graph.f_fun(q, qd, u, p, t)
     phi = graph.phi_fun(q, p, t)
-    phi_q = ca.jacobian(phi, q)
-    H = ca.jacobian(ca.mtimes(phi_q.T, lam), q)
-    outs = [M, f, ca.jacobian(f, q), ca.jacobian(f, qd), ca.jacobian(f, u), phi, phi_q, H]
+    phi_q = jacobian(phi, q)
+    H = jacobian(ca.mtimes(phi_q.T, lam), q)
+    outs = [M, f, jacobian(f, q), jacobian(f, qd), jacobian(f, u), phi, phi_q, H]
     return ca.Function(
         "first_order_terms",
         [q, qd, u, p, t, lam],
@@ -186,7 +252,7 @@ def _build_mass_acceleration(graph) -> ca.Function:
     q, qd, u, p, t, lam = _symbols(graph)
     qdd = graph.sym.sym("qdd", q.numel())
     Mqdd = ca.mtimes(graph.M_fun(q, p), qdd)
-    return ca.Function("dMqdd_dq", [q, qdd, p], [ca.jacobian(Mqdd, q)], ["q", "qdd", "p"], ["dMqdd_dq"])
+    return ca.Function("dMqdd_dq", [q, qdd, p], [jacobian(Mqdd, q)], ["q", "qdd", "p"], ["dMqdd_dq"])
 
 
 def mass_acceleration_jacobian(mech: Mechanism, q, qdd) -> sp.csc_array:
@@ -231,12 +297,12 @@ def _build_penalty(graph) -> ca.Function:
     M = graph.M_fun(q, p)
     f = graph.f_fun(q, qd, u, p, t)
     phi = graph.phi_fun(q, p, t)
-    phi_q = ca.jacobian(phi, q)
+    phi_q = jacobian(phi, q)
     phi_dot = _time_derivative(phi, q, qd, t)  # Φ_q q̇ + Φ_t
     phi_ddot = _time_derivative(phi_dot, q, qd, t, qdd=qdd, vel=qd)  # Φ_q q̈ + Φ̇_q q̇ + Φ̇_t
     lam = xi * (phi_ddot + theta * phi_dot + omega * phi)  # Eq. 11
     H3 = ca.mtimes(M, qdd) + ca.mtimes(phi_q.T, lam) - f  # Eq. 12
-    outs = [H3, ca.jacobian(H3, q), ca.jacobian(H3, qd), ca.jacobian(H3, qdd), -ca.jacobian(H3, u), lam]
+    outs = [H3, jacobian(H3, q), jacobian(H3, qd), jacobian(H3, qdd), -jacobian(H3, u), lam]
     return ca.Function(
         "penalty_terms",
         [q, qd, qdd, u, p, t, xi, theta, omega],
@@ -292,8 +358,8 @@ def _build_projected(rows: tuple[int, ...], dependent: tuple[int, ...], independ
         M = graph.M_fun(q, p)
         f = graph.f_fun(q, qd, u, p, t)
         H1 = ca.mtimes(R.T, ca.mtimes(M, qdd) - f)
-        K_r = ca.mtimes(ca.jacobian(H1, q), R)
-        outs = [H1, K_r, ca.jacobian(H1, zd), ca.jacobian(H1, zdd), -ca.jacobian(H1, u), R, qd, qdd]
+        K_r = ca.mtimes(jacobian(H1, q), R)
+        outs = [H1, K_r, jacobian(H1, zd), jacobian(H1, zdd), -jacobian(H1, u), R, qd, qdd]
         return ca.Function(
             "projected_terms",
             [q, zd, zdd, u, p, t],

@@ -15,7 +15,7 @@ from linexport.errors import ModelError, ParameterError
 
 __all__ = ["available", "get", "build"]
 
-_MODULES = ("fourbar",)
+_MODULES = ("fourbar", "flexible_pendulum")
 
 
 def available() -> tuple[str, ...]:
