@@ -161,8 +161,9 @@ def _newton(
 ) -> tuple[np.ndarray, int]:
     """Damped Newton with Armijo backtracking on ‖G‖; minimum-norm steps where J is singular.
 
-    Stops when ``converged`` holds or when a full step is below ``xtol``
-    relative to ‖x‖∞ (the residual can then not decrease further).
+    Stops when ``converged`` holds or when every component of a full step is
+    below ``xtol`` relative to its own magnitude (the residual can then not
+    decrease further).
     """
     x = np.array(x0, dtype=float)
     G, J = residual(x)
@@ -174,7 +175,7 @@ def _newton(
         if it == max_iter:
             break
         step = solve_or_lstsq(J, -G, rank_tol * 1e-3)
-        if np.linalg.norm(step, np.inf) <= xtol * (1.0 + np.linalg.norm(x, np.inf)):
+        if np.all(np.abs(step) <= xtol * (1.0 + np.abs(x))):
             # the residual is at its rounding floor (e.g. α ω² times the rounding of Φ)
             return x + step, it + 1
         norm0 = np.linalg.norm(G)

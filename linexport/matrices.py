@@ -61,26 +61,43 @@ def block(rows: list[list], dense: bool):
     return sp.block_array(rows, format="csc")
 
 
-def solve_or_lstsq(J, rhs: np.ndarray, rcond_min: float = 1e-12) -> np.ndarray:
-    """Solve J x = rhs by LU; if J is (numerically) singular, the minimum-norm least-squares x.
+def _equilibration(J) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column scale factors (powers of two) that bring every row and column max to ~1."""
+    absJ = abs(J)
+    r = np.asarray(absJ.max(axis=1).todense() if sp.issparse(J) else absJ.max(axis=1)).ravel()
+    r = np.exp2(-np.round(np.log2(np.where(r > 0, r, 1.0))))
+    absJ = abs(scale_rows(r, J))
+    c = np.asarray(absJ.max(axis=0).todense() if sp.issparse(J) else absJ.max(axis=0)).ravel()
+    c = np.exp2(-np.round(np.log2(np.where(c > 0, c, 1.0))))
+    return r, c
 
-    Dense J: LU with LAPACK's reciprocal condition estimate; below
-    ``rcond_min`` the SVD-based minimum-norm solution is returned instead.
+
+def solve_or_lstsq(J, rhs: np.ndarray, rcond_min: float = 1e-12) -> np.ndarray:
+    """Solve J x = rhs by LU; if J is (numerically) singular, a minimum-norm least-squares x.
+
+    J is first equilibrated (rows, then columns, by powers of two), so that
+    badly scaled but regular systems — stiffness 1e8 beside unit constraint
+    rows — are not mistaken for singular ones.  Dense J: LU with LAPACK's
+    reciprocal condition estimate of the scaled matrix; below ``rcond_min``
+    the SVD-based minimum-norm solution (of the scaled system) is returned.
     Sparse J: sparse LU (SuperLU); a singular factor falls back to LSMR.
     """
-    if sp.issparse(J):
+    r, c = _equilibration(J)
+    Js = scale_rows(r, J)
+    Js = Js @ sp.diags_array(c) if sp.issparse(Js) else Js * c[None, :]
+    b = r * rhs
+    if sp.issparse(Js):
         try:
-            x = spla.splu(sp.csc_array(J)).solve(rhs)
-            if np.all(np.isfinite(x)):
-                return x
+            y = spla.splu(sp.csc_array(Js)).solve(b)
+            if np.all(np.isfinite(y)):
+                return c * y
         except RuntimeError:
             pass
-        return spla.lsmr(J, rhs, atol=1e-14, btol=1e-14, maxiter=10 * J.shape[0])[0]
-    lu, piv, info = sla.lapack.dgetrf(J)
+        return c * spla.lsmr(Js, b, atol=1e-14, btol=1e-14, maxiter=10 * Js.shape[0])[0]
+    lu, piv, info = sla.lapack.dgetrf(Js)
     if info == 0:
-        anorm = np.linalg.norm(J, 1)
-        rcond, _ = sla.lapack.dgecon(lu, anorm, norm="1")
+        rcond, _ = sla.lapack.dgecon(lu, np.linalg.norm(Js, 1), norm="1")
         if rcond > rcond_min:
-            return sla.lu_solve((lu, piv), rhs, check_finite=False)
-    x, *_ = sla.lstsq(J, rhs, cond=rcond_min, lapack_driver="gelsd", check_finite=False)
-    return x
+            return c * sla.lu_solve((lu, piv), b, check_finite=False)
+    y, *_ = sla.lstsq(Js, b, cond=rcond_min, lapack_driver="gelsd", check_finite=False)
+    return c * y

@@ -162,11 +162,13 @@ def jacobian(expr, x, dense_factor: float = 8.0):
     keep = ~is_dr[row] & ~is_dc[col]
     if np.any(keep):  # forward mode with a column colouring of the remaining pattern
         rest = ca.Sparsity.triplet(nr, nc, row[keep].tolist(), col[keep].tolist())
-        coloring = rest.uni_coloring()  # nc x colours, one 1 per column
+        coloring = rest.T.uni_coloring(rest)  # nc x colours, one 1 per column of rest
         c_row, c_col = _pattern(coloring)
         color = np.empty(nc, dtype=np.int64)
         color[c_row] = c_col
-        Jk = ca.densify(ca.jtimes(expr, x, ca.DM(coloring, 1.0)))
+        own = ~is_dc[c_row]  # the dense columns were done above: leave them out of the seeds
+        seeds = ca.DM(ca.Sparsity.triplet(nc, coloring.size2(), c_row[own].tolist(), c_col[own].tolist()), 1.0)
+        Jk = ca.densify(ca.jtimes(expr, x, seeds))
         r_rest, k_rest = _pattern(rest)
         lin = (r_rest + nr * color[k_rest]).tolist()
         parts.append(ca.MX(rest, Jk.nz[lin]))

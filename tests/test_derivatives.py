@@ -168,3 +168,36 @@ def test_projected_terms_rheonomic():
     assert lin.residuals["velocity_reconstruction"] < 1e-12
     # H1 = 0: the forward-dynamics acceleration satisfies the projected equations
     assert lin.residuals["H1"] < 1e-10
+
+
+@pytest.mark.parametrize("n_p", [12, 40])
+def test_split_jacobian_equals_casadi_jacobian(n_p):
+    """terms.jacobian (dense rows reverse, dense columns forward, rest coloured) is CasADi's Jacobian."""
+    import casadi as ca
+
+    from models import flexible_pendulum
+
+    mech = flexible_pendulum.build(n_p=n_p)
+    g = mech.graph
+    rng = np.random.default_rng(3)
+    args = [0.1 * rng.standard_normal(mech.n), rng.standard_normal(mech.n), [0.3], mech.parameter_values, 0.0]
+    for expr, x in ((g.f, g.q), (g.f, g.qd)):
+        ours = ca.Function("a", [g.q, g.qd, g.u, g.p, g.t], [terms.jacobian(expr, x)])(*args).full()
+        ref = ca.Function("b", [g.q, g.qd, g.u, g.p, g.t], [ca.jacobian(expr, x)])(*args).full()
+        np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+def test_split_jacobian_random_pattern():
+    """A synthetic pattern with dense rows and columns, checked against finite differences."""
+    import casadi as ca
+
+    n = 300
+    x = ca.MX.sym("x", n)
+    rng = np.random.default_rng(0)
+    c = ca.DM(rng.standard_normal(n))
+    band = ca.vertcat(x[1:] * x[:-1], x[0])
+    f = band + ca.vertcat(ca.dot(c, ca.sin(x)), ca.MX.zeros(n - 1)) + c * x[5] ** 2
+    fun = ca.Function("f", [x], [f])
+    J = ca.Function("J", [x], [terms.jacobian(f, x)])
+    x0 = rng.standard_normal(n)
+    close(J(x0).full(), fd(lambda v: vec(fun(v)), x0), rtol=1e-6, atol=1e-6)
