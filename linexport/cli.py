@@ -98,7 +98,8 @@ def _linearize(args) -> dict:
         "results": [],
     }
     for meth in methods:
-        lin = linearize(mech, op, meth, **_method_options(meth, given))
+        lin = linearize(mech, op, meth, eigs=args.eigs if args.eigs else "all", sigma=args.sigma,
+                        **_method_options(meth, given))
         lop = lin.operating_point
         times = {"equilibrium": op.seconds, **dict(lin.times)}
         if "equilibrium" in lin.times:
@@ -110,7 +111,8 @@ def _linearize(args) -> dict:
             "coordinates": list(lin.coordinates), "states": list(lin.states),
             "q0": lop.q.tolist(), "lambda0": lop.lam.tolist(), "residual": lop.residual,
             "eigenvalues": _complex_pairs(lin.eigenvalues()),
-            "spurious": _complex_pairs(spur), "spurious_infinite": int(np.sum(~np.isfinite(spur))),
+            "spurious": _complex_pairs(spur), "spurious_infinite": lin.spectrum.infinite,
+            "solver": lin.spectrum.solver,
             "separation": lin.spectrum.separation if np.isfinite(lin.spectrum.separation) else None,
             "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in lin.options.items()},
             "notes": list(lin.notes), "times": times,
@@ -157,6 +159,8 @@ def _parser() -> argparse.ArgumentParser:
     lp.add_argument("-O", "--option", action="append", metavar="NAME=VALUE",
                     help="method option, e.g. alpha=1e7, independent=phi (repeatable)")
     lp.add_argument("--guess", action="append", metavar="COORD=VALUE", help="initial guess for a coordinate")
+    lp.add_argument("--eigs", type=int, metavar="K", help="only the K modes nearest --sigma (sparse shift-invert)")
+    lp.add_argument("--sigma", type=float, default=0.0, help="shift for --eigs (default 0: smallest |s|)")
     lp.add_argument("--json", action="store_true", help="print one JSON object")
     rp = sub.add_parser("reproduce", help="the paper's Tables 1, 2 and the singular case beside ours")
     rp.add_argument("--json", action="store_true")

@@ -74,7 +74,7 @@ def test_spurious_counts(fb):
     mech, op = fb
     rcs = lx.linearize(mech, op, "rcs")
     ucs = lx.linearize(mech, op, "ucs")
-    assert rcs.spectrum.spurious.size == 3 * mech.m and np.all(np.isinf(rcs.spectrum.spurious))
+    assert rcs.spectrum.infinite == 3 * mech.m and rcs.spectrum.spurious.size == 0
     assert ucs.spectrum.spurious.size == 2 * mech.m
     assert rcs.spectrum.separation > 1e3 and ucs.spectrum.separation > 1e3
     # UCS spurious eigenvalues are those of the constraint stabilisation, s^2 + 2 xi omega s + omega^2 = 0

@@ -17,10 +17,10 @@ import numpy as np
 from ..equilibrium import OperatingPoint, static_equilibrium
 from ..errors import MethodError
 from ..model import Mechanism
-from ..spectrum import Spectrum, classify_descriptor, classify_penalty, pencil_eigenvalues, sort_eigenvalues
+from ..spectrum import spectrum
 from .mcs import MCSOptions, linearize_mcs
 from .rcs import RCSOptions, linearize_rcs
-from ..matrices import to_csc, to_dense, use_dense
+from ..matrices import to_csc, use_dense
 from .result import Linearization, first_order_pencil
 from .ucs import UCSOptions, linearize_ucs
 
@@ -52,7 +52,8 @@ def linearize(
     op: OperatingPoint | None = None,
     method: str = "mcs",
     *,
-    eigs: str | None = "all",
+    eigs: str | int | None = "all",
+    sigma: complex = 0.0,
     **options,
 ) -> Linearization:
     """Linearize ``mech`` about ``op`` with one of the paper's three methods.
@@ -66,9 +67,13 @@ def linearize(
         :func:`operating_point` for a moving state.
     method : {"mcs", "rcs", "ucs"}
         Linearization method.
-    eigs : {"all", None}
-        ``"all"`` computes the whole finite spectrum and separates the
-        spurious eigenvalues; None skips the eigen-solution.
+    eigs : "all", int or None
+        ``"all"``: the whole finite spectrum (dense QZ); an integer k: the k
+        modes (conjugate pairs or real eigenvalues) nearest ``sigma``, by a
+        sparse shift-invert Arnoldi solver; None: no eigen-solution.  Spurious
+        eigenvalues are always set apart (see :mod:`linexport.spectrum`).
+    sigma : complex
+        Shift for ``eigs=k`` (default 0: the modes of smallest |s|).
     **options
         Method options: see :class:`MCSOptions`, :class:`RCSOptions`,
         :class:`UCSOptions` (e.g. ``independent=("phi",)``, ``alpha=1e7``).
@@ -80,8 +85,8 @@ def linearize(
     if not isinstance(method, str) or method.lower() not in METHODS:
         raise MethodError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
     method = method.lower()
-    if eigs not in ("all", None):
-        raise MethodError(f"eigs: expected 'all' or None, received {eigs!r}")
+    if not (eigs in ("all", None) or (isinstance(eigs, (int, np.integer)) and not isinstance(eigs, bool))):
+        raise MethodError(f"eigs: expected 'all', a number of modes or None, received {eigs!r}")
     opts = _options(method, options)
     if op is None:
         op = static_equilibrium(mech, rank_tol=opts.rank_tol)
@@ -116,21 +121,9 @@ def linearize(
     if eigs is None:
         return lin
     t1 = time.perf_counter()
-    dense = use_dense(mech.n)
+    dense = use_dense(mech.n) and eigs == "all"
     E, A, _ = first_order_pencil(M, C, K, F, G, dense)
-    spectrum = _spectrum(lin, E, A, phi_q)
+    spec = spectrum(method, A, E, mech.n, dof, rank, phi_q, None if eigs == "all" else int(eigs), sigma)
     times["eigen"] = time.perf_counter() - t1
-    object.__setattr__(lin, "spectrum", spectrum)
+    object.__setattr__(lin, "spectrum", spec)
     return lin
-
-
-def _spectrum(lin: Linearization, E, A, phi_q) -> Spectrum:
-    if lin.method == "mcs":
-        alpha, beta = pencil_eigenvalues(A, E)
-        s = sort_eigenvalues(alpha / beta)
-        return Spectrum(s, np.zeros(0, dtype=complex), "none", np.inf, np.zeros(s.size))
-    if lin.method == "rcs":
-        alpha, beta = pencil_eigenvalues(A, E)
-        return classify_descriptor(alpha, beta, 2 * lin.dof)
-    alpha, beta, V = pencil_eigenvalues(A, E, vectors=True)
-    return classify_penalty(alpha / beta, V[: lin.n], to_dense(phi_q), 2 * lin.dof)
