@@ -22,6 +22,7 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from dataclasses import fields
 
 import numpy as np
@@ -66,6 +67,8 @@ def _method_options(method: str, given: dict[str, str]) -> dict:
             if f.name == "independent":
                 out[f.name] = tuple(s for s in text.split(",") if s)
             elif f.type in ("bool", bool):
+                if text.lower() not in ("1", "0", "true", "false", "yes", "no"):
+                    raise ParameterError(f"option {f.name}: expected true or false, received {text!r}")
                 out[f.name] = text.lower() in ("1", "true", "yes")
             elif f.type in ("str", str):
                 out[f.name] = text
@@ -87,7 +90,7 @@ def _linearize(args) -> dict:
         raise MethodError(f"unknown option(s) {', '.join(unknown)} for method(s) {', '.join(methods)}; "
                           f"expected some of {', '.join(sorted(known))}")
     guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
-    op = static_equilibrium(mech, guess or None)
+    op = static_equilibrium(mech, models.guess(args.model, mech, guess) if guess else None)
     doc = {
         "model": mech.name,
         "parameters": mech.parameter_dict,
@@ -173,6 +176,13 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    with warnings.catch_warnings():
+        # numerical trouble is reported by linexport's own errors, in one line
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         if args.command == "models":
             _models(args)

@@ -23,8 +23,10 @@ f(q) = Φ_qᵀ Ξ Ω Φ(q), with a small constraint violation; see
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
+from numbers import Integral, Real
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -142,9 +144,17 @@ def _inputs(mech: Mechanism, u) -> np.ndarray:
                 raise OperatingPointError(
                     f"model {mech.name!r} has no input {key!r}; expected one of {', '.join(mech.inputs) or '(none)'}"
                 )
-            out[mech.inputs.index(key)] = float(value)
+            try:
+                out[mech.inputs.index(key)] = float(value)
+            except (TypeError, ValueError):
+                raise OperatingPointError(f"input {key!r}: expected a real number, received {value!r}") from None
+        if not np.all(np.isfinite(out)):
+            raise OperatingPointError(f"u: expected finite values, received {out.tolist()}")
         return out
-    out = np.asarray(u, dtype=float).reshape(-1)
+    try:
+        out = np.asarray(u, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise OperatingPointError(f"u: expected {mech.n_inputs} real numbers, received {u!r}") from None
     if out.shape != (mech.n_inputs,) or not np.all(np.isfinite(out)):
         raise OperatingPointError(f"u: expected {mech.n_inputs} finite values, received {np.asarray(u).tolist()}")
     return out
@@ -154,19 +164,28 @@ def _newton(
     residual: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     x0: np.ndarray,
     converged: Callable[[np.ndarray, np.ndarray], bool],
+    floor: Callable[[np.ndarray, np.ndarray], bool],
     max_iter: int,
     rank_tol: float,
     what: str,
-    xtol: float,
+    nq: int,
+    weights: np.ndarray,
 ) -> tuple[np.ndarray, int]:
-    """Damped Newton with Armijo backtracking on ‖G‖; minimum-norm steps where J is singular.
+    """Damped Newton with Armijo backtracking on ‖w ∘ G‖; minimum-norm steps where J is singular.
 
-    Stops when ``converged`` holds or when every component of a full step is
-    below ``xtol`` relative to its own magnitude (the residual can then not
-    decrease further).
+    The weights make the merit function independent of units (forces beside
+    constraint residuals in metres): without them a mechanism with small
+    forces takes tiny steps.
+
+    Stops when ``converged`` holds.  If a full step no longer changes the
+    coordinates (every one of the first ``nq`` components below 1e3·eps of its
+    own size) the residual is at its rounding floor (e.g. α ω² times the
+    rounding of Φ): the point is accepted only if ``floor`` holds, otherwise
+    the iteration has stagnated and :class:`ConvergenceError` is raised.
     """
     x = np.array(x0, dtype=float)
     G, J = residual(x)
+    eps = np.finfo(float).eps
     for it in range(max_iter + 1):
         if not np.all(np.isfinite(G)):
             raise ConvergenceError(f"{what}: the residual became non-finite at iteration {it}")
@@ -175,15 +194,22 @@ def _newton(
         if it == max_iter:
             break
         step = solve_or_lstsq(J, -G, rank_tol * 1e-3)
-        if np.all(np.abs(step) <= xtol * (1.0 + np.abs(x))):
-            # the residual is at its rounding floor (e.g. α ω² times the rounding of Φ)
-            return x + step, it + 1
-        norm0 = np.linalg.norm(G)
+        if np.all(np.abs(step[:nq]) <= 1e3 * eps * (1.0 + np.abs(x[:nq]))):
+            x_new = x + step
+            G_new, J_new = residual(x_new)
+            # rounding floor of the residual: eps times the Jacobian's size times the coordinates'
+            J_inf = float(abs(J_new).sum(axis=1).max()) if J_new.size else 0.0
+            rounding = 1e3 * eps * J_inf * np.linalg.norm(x_new[:nq], np.inf)
+            if floor(x_new, G_new) or np.linalg.norm(G_new, np.inf) <= rounding:
+                return x_new, it + 1
+            raise ConvergenceError(f"{what}: stagnated at iteration {it} with residual "
+                                   f"{np.linalg.norm(G_new, np.inf):.3e}; the Newton step no longer changes q")
+        norm0 = np.linalg.norm(weights * G)
         alpha = 1.0
         for _ in range(40):
             x_try = x + alpha * step
             G_try, J_try = residual(x_try)
-            if np.all(np.isfinite(G_try)) and np.linalg.norm(G_try) <= (1.0 - 1e-4 * alpha) * norm0:
+            if np.all(np.isfinite(G_try)) and np.linalg.norm(weights * G_try) <= (1.0 - 1e-4 * alpha) * norm0:
                 break
             alpha *= 0.5
         else:
@@ -195,6 +221,30 @@ def _newton(
     raise ConvergenceError(
         f"{what}: no convergence in {max_iter} iterations, residual {np.linalg.norm(G, np.inf):.3e}"
     )
+
+
+def _check_settings(tol, max_iter, rank_tol) -> None:
+    if not (isinstance(tol, Real) and math.isfinite(tol) and 0 < tol < 1):
+        raise OperatingPointError(f"tol: expected a number in (0, 1), received {tol!r}")
+    if not (isinstance(rank_tol, Real) and math.isfinite(rank_tol) and 0 < rank_tol < 1):
+        raise OperatingPointError(f"rank_tol: expected a number in (0, 1), received {rank_tol!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, Integral) or max_iter < 1:
+        raise OperatingPointError(f"max_iter: expected a positive integer, received {max_iter!r}")
+
+
+def _check_mechanism(mech) -> None:
+    if not isinstance(mech, Mechanism):
+        raise OperatingPointError(f"expected a linexport.Mechanism, received {type(mech).__name__}")
+
+
+def _time(t) -> float:
+    try:
+        t = float(t)
+    except (TypeError, ValueError):
+        raise OperatingPointError(f"t: expected a real number, received {t!r}") from None
+    if not math.isfinite(t):
+        raise OperatingPointError(f"t: expected a finite number, received {t}")
+    return t
 
 
 def static_equilibrium(
@@ -221,8 +271,9 @@ def static_equilibrium(
     t : float
         Time at which a time-dependent model is evaluated.
     tol : float
-        Convergence when ‖Φ‖∞ ≤ tol·(1 + ‖q‖∞) and
-        ‖f − Φ_qᵀλ‖∞ ≤ tol·(1 + ‖f‖∞).
+        Convergence when ‖f − Φ_qᵀλ‖∞ ≤ tol·‖f(q_guess)‖∞ and every
+        |Φ_i| ≤ tol·‖q_guess‖∞·‖∇Φ_i(q_guess)‖∞ (a distance; zero scales
+        replaced by 1), so the test does not depend on the units.
     max_iter : int
         Newton iterations allowed.
     rank_tol : float
@@ -241,6 +292,9 @@ def static_equilibrium(
         If Newton's method does not converge; the message names the residual.
     """
     start = time.perf_counter()
+    _check_mechanism(mech)
+    _check_settings(tol, max_iter, rank_tol)
+    t = _time(t)
     n, m = mech.n, mech.m
     uu = _inputs(mech, u)
     zero = np.zeros(n)
@@ -256,26 +310,46 @@ def static_equilibrium(
         J = block([[T.f_q - T.H, -T.phi_q.T], [T.phi_q, None]], dense)
         return G, J
 
-    def converged(x, G):
-        fs = np.linalg.norm(terms(x[:n], x[n:]).f, np.inf) if m else np.linalg.norm(G, np.inf)
-        ok_phi = np.linalg.norm(G[n:], np.inf) <= tol * (1.0 + np.linalg.norm(x[:n], np.inf)) if m else True
-        return ok_phi and np.linalg.norm(G[:n], np.inf) <= tol * (1.0 + fs)
-
     q0 = mech.guess(q_guess)
     T0 = terms(q0, np.zeros(m))
+    if not all(np.all(np.isfinite(a.data if hasattr(a, "data") else a)) for a in (T0.f, T0.f_q, T0.phi, T0.phi_q)):
+        raise ConvergenceError(f"static equilibrium of {mech.name!r}: the model evaluates to non-finite values "
+                               "at the initial guess")
+    # force and length scales of the tolerances (relative to the problem's own units)
+    fscale = np.linalg.norm(T0.f, np.inf) or 1.0
+    qscale = np.linalg.norm(q0, np.inf) or 1.0
+
+    # a constraint residual in its own units, divided by its gradient, is a distance
+    grad = np.asarray(abs(T0.phi_q).max(axis=1).todense() if hasattr(T0.phi_q, "todense")
+                      else np.abs(T0.phi_q).max(axis=1) if m else np.zeros(0)).ravel()
+    cscale = qscale * np.where(grad > 0, grad, 1.0)
+
+    def within(G, factor):
+        return (np.linalg.norm(G[:n], np.inf) <= factor * fscale
+                and (not m or np.all(np.abs(G[n:]) <= factor * cscale)))
+
     lam0 = min_norm_multipliers(T0.phi_q, T0.f, rank_tol)
-    x, iterations = _newton(residual, np.concatenate([q0, lam0]), converged, max_iter, rank_tol,
-                            f"static equilibrium of {mech.name!r}", 1e-3 * tol)
+    weights = np.concatenate([np.full(n, 1.0 / fscale), 1.0 / cscale])
+    x, iterations = _newton(residual, np.concatenate([q0, lam0]), lambda x, G: within(G, tol),
+                            lambda x, G: within(G, math.sqrt(tol)), max_iter, rank_tol,
+                            f"static equilibrium of {mech.name!r}", n, weights)
     q = x[:n]
     T = terms(q, np.zeros(m))
     lam = min_norm_multipliers(T.phi_q, T.f, rank_tol)
+    if m:
+        phi_t, _, gamma = constraint_rates(mech, q, zero, t)
+        if max(np.linalg.norm(phi_t, np.inf), np.linalg.norm(gamma, np.inf)) > math.sqrt(tol) * qscale:
+            raise OperatingPointError(
+                f"static equilibrium of {mech.name!r}: the constraints move at t = {t:g} "
+                f"(|dPhi/dt| = {np.linalg.norm(phi_t, np.inf):.3e}), so the mechanism cannot be at rest; "
+                "linearize about a moving state from lx.operating_point instead")
     residuals = {
         "force": float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf)),
         "constraint": float(np.linalg.norm(T.phi, np.inf)) if m else 0.0,
         "velocity": 0.0,
     }
     return OperatingPoint(
-        q=_frozen(q), qd=_frozen(zero), qdd=_frozen(zero), u=_frozen(uu), t=float(t), lam=_frozen(lam),
+        q=_frozen(q), qd=_frozen(zero), qdd=_frozen(zero), u=_frozen(uu), t=t, lam=_frozen(lam),
         kind="constrained", static=True, constraint_rank=constraint_rank(T.phi_q, rank_tol),
         residuals=residuals, iterations=iterations, seconds=time.perf_counter() - start,
         coordinates=mech.coordinates, parameter_values=mech.parameter_values,
@@ -306,10 +380,19 @@ def penalty_equilibrium(
     tol, max_iter, rank_tol : see :func:`static_equilibrium`.
     """
     start = time.perf_counter()
+    _check_mechanism(mech)
+    _check_settings(tol, max_iter, rank_tol)
+    if not isinstance(op, OperatingPoint):
+        raise OperatingPointError(f"expected an OperatingPoint, received {type(op).__name__}")
     op.check(mech)
     n = mech.n
     zero = np.zeros(n)
-    k = np.asarray(xi, dtype=float) * np.asarray(omega, dtype=float)
+    try:
+        xi = np.broadcast_to(np.asarray(xi, dtype=float), (mech.m,))
+        omega = np.broadcast_to(np.asarray(omega, dtype=float), (mech.m,))
+    except ValueError:
+        raise OperatingPointError(f"xi and omega: expected {mech.m} values (one per constraint)") from None
+    k = xi * omega
 
     def terms(q):
         lam = k * first_order_terms(mech, q, zero, op.u, op.t, np.zeros(mech.m)).phi
@@ -320,11 +403,10 @@ def penalty_equilibrium(
         G = T.f - T.phi_q.T @ lam
         return G, T.f_q - T.H - T.phi_q.T @ scale_rows(k, T.phi_q)
 
-    def converged(q, G):
-        return np.linalg.norm(G, np.inf) <= tol * (1.0 + np.linalg.norm(terms(q)[0].f, np.inf))
-
-    q, iterations = _newton(residual, np.array(op.q), converged, max_iter, rank_tol,
-                            f"penalty equilibrium of {mech.name!r}", 1e-3 * tol)
+    fscale = np.linalg.norm(terms(np.array(op.q))[0].f, np.inf) or 1.0
+    q, iterations = _newton(residual, np.array(op.q), lambda q, G: np.linalg.norm(G, np.inf) <= tol * fscale,
+                            lambda q, G: np.linalg.norm(G, np.inf) <= math.sqrt(tol) * fscale,
+                            max_iter, rank_tol, f"penalty equilibrium of {mech.name!r}", n, np.full(n, 1.0 / fscale))
     T, lam = terms(q)
     residuals = {
         "force": float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf)),
@@ -370,9 +452,15 @@ def operating_point(
         ``tol`` (relative to 1 + ‖q‖∞, resp. 1 + ‖q̇‖∞).
     """
     start = time.perf_counter()
+    _check_mechanism(mech)
+    _check_settings(tol, 1, rank_tol)
+    t = _time(t)
     n, m = mech.n, mech.m
-    q = np.asarray(q, dtype=float).reshape(-1)
-    qd = np.zeros(n) if qd is None else np.asarray(qd, dtype=float).reshape(-1)
+    try:
+        q = np.asarray(q, dtype=float).reshape(-1)
+        qd = np.zeros(n) if qd is None else np.asarray(qd, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise OperatingPointError(f"q, qd: expected {n} real numbers each") from None
     for arr, what in ((q, "q"), (qd, "qd")):
         if arr.shape != (n,) or not np.all(np.isfinite(arr)):
             raise OperatingPointError(f"{what}: expected {n} finite values, received {arr.size}")

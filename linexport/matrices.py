@@ -62,13 +62,22 @@ def block(rows: list[list], dense: bool):
 
 
 def _equilibration(J) -> tuple[np.ndarray, np.ndarray]:
-    """Row and column scale factors (powers of two) that bring every row and column max to ~1."""
+    """Row and column scale factors (powers of two) that bring every row and column max to ~1.
+
+    Rows and columns whose largest entry is below eps times the matrix's
+    largest are rounding noise, not information: they are scaled like the
+    largest one, never amplified.
+    """
     absJ = abs(J)
-    r = np.asarray(absJ.max(axis=1).todense() if sp.issparse(J) else absJ.max(axis=1)).ravel()
-    r = np.exp2(-np.round(np.log2(np.where(r > 0, r, 1.0))))
-    absJ = abs(scale_rows(r, J))
-    c = np.asarray(absJ.max(axis=0).todense() if sp.issparse(J) else absJ.max(axis=0)).ravel()
-    c = np.exp2(-np.round(np.log2(np.where(c > 0, c, 1.0))))
+    big = float(absJ.max()) if absJ.shape[0] and absJ.shape[1] else 0.0
+    floor = np.finfo(float).eps * big if big > 0 else 1.0
+
+    def factors(v):
+        v = np.asarray(v.todense() if sp.issparse(v) else v).ravel()
+        return np.exp2(-np.round(np.log2(np.where(v > floor, v, max(big, 1e-300)))))
+
+    r = factors(absJ.max(axis=1))
+    c = factors(abs(scale_rows(r, J)).max(axis=0))
     return r, c
 
 

@@ -191,7 +191,10 @@ class Mechanism:
         if isinstance(q, Mapping):
             out = np.array(self.q_guess, dtype=float)
             for key, value in q.items():
-                out[self.index(key)] = float(value)
+                try:
+                    out[self.index(key)] = float(value)
+                except (TypeError, ValueError):
+                    raise ModelError(f"initial guess for {key!r}: expected a real number, received {value!r}") from None
             if not np.all(np.isfinite(out)):
                 raise ModelError(f"initial guess for {self.name!r}: expected finite values")
             return out
@@ -218,7 +221,17 @@ def _column_symbol(x, what: str, sym) -> Any:
     return x
 
 
+def _expression(x, sym, what: str):
+    try:
+        return sym(x)
+    except (NotImplementedError, TypeError, ValueError, RuntimeError):
+        raise ModelError(f"{what}: expected a casadi.{sym.__name__} expression (or numbers), "
+                         f"received {type(x).__name__}") from None
+
+
 def _check_names(names: Sequence[str], size: int, what: str) -> tuple[str, ...]:
+    if isinstance(names, str) or not isinstance(names, (list, tuple)):
+        raise ModelError(f"{what}: expected a list of {size} names, received {names!r}")
     names = tuple(str(s) for s in names)
     if len(names) != size:
         raise ModelError(f"{what}: expected {size} names, received {len(names)}")
@@ -296,7 +309,7 @@ def mechanism(
         raise ModelError(f"qd: expected {n} entries (one per coordinate), received {qd.numel()}")
     if t.numel() != 1:
         raise ModelError(f"t: expected a scalar symbol, received {t.numel()} entries")
-    M, f, phi = (sym(x) for x in (M, f, phi))
+    M, f, phi = (_expression(x, sym, what) for x, what in ((M, "M"), (f, "f"), (phi, "phi")))
     if M.shape != (n, n):
         raise ModelError(f"M: expected shape ({n}, {n}), received {M.shape}")
     if f.shape != (n, 1):
@@ -313,19 +326,24 @@ def mechanism(
     coordinates = _check_names(coordinates, n, "coordinates")
     inputs = _check_names(inputs, u.numel(), "inputs")
     parameters = tuple(parameters)
+    if not all(isinstance(prm, Parameter) for prm in parameters):
+        raise ModelError("parameters: expected linexport.Parameter specs")
     if len(parameters) != p.numel():
         raise ModelError(f"parameters: expected {p.numel()} Parameter specs, received {len(parameters)}")
     _check_names([prm.name for prm in parameters], p.numel(), "parameters")
     values = np.array([prm.check(prm.default) for prm in parameters], dtype=float)
     values.flags.writeable = False
-    guess = np.array(q_guess, dtype=float).reshape(-1)
+    try:
+        guess = np.array(q_guess, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ModelError(f"q_guess: expected {n} real numbers, received {q_guess!r}") from None
     if guess.shape != (n,) or not np.all(np.isfinite(guess)):
         raise ModelError(f"q_guess: expected {n} finite values, received {np.asarray(q_guess).tolist()}")
     guess.flags.writeable = False
     outs = {}
     for key, expr in (outputs or {}).items():
         _check_names([key], 1, "outputs")
-        expr = sym(expr)
+        expr = _expression(expr, sym, f"output {key!r}")
         if expr.numel() != 1:
             raise ModelError(f"output {key!r}: expected a scalar expression, received shape {expr.shape}")
         outs[key] = expr

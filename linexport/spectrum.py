@@ -97,6 +97,14 @@ class Spectrum:
     sigma: complex | None = None
 
 
+def _finite(s: np.ndarray, method: str) -> np.ndarray:
+    if not np.all(np.isfinite(s)):
+        what = {"mcs": "M_r", "rcs": "the pencil", "ucs": "M_p"}[method]
+        raise ConvergenceError(f"{method.upper()}: infinite or undefined eigenvalues among the physical ones; "
+                               f"{what} is singular (a coordinate without inertia?) or the model is badly scaled")
+    return s
+
+
 def sort_eigenvalues(s: np.ndarray) -> np.ndarray:
     """Sort by modulus, then imaginary part (conjugate pairs adjacent)."""
     s = np.asarray(s, dtype=complex)
@@ -211,10 +219,14 @@ def spectrum(method: str, A, E, n: int, dof: int, rank: int, phi_q=None, k: int 
             chord = np.abs(beta) / np.maximum(np.hypot(np.abs(alpha), np.abs(beta)), np.finfo(float).tiny)
             keep, drop, sep = _split(alpha, -chord, 2 * dof)
             sep = float(chord[keep].min() / chord[drop].max()) if drop.size and chord[drop].max() > 0 else np.inf
-            s = alpha[keep] / beta[keep]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = _finite(alpha[keep] / beta[keep], method)
             order = np.lexsort((s.imag, np.round(np.abs(s), 12)))
             return Spectrum(s[order], np.zeros(0, complex), infinite, "chordal", sep, chord[keep][order], "qz")
-        s = alpha / beta
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = alpha / beta
+        if method == "mcs":
+            _finite(s, method)
     else:
         if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
             raise MethodError(f"eigs: expected a positive number of modes, received {k!r}")
@@ -250,6 +262,7 @@ def spectrum(method: str, A, E, n: int, dof: int, rank: int, phi_q=None, k: int 
         return Spectrum(sort_eigenvalues(s), np.zeros(0, complex), 0, "none", np.inf, np.zeros(s.size), "qz")
     measure = _velocity_violation(phi_q, (c[:, None] * V)[:n])
     keep, drop, sep = _split(s, measure, 2 * dof)
+    _finite(s[keep], method)
     order = np.lexsort((s[keep].imag, np.round(np.abs(s[keep]), 12)))
     return Spectrum(s[keep][order], sort_eigenvalues(s[drop]), 0, "velocity-constraint", sep,
                     measure[keep][order], "qz")

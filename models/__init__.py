@@ -13,7 +13,7 @@ from types import ModuleType
 
 from linexport.errors import ModelError, ParameterError
 
-__all__ = ["available", "get", "build"]
+__all__ = ["available", "get", "build", "guess"]
 
 _MODULES = ("fourbar", "flexible_pendulum")
 
@@ -57,3 +57,15 @@ def build(name: str, **values):
         else:
             kwargs[key] = value
     return module.build(**kwargs)
+
+
+def guess(name: str, mech, values: dict):
+    """An equilibrium guess from coordinate overrides, through the model's own ``guess`` if it has one.
+
+    (The four-bar's, for instance, places the whole linkage at a given ``phi``
+    instead of moving the angle coordinate alone.)
+    """
+    module = get(name)
+    if hasattr(module, "guess"):
+        return module.guess(mech, values)
+    return mech.guess(values)

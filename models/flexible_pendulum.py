@@ -51,7 +51,7 @@ from linexport.errors import ParameterError
 
 NAME = "flexible_pendulum"
 DESCRIPTION = "flexible double pendulum, floating frame of reference beam elements (paper Section 4.2)"
-STRUCTURE = {"n_p": (int, 50, "beam elements per link (n = 6 n_p + 12, m = 10)")}
+STRUCTURE = {"n_p": (int, 50, "beam elements per link, 1..20000 (n = 6 n_p + 12, m = 10)")}
 PARAMETERS = (
     Parameter("L", 4.0, "link length [m]", lower=0.0, positive=True),
     Parameter("rho", 1500.0, "density [kg/m^3]", lower=0.0, positive=True),
@@ -194,8 +194,8 @@ def build(n_p: int = 50, **params: float):
     linexport.Mechanism
         The default guess is the undeformed configuration hanging along −y.
     """
-    if isinstance(n_p, bool) or not isinstance(n_p, (int, np.integer)) or n_p < 1:
-        raise ParameterError(f"flexible pendulum: n_p must be an integer >= 1, received {n_p!r}")
+    if isinstance(n_p, bool) or not isinstance(n_p, (int, np.integer)) or n_p < 1 or n_p > 20000:
+        raise ParameterError(f"flexible pendulum: n_p must be an integer in 1..20000, received {n_p!r}")
     n_p = int(n_p)
     nl = 3 * n_p + 6  # coordinates per link
     n = 2 * nl

@@ -50,7 +50,7 @@ from linexport.errors import ParameterError
 
 NAME = "fourbar"
 DESCRIPTION = "N-loop four-bar linkage with diagonal springs (paper Section 4.1)"
-STRUCTURE = {"N": (int, 1, "number of loops (n = 2N+3, m = 2N+2)")}
+STRUCTURE = {"N": (int, 1, "number of loops, 1..2000 (n = 2N+3, m = 2N+2)")}
 PARAMETERS = (
     Parameter("l", 1.0, "rod length [m]", lower=0.0, positive=True),
     Parameter("mass", 1.0, "rod mass, uniformly distributed [kg]", lower=0.0, positive=True),
@@ -70,6 +70,17 @@ def configuration(N: int, phi: float, l: float = 1.0) -> np.ndarray:
     return np.array(q + [phi])
 
 
+def guess(mech, values: dict) -> np.ndarray:
+    """A consistent guess: ``phi`` places every crank at that angle; other names override coordinates."""
+    values = dict(values)
+    q = mech.guess(None)
+    if "phi" in values:
+        q = configuration(mech.structure["N"], float(values.pop("phi")), float(mech.parameter_dict["l"]))
+    for key, value in values.items():
+        q[mech.index(key)] = float(value)
+    return q
+
+
 def build(N: int = 1, phi_guess: float = 2.0, **params: float):
     """Build the N-loop four-bar.
 
@@ -87,8 +98,8 @@ def build(N: int = 1, phi_guess: float = 2.0, **params: float):
     -------
     linexport.Mechanism
     """
-    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
-        raise ParameterError(f"four-bar: N must be an integer >= 1, received {N!r}")
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1 or N > 2000:
+        raise ParameterError(f"four-bar: N must be an integer in 1..2000, received {N!r}")
     N = int(N)
     n = 2 * N + 3
     q = ca.SX.sym("q", n)

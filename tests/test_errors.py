@@ -11,7 +11,7 @@ from models import fourbar
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"N": 0}, "N must be an integer >= 1"),
+        ({"N": 0}, "N must be an integer in 1..2000"),
         ({"N": 2.5}, "N must be an integer"),
         ({"mass": -1.0}, r"parameter 'mass': expected a value in \(0.0, inf\]"),
         ({"l": 0.0}, "parameter 'l'"),
@@ -37,7 +37,7 @@ def test_unknown_method_and_option():
         lx.linearize(mech, op, "lqr")
     with pytest.raises(lx.MethodError, match="unknown option"):
         lx.linearize(mech, op, "rcs", alpha=1e6)
-    with pytest.raises(lx.MethodError, match="alpha: expected a finite positive"):
+    with pytest.raises(lx.MethodError, match=r"alpha: expected a number in \(0"):
         lx.linearize(mech, op, "ucs", alpha=0.0)
     with pytest.raises(lx.MethodError, match="is not a coordinate"):
         lx.linearize(mech, op, "mcs", independent=("theta",))

@@ -154,8 +154,9 @@ def test_singular_rcs_ucs(singular, method):
     lin = lx.linearize(mech, op, method)
     s = lin.eigenvalues()
     assert s.size == 4 and lin.dof == 2
+    assert np.all(np.abs(s.real) < 1e-6)  # undamped: purely imaginary
     pos = sorted(s.imag[s.imag > 0])
-    assert all(rounds_to(a, b) for a, b in zip(pos, SINGULAR))
+    assert len(pos) == 2 and all(rounds_to(a, b) for a, b in zip(pos, SINGULAR))
 
 
 def test_singular_mcs_reselects(singular):
@@ -164,8 +165,10 @@ def test_singular_mcs_reselects(singular):
     lin = lx.linearize(mech, op, "mcs", **MCS_PHI)
     assert lin.dof == 2 and len(lin.states) == 2 and "phi" in lin.states
     assert any("re-selected" in note for note in lin.notes)
-    pos = sorted(lin.eigenvalues().imag[lin.eigenvalues().imag > 0])
-    assert all(rounds_to(a, b) for a, b in zip(pos, SINGULAR))
+    s = lin.eigenvalues()
+    assert np.all(np.abs(s.real) < 1e-9)
+    pos = sorted(s.imag[s.imag > 0])
+    assert len(pos) == 2 and all(rounds_to(a, b) for a, b in zip(pos, SINGULAR))
 
 
 def test_singular_mcs_can_raise(singular):
@@ -182,4 +185,4 @@ def test_singular_spectrum_depends_on_multipliers(singular):
     other = dataclasses.replace(op, lam=np.array(op.lam) + 2.0 * np.array([1.0, -1.0, 1.0, 0.0]))
     s = lx.linearize(mech, other, "rcs").eigenvalues()
     pos = sorted(s.imag[s.imag > 0])
-    assert not all(rounds_to(a, b) for a, b in zip(pos, SINGULAR))
+    assert len(pos) == 2 and not all(rounds_to(a, b) for a, b in zip(pos, SINGULAR))

@@ -75,6 +75,7 @@ def test_spurious_counts(fb):
     rcs = lx.linearize(mech, op, "rcs")
     ucs = lx.linearize(mech, op, "ucs")
     assert rcs.spectrum.infinite == 3 * mech.m and rcs.spectrum.spurious.size == 0
+    # the rejected pairs are infinite to working precision: a gap of many orders in |beta|/hypot(alpha, beta)
     assert ucs.spectrum.spurious.size == 2 * mech.m
     assert rcs.spectrum.separation > 1e3 and ucs.spectrum.separation > 1e3
     # UCS spurious eigenvalues are those of the constraint stabilisation, s^2 + 2 xi omega s + omega^2 = 0
@@ -130,4 +131,49 @@ def test_static_point_skips_the_general_terms():
     for method in ("mcs", "rcs", "ucs"):
         lx.linearize(mech, op, method)
     kinds = {key[0] for key in mech.graph.functions}
-    assert kinds == {"first_order"}
+    assert "first_order" in kinds and not kinds & {"penalty", "projected", "mass_acceleration"}
+
+
+@pytest.mark.parametrize("scale", [{"mass": 1e-4, "k": 25e-4}, {"mass": 1e4, "k": 25e4},
+                                   {"l": 1e-3, "l0": 1.4142135623730951e-3, "k": 25e3},
+                                   {"l": 1e3, "l0": 1414.2135623730951, "k": 25e-3}])
+def test_bad_scaling(scale):
+    """Units must not matter: scaling mass and k together leaves phi0 and s1 unchanged; scaling lengths
+    by l with k ~ 1/l leaves phi0 and scales s1 by 1/sqrt(l) (dimensional analysis, Table 1 N = 5)."""
+    mech = fourbar.build(N=5, **scale)
+    op = lx.static_equilibrium(mech)
+    assert op.q[mech.index("phi")] == pytest.approx(1.8922036544, abs=1e-9)
+    for method in ("mcs", "rcs"):
+        s = lx.linearize(mech, op, method).eigenvalues()
+        assert np.max(s.imag) * np.sqrt(scale.get("l", 1.0)) == pytest.approx(1.5455220303, rel=1e-9)
+
+
+def test_time_dependent_constraints_have_no_static_equilibrium():
+    mech = swinging_bar()
+    with pytest.raises(lx.OperatingPointError, match="constraints move"):
+        lx.static_equilibrium(mech, t=0.4)
+
+
+def test_moving_point_is_flagged():
+    mech = swinging_bar()
+    q, qd, t = swinging_bar_state()
+    lin = lx.linearize(mech, lx.operating_point(mech, q, qd, t=t), "rcs")
+    assert any("frozen-time" in note for note in lin.notes)
+
+
+def test_massless_independent_coordinate_is_an_error():
+    """phi has no inertia: M_r is singular if phi is the only independent coordinate of a massless linkage."""
+    import casadi as ca
+
+    q, qd = ca.SX.sym("q", 2), ca.SX.sym("qd", 2)
+    mech = lx.mechanism("massless", q=q, qd=qd, M=ca.diag(ca.vertcat(1.0, 0.0)), f=-q, phi=ca.SX(0, 1),
+                        coordinates=["a", "b"], q_guess=[0.1, 0.1])
+    op = lx.static_equilibrium(mech)
+    with pytest.raises(lx.ConvergenceError, match="M_r is singular"):
+        lx.linearize(mech, op, "mcs")
+
+
+def test_over_stiff_penalty_is_flagged():
+    mech = fourbar.build(N=2, l=1e3, l0=1414.2135623730951, k=25e-3)
+    lin = lx.linearize(mech, lx.static_equilibrium(mech), "ucs", alpha=1e6)
+    assert any("penalty mass" in note for note in lin.notes)

@@ -82,6 +82,10 @@ def linearize(
     -------
     Linearization
     """
+    if not isinstance(mech, Mechanism):
+        raise MethodError(f"expected a linexport.Mechanism, received {type(mech).__name__}")
+    if op is not None and not isinstance(op, OperatingPoint):
+        raise MethodError(f"expected an OperatingPoint (from lx.static_equilibrium), received {type(op).__name__}")
     if not isinstance(method, str) or method.lower() not in METHODS:
         raise MethodError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
     method = method.lower()
@@ -109,6 +113,11 @@ def linearize(
         states = mech.coordinates
     times["terms"] = time.perf_counter() - t0 - times.get("equilibrium", 0.0)
     dof = mech.n - rank
+    if dof < 1:
+        raise MethodError(f"model {mech.name!r} has no degrees of freedom here (n = {mech.n}, constraint rank {rank})")
+    if not op.static:
+        notes = (*notes, "moving operating point: a frozen-time linearization; its eigenvalues depend on the "
+                         "method and the coordinates and are not the stability of the motion")
     residuals = {**{f"operating_point_{k}": v for k, v in op.residuals.items()}, **residuals}
     lin = Linearization(
         method=method, model=mech.name, parameters=MappingProxyType(mech.parameter_dict),
@@ -126,4 +135,13 @@ def linearize(
     spec = spectrum(method, A, E, mech.n, dof, rank, phi_q, None if eigs == "all" else int(eigs), sigma)
     times["eigen"] = time.perf_counter() - t1
     object.__setattr__(lin, "spectrum", spec)
+    ratio = lin.residuals.get("penalty_mass_ratio", 0.0)
+    if ratio > 1e12:
+        object.__setattr__(lin, "notes", (*lin.notes, f"the penalty mass Φ_qᵀΞΦ_q exceeds M by {ratio:.1e}: double "
+                                          "precision leaves few correct digits in the UCS eigenvalues; lower alpha "
+                                          "(it has the units of the constraints)"))
+    if spec.separation < 10:
+        object.__setattr__(lin, "notes", (*lin.notes, f"spurious and physical eigenvalues are not clearly "
+                                          f"separated (criterion ratio {spec.separation:.3g}); for UCS the penalty "
+                                          "parameters may not suit this model's scaling"))
     return lin

@@ -38,7 +38,7 @@ import scipy.sparse as sp
 from ..equilibrium import OperatingPoint
 from ..errors import MethodError
 from ..model import Mechanism
-from .partition import independent_rows, partition
+from .partition import check_rank_tol, independent_rows, partition
 from ..matrices import to_dense, use_dense
 from ..terms import first_order_terms, projected_function
 
@@ -72,13 +72,20 @@ class MCSOptions:
     rank_tol: float = 1e-8
 
     def __post_init__(self):
+        check_rank_tol(self.rank_tol)
         if self.basis not in ("partition", "nullspace"):
             raise MethodError(f"MCS basis: expected 'partition' or 'nullspace', received {self.basis!r}")
         if self.on_singular not in ("reselect", "raise"):
             raise MethodError(f"MCS on_singular: expected 'reselect' or 'raise', received {self.on_singular!r}")
         if self.independent is not None:
-            names = (self.independent,) if isinstance(self.independent, str) else tuple(self.independent)
-            object.__setattr__(self, "independent", names)
+            ind = self.independent
+            if isinstance(ind, str):
+                ind = tuple(s for s in ind.split(",") if s)
+            elif isinstance(ind, (list, tuple)) and all(isinstance(s, str) for s in ind):
+                ind = tuple(ind)
+            else:
+                raise MethodError(f"MCS independent: expected coordinate names, received {self.independent!r}")
+            object.__setattr__(self, "independent", ind)
 
 
 def linearize_mcs(mech: Mechanism, op: OperatingPoint, opts: MCSOptions):
@@ -107,6 +114,8 @@ def linearize_mcs(mech: Mechanism, op: OperatingPoint, opts: MCSOptions):
             notes.append(f"independent velocities re-selected at this configuration: {', '.join(names)} "
                          f"(constraint rank {len(rows)} of {m}, {n - len(rows)} degrees of freedom)")
     r = len(rows)
+    if n - r < 1:
+        raise MethodError(f"model {mech.name!r} has no degrees of freedom here (n = {n}, constraint rank {r})")
     if r < m:
         notes.append(f"singular configuration: Φ_q has rank {r} < m = {m}; "
                      f"degrees of freedom {n - r} instead of {n - m}")

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from ..equilibrium import OperatingPoint
 from ..model import Mechanism
-from .partition import independent_rows
+from .partition import check_rank_tol, independent_rows
 from ..matrices import to_dense
 from ..terms import first_order_terms, mass_acceleration_jacobian
 
@@ -39,6 +39,9 @@ class RCSOptions:
     """
 
     rank_tol: float = 1e-8
+
+    def __post_init__(self):
+        check_rank_tol(self.rank_tol)
 
 
 def linearize_rcs(mech: Mechanism, op: OperatingPoint, opts: RCSOptions):

@@ -19,7 +19,9 @@ moving point the general Eq. 15 is obtained by differentiating H3 exactly.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from numbers import Real
 
 import numpy as np
 
@@ -28,6 +30,7 @@ from ..errors import MethodError
 from ..model import Mechanism
 from ..matrices import scale_rows, use_dense
 from ..terms import first_order_terms, penalty_function
+from .partition import check_rank_tol
 
 __all__ = ["UCSOptions", "linearize_ucs"]
 
@@ -60,12 +63,17 @@ class UCSOptions:
     rank_tol: float = 1e-8
 
     def __post_init__(self):
-        for name in ("alpha", "omega"):
+        check_rank_tol(self.rank_tol)
+        # beyond these bounds the penalty terms leave double precision's useful range
+        for name, lo, hi, open_lo in (("alpha", 0.0, 1e15, True), ("omega", 0.0, 1e8, True), ("xi", 0.0, 1e6, False)):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise MethodError(f"UCS {name}: expected a finite positive number, received {v!r}")
-        if not (isinstance(self.xi, (int, float)) and np.isfinite(self.xi) and self.xi >= 0):
-            raise MethodError(f"UCS xi: expected a finite number >= 0, received {self.xi!r}")
+            if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) \
+                    or v > hi or v < lo or (open_lo and v == lo):
+                raise MethodError(f"UCS {name}: expected a number in {'(' if open_lo else '['}{lo:g}, {hi:g}], "
+                                  f"received {v!r}")
+            object.__setattr__(self, name, float(v))
+        if not isinstance(self.penalty_equilibrium, bool):
+            raise MethodError(f"UCS penalty_equilibrium: expected True or False, received {self.penalty_equilibrium!r}")
 
     def diagonals(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Diagonals of Ξ, Θ and Ω."""
@@ -87,6 +95,8 @@ def linearize_ucs(mech: Mechanism, op: OperatingPoint, opts: UCSOptions):
         M = T.M + G.T @ scale_rows(Xi, G)
         F = T.f_u
         residuals = {"penalty_force": float(np.linalg.norm(T.f - G.T @ lam, np.inf))}
+        penalty_mass = G.T @ scale_rows(Xi, G)
+        residuals["penalty_mass_ratio"] = float(abs(penalty_mass).max() / max(abs(T.M).max(), 1e-300))
     else:
         out = penalty_function(mech)(op.q, op.qd, op.qdd, op.u, mech.parameter_values, op.t, Xi, Theta, Omega,
                                      dense=use_dense(mech.n))
