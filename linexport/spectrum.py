@@ -181,6 +181,18 @@ def _velocity_violation(phi_q, dq: np.ndarray) -> np.ndarray:
     return num / (max(scale, np.finfo(float).tiny) * np.maximum(np.linalg.norm(dq, axis=0), np.finfo(float).tiny))
 
 
+def _physical_count(measure: np.ndarray, violation_tol: float, gap: float = 100.0) -> int:
+    """How many of these eigenpairs are physical: those below the largest jump (≥ ``gap``×) of the sorted
+    violations; without such a jump, those below ``violation_tol``."""
+    v = np.sort(np.maximum(measure, np.finfo(float).tiny))
+    if v.size > 1:
+        ratios = v[1:] / v[:-1]
+        j = int(np.argmax(ratios))
+        if ratios[j] >= gap:
+            return j + 1
+    return int(np.sum(v < violation_tol))
+
+
 def _split(values, measure, n_keep):
     order = np.argsort(measure, kind="stable")
     keep, drop = order[:n_keep], order[n_keep:]
@@ -207,8 +219,10 @@ def spectrum(method: str, A, E, n: int, dof: int, rank: int, phi_q=None, k: int 
     sigma : complex
         Shift of the shift-invert solver.
     violation_tol : float
-        UCS with ``k``: an eigenpair is physical if its velocity-constraint
-        violation is below this (physical ones are O(1/α), spurious O(1)).
+        UCS with ``k``: the computed eigenpairs are split at the largest
+        (≥ 100×) jump of their velocity-constraint violations (physical ones
+        are O(1/α), spurious ones orders larger); without such a jump an
+        eigenpair is physical if its violation is below ``violation_tol``.
         For the whole spectrum the 2(n − r) least violating are kept instead.
     """
     As, Es, c = _scaled(A, E)
@@ -241,9 +255,9 @@ def spectrum(method: str, A, E, n: int, dof: int, rank: int, phi_q=None, k: int 
                 return Spectrum(full.physical[idx], full.spurious, infinite, full.criterion, full.separation,
                                 full.measure[idx], "qz", k, sigma)
             s, V = _shift_invert(As, Es, nev, sigma)
-            if method == "ucs":  # a subset: physical where the velocity constraint holds to violation_tol
+            if method == "ucs":  # a subset: split at the largest gap of the violations (or at violation_tol)
                 measure = _velocity_violation(phi_q, (c[:, None] * V)[:n])
-                keep, drop, sep = _split(s, measure, int(np.sum(measure < violation_tol)))
+                keep, drop, sep = _split(s, measure, _physical_count(measure, violation_tol))
                 idx = _first_modes(s[keep], k)
                 if idx is not None:
                     phys = keep[idx]

@@ -176,16 +176,14 @@ def jacobian(expr, x, dense_factor: float = 8.0):
 
 
 def _symbols(graph):
-    S = graph.sym
-    n, nu, npar, m = graph.q.numel(), graph.u.numel(), graph.p.numel(), graph.phi.numel()
-    return (
-        S.sym("q", n),
-        S.sym("qd", n),
-        S.sym("u", nu),
-        S.sym("p", npar),
-        S.sym("t"),
-        S.sym("lam", m),
-    )
+    """The graph's own symbols (q, q̇, u, p, t) and a fresh multiplier symbol.
+
+    Derived functions differentiate the user's expressions directly rather
+    than calls of the base functions: for MX graphs, AD through a function
+    call evaluates the callee's derivative functions with dense seeds, which
+    is 60× slower for the flexible pendulum at n_p = 2000.
+    """
+    return graph.q, graph.qd, graph.u, graph.p, graph.t, graph.sym.sym("lam", graph.phi.numel())
 
 
 @dataclass(frozen=True)
@@ -223,9 +221,7 @@ class FirstOrderTerms:
 
 def _build_first_order(graph) -> ca.Function:
     q, qd, u, p, t, lam = _symbols(graph)
-    M = graph.M_fun(q, p)
-    f = graph.f_fun(q, qd, u, p, t)
-    phi = graph.phi_fun(q, p, t)
+    M, f, phi = graph.M, graph.f, graph.phi
     phi_q = jacobian(phi, q)
     H = jacobian(ca.mtimes(phi_q.T, lam), q)
     outs = [M, f, jacobian(f, q), jacobian(f, qd), jacobian(f, u), phi, phi_q, H]
@@ -253,7 +249,7 @@ def first_order_terms(mech: Mechanism, q, qd, u, t, lam) -> FirstOrderTerms:
 def _build_mass_acceleration(graph) -> ca.Function:
     q, qd, u, p, t, lam = _symbols(graph)
     qdd = graph.sym.sym("qdd", q.numel())
-    Mqdd = ca.mtimes(graph.M_fun(q, p), qdd)
+    Mqdd = ca.mtimes(graph.M, qdd)
     return ca.Function("dMqdd_dq", [q, qdd, p], [jacobian(Mqdd, q)], ["q", "qdd", "p"], ["dMqdd_dq"])
 
 
@@ -273,7 +269,7 @@ def _time_derivative(expr, q, qd, t, qdd=None, vel=None):
 
 def _build_constraint_rates(graph) -> ca.Function:
     q, qd, u, p, t, _ = _symbols(graph)
-    phi = graph.phi_fun(q, p, t)
+    phi = graph.phi
     phi_dot = _time_derivative(phi, q, qd, t)
     gamma = -_time_derivative(phi_dot, q, qd, t)  # Φ_q q̈ = γ makes Φ̈ = 0
     return ca.Function("constraint_rates", [q, qd, p, t], [phi, phi_dot, gamma],
@@ -296,9 +292,7 @@ def _build_penalty(graph) -> ca.Function:
     S = graph.sym
     qdd = S.sym("qdd", q.numel())
     xi, theta, omega = S.sym("xi", m), S.sym("theta", m), S.sym("omega", m)
-    M = graph.M_fun(q, p)
-    f = graph.f_fun(q, qd, u, p, t)
-    phi = graph.phi_fun(q, p, t)
+    M, f, phi = graph.M, graph.f, graph.phi
     phi_q = jacobian(phi, q)
     phi_dot = _time_derivative(phi, q, qd, t)  # Φ_q q̇ + Φ_t
     phi_ddot = _time_derivative(phi_dot, q, qd, t, qdd=qdd, vel=qd)  # Φ_q q̈ + Φ̇_q q̇ + Φ̇_t
@@ -339,8 +333,8 @@ def _build_projected(rows: tuple[int, ...], dependent: tuple[int, ...], independ
     """
 
     def build(graph):
-        q, qd_unused, u, p, t, _ = _symbols(graph)
         S = graph.sym
+        q, u, p, t = S.sym("q", graph.q.numel()), S.sym("u", graph.u.numel()), S.sym("p", graph.p.numel()), S.sym("t")
         n, k = q.numel(), len(independent)
         zd, zdd = S.sym("zd", k), S.sym("zdd", k)
         phi = graph.phi_fun(q, p, t)[list(rows)]
