@@ -163,7 +163,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="method option, e.g. alpha=1e7, independent=phi (repeatable)")
     lp.add_argument("--guess", action="append", metavar="COORD=VALUE", help="initial guess for a coordinate")
     lp.add_argument("--eigs", type=int, metavar="K", help="only the K modes nearest --sigma (sparse shift-invert)")
-    lp.add_argument("--sigma", type=float, default=0.0, help="shift for --eigs (default 0: smallest |s|)")
+    lp.add_argument("--sigma", type=complex, default=0.0,
+                    help="shift for --eigs, e.g. 20j near 20 rad/s (default 0: smallest |s|)")
     lp.add_argument("--json", action="store_true", help="print one JSON object")
     rp = sub.add_parser("reproduce", help="the paper's Tables 1, 2 and the singular case beside ours")
     rp.add_argument("--json", action="store_true")

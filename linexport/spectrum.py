@@ -155,9 +155,13 @@ def _shift_invert(A, E, nev: int, sigma: complex):
     return sigma + 1.0 / nu, V
 
 
-def _first_modes(s: np.ndarray, k: int, tol: float = 1e-9) -> np.ndarray | None:
-    """Indices of the k modes (conjugate pair or real eigenvalue) of smallest |s|, or None if incomplete."""
-    order = np.lexsort((s.imag, np.round(np.abs(s), 12)))
+def _first_modes(s: np.ndarray, k: int, sigma: complex = 0.0, tol: float = 1e-9) -> np.ndarray | None:
+    """Indices of the k modes (conjugate pair or real eigenvalue) nearest sigma, or None if incomplete.
+
+    A pair's distance is that of its nearer member, so both members are taken together.
+    """
+    dist = np.minimum(np.abs(s - sigma), np.abs(np.conj(s) - sigma))
+    order = np.lexsort((s.imag, np.round(dist, 12)))
     picked, modes, i = [], 0, 0
     while modes < k and i < order.size:
         j = order[i]
@@ -171,6 +175,15 @@ def _first_modes(s: np.ndarray, k: int, tol: float = 1e-9) -> np.ndarray | None:
             i += 2
         modes += 1
     return np.array(picked) if modes == k else None
+
+
+def _with_conjugates(s: np.ndarray, V: np.ndarray, tol: float = 1e-9):
+    """Complete conjugate pairs (the pencil is real): add conj(s) where it is missing."""
+    extra = [j for j in range(s.size) if abs(s[j].imag) > tol * max(abs(s[j]), 1.0)
+             and np.min(np.abs(s - np.conj(s[j]))) > 1e3 * tol * max(abs(s[j]), 1.0)]
+    if not extra:
+        return s, V
+    return np.concatenate([s, np.conj(s[extra])]), np.concatenate([V, np.conj(V[:, extra])], axis=1)
 
 
 def _velocity_violation(phi_q, dq: np.ndarray) -> np.ndarray:
@@ -251,21 +264,23 @@ def spectrum(method: str, A, E, n: int, dof: int, rank: int, phi_q=None, k: int 
         while True:
             if nev >= As.shape[0] - 1:  # ARPACK needs nev < N - 1: the whole spectrum is cheaper
                 full = spectrum(method, A, E, n, dof, rank, phi_q, None, violation_tol=violation_tol)
-                idx = _first_modes(full.physical, k)
+                idx = _first_modes(full.physical, k, sigma)
                 return Spectrum(full.physical[idx], full.spurious, infinite, full.criterion, full.separation,
                                 full.measure[idx], "qz", k, sigma)
             s, V = _shift_invert(As, Es, nev, sigma)
+            if np.iscomplexobj(sigma) and sigma.imag != 0:
+                s, V = _with_conjugates(s, V)
             if method == "ucs":  # a subset: split at the largest gap of the violations (or at violation_tol)
                 measure = _velocity_violation(phi_q, (c[:, None] * V)[:n])
                 keep, drop, sep = _split(s, measure, _physical_count(measure, violation_tol))
-                idx = _first_modes(s[keep], k)
+                idx = _first_modes(s[keep], k, sigma)
                 if idx is not None:
                     phys = keep[idx]
                     order = np.lexsort((s[phys].imag, np.round(np.abs(s[phys]), 12)))
                     return Spectrum(s[phys][order], sort_eigenvalues(s[drop]), 0, "velocity-constraint", sep,
                                     measure[phys][order], "shift-invert", k, sigma)
             else:
-                idx = _first_modes(s, k)
+                idx = _first_modes(s, k, sigma)
                 if idx is not None:
                     order = np.lexsort((s[idx].imag, np.round(np.abs(s[idx]), 12)))
                     crit = "none" if method == "mcs" else "shift-invert"
