@@ -143,4 +143,5 @@ def test_two_thousand_elements():
     for method in ("mcs", "rcs", "ucs"):
         s = upper(lx.linearize(mech, op, method, eigs=8, **({"alpha": 1e7} if method == "ucs" else {})).eigenvalues())
         assert s.size == 8
-        assert abs(s[0].imag - TABLE3[0]) < 1e-5  # double precision limits the finest mesh (README)
+        # double precision limits the finest mesh (README): s1 and s2 still round to Table 3
+        assert rounds_to(s[0].imag, TABLE3[0]) and rounds_to(s[1].imag, TABLE3[1])
