@@ -10,8 +10,13 @@ shared and noisy, so compare ratios measured in the same run.
 
 from __future__ import annotations
 
+import json
 import os
 import platform
+import resource
+import statistics
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -21,7 +26,9 @@ from .equilibrium import static_equilibrium
 from .linearize import METHODS, linearize
 from .reproduce import PAPER_TABLE1, time_linearize
 
-__all__ = ["bench", "format_bench", "machine"]
+__all__ = ["bench", "format_bench", "machine", "pendulum_case"]
+
+PENDULUM_SIZES = (10, 25, 50, 75, 100, 500, 2000)
 
 _MCS = {"independent": ("phi",)}
 
@@ -42,8 +49,52 @@ def machine() -> dict:
             "date": time.strftime("%Y-%m-%d")}
 
 
-def bench(repeats: int = 21) -> dict:
-    """Time and error of every method on the four-bar of Table 1."""
+def pendulum_case(n_p: int, repeats: int = 3, modes: int = 8) -> dict:
+    """One flexible-pendulum size, meant to run in a fresh process (its peak memory is reported)."""
+    from models import flexible_pendulum
+
+    t0 = time.perf_counter()
+    mech = flexible_pendulum.build(n_p=n_p)
+    build = time.perf_counter() - t0
+    op = static_equilibrium(mech)  # includes compiling the derivative functions on first use
+    out = {"n_p": n_p, "n": mech.n, "build_s": build, "equilibrium_s": op.seconds, "methods": {}}
+    for meth in METHODS:
+        opts = {"alpha": 1e7} if meth == "ucs" else {}
+        samples, lin = [], None
+        for _ in range(repeats):
+            t1 = time.perf_counter()
+            lin = linearize(mech, op, meth, eigs=modes, **opts)
+            samples.append(time.perf_counter() - t1)
+        s = lin.eigenvalues()
+        out["methods"][meth] = {"first_s": samples[0], "median_s": statistics.median(samples),
+                                "times": dict(lin.times), "s1": abs(s[np.argmin(np.abs(s))].imag)}
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def _blas_threads_dense(n_p: int = 25, repeats: int = 5) -> dict:
+    """Dense QZ of the whole pendulum spectrum with default BLAS threads and with one thread."""
+    from models import flexible_pendulum
+
+    mech = flexible_pendulum.build(n_p=n_p)
+    op = static_equilibrium(mech)
+
+    def run():
+        samples = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            linearize(mech, op, "rcs")
+            samples.append(time.perf_counter() - t0)
+        return statistics.median(samples)
+
+    default = run()
+    with threadpool_limits(1):
+        one = run()
+    return {"n_p": n_p, "pencil": 2 * mech.n + mech.m, "default_s": default, "one_thread_s": one}
+
+
+def bench(repeats: int = 21, pendulum_sizes=PENDULUM_SIZES) -> dict:
+    """Time and error of every method on the four-bar of Table 1, and the flexible pendulum's scaling."""
     from models import fourbar
 
     rows = []
@@ -65,7 +116,15 @@ def bench(repeats: int = 21) -> dict:
         row["equilibrium_ms"] = 1e3 * op.seconds
         row["paper_ms"] = dict(zip(METHODS, PAPER_TABLE1[N][3]))
         rows.append(row)
-    return {"machine": machine(), "repeats": repeats, "fourbar": rows}
+    pend = []
+    for n_p in pendulum_sizes:  # each size in a fresh process, for its peak memory
+        proc = subprocess.run([sys.executable, "-m", "linexport.bench", str(n_p)], capture_output=True, text=True,
+                              timeout=1800)
+        if proc.returncode != 0:
+            raise RuntimeError(f"pendulum benchmark n_p={n_p} failed: {proc.stderr.strip().splitlines()[-1:]}")
+        pend.append(json.loads(proc.stdout))
+    return {"machine": machine(), "repeats": repeats, "fourbar": rows, "pendulum": pend,
+            "blas_threads": _blas_threads_dense()}
 
 
 def format_bench(res: dict) -> str:
@@ -80,4 +139,19 @@ def format_bench(res: dict) -> str:
         cells = "  ".join(f"{r['ms'][k]:6.3f} /{r['ms_1thread'][k]:6.3f} /{r['paper_ms'][k]:6.3f}" for k in METHODS)
         out.append(f"{r['N']:>3} {r['n']:>3}  {cells}  {r['error']['rcs']:9.1e} {r['error']['ucs']:9.1e} "
                    f"{r['build_ms']:7.1f} {r['equilibrium_ms']:7.2f}")
+    out += ["", "flexible pendulum, 8 lowest modes (eigs=8, sparse shift-invert), each size in a fresh process:",
+            f"{'n_p':>5} {'n':>6} {'build s':>8} {'equil. s':>9} {'MCS s':>7} {'RCS s':>7} {'UCS s':>7} "
+            f"{'peak MB':>8}  s1 (MCS / RCS / UCS)"]
+    for r in res["pendulum"]:
+        m = r["methods"]
+        out.append(f"{r['n_p']:>5} {r['n']:>6} {r['build_s']:8.3f} {r['equilibrium_s']:9.3f} "
+                   + " ".join(f"{m[k]['median_s']:7.3f}" for k in METHODS)
+                   + f" {r['peak_rss_mb']:8.0f}  " + " / ".join(f"{m[k]['s1']:.7f}" for k in METHODS))
+    b = res["blas_threads"]
+    out.append(f"dense QZ of the whole RCS spectrum, n_p = {b['n_p']} (pencil {b['pencil']}): "
+               f"{b['default_s']:.3f} s default threads, {b['one_thread_s']:.3f} s one thread")
     return "\n".join(out)
+
+
+if __name__ == "__main__":  # one pendulum case, JSON on stdout (used by bench)
+    print(json.dumps(pendulum_case(int(sys.argv[1]))))

@@ -17,7 +17,8 @@ import numpy as np
 from .equilibrium import operating_point, penalty_equilibrium, static_equilibrium
 from .linearize import METHODS, UCSOptions, linearize
 
-__all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "PAPER_SINGULAR", "reproduce", "format_report", "time_linearize"]
+__all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "PAPER_SINGULAR", "PAPER_TABLE3", "PAPER_TABLE4", "PAPER_TABLE5",
+           "reproduce", "format_report", "time_linearize"]
 
 #: Table 1: N -> (n, φ0 [rad], Im s1 [rad/s], elapsed ms (MCS, RCS, UCS)).
 PAPER_TABLE1 = {
@@ -37,6 +38,17 @@ PAPER_TABLE2 = {
 }
 #: Section 5.1, singular case (k = 0, gravity along +x, N = 1): Im of the two double eigenvalues.
 PAPER_SINGULAR = (3.4310, 4.4294)
+#: Table 3: first four eigenvalues of the flexible double pendulum, n_p = 50 (imaginary parts).
+PAPER_TABLE3 = (1.3357, 3.5244, 9.4175, 22.4054)
+#: Table 4: elapsed times (s) of the flexible pendulum, n_p -> (MCS, RCS, UCS).
+PAPER_TABLE4 = {10: (0.015, 0.020, 0.019), 25: (0.185, 0.176, 0.170), 50: (1.338, 1.229, 1.219),
+                75: (6.411, 5.800, 5.388), 100: (17.940, 16.072, 14.228)}
+#: Table 5: max |Re| and |Im| differences to MCS of the first four eigenvalues, n_p -> (RCS re, UCS re, RCS im, UCS im).
+PAPER_TABLE5 = {10: (7.6e-11, 1.4e-4, 6.7e-11, 3.6e-5), 25: (4.0e-9, 1.4e-4, 3.9e-9, 3.6e-5),
+                50: (5.6e-8, 1.4e-4, 8.2e-9, 3.6e-5), 75: (9.6e-8, 1.4e-4, 9.9e-7, 3.7e-5),
+                100: (1.5e-7, 1.4e-4, 2.5e-6, 3.8e-5)}
+#: Section 5.2: penalty parameters of the pendulum runs.
+PENDULUM_UCS = {"alpha": 1e7, "xi": 1.0, "omega": 10.0}
 
 _MCS = {"independent": ("phi",)}  # the paper's choice of independent coordinate
 
@@ -45,7 +57,7 @@ def _agrees(ours: float, printed: float, decimals: int = 4) -> bool:
     return abs(round(ours, decimals) - printed) <= 0.5 * 10.0**-decimals + 1e-12
 
 
-def time_linearize(mech, op, method: str, repeats: int, **options) -> float:
+def time_linearize(mech, op, method: str, repeats: int, eigs="all", **options) -> float:
     """Median wall time [s] of ``linearize`` (terms + eigen-solution), equilibrium excluded.
 
     For UCS the penalty equilibrium is computed once beforehand, as the
@@ -58,7 +70,7 @@ def time_linearize(mech, op, method: str, repeats: int, **options) -> float:
     samples = []
     for _ in range(repeats + 1):  # the first call builds and caches the CasADi functions
         t0 = time.perf_counter()
-        linearize(mech, op, method, **options)
+        linearize(mech, op, method, eigs=eigs, **options)
         samples.append(time.perf_counter() - t0)
     return statistics.median(samples[1:])
 
@@ -120,7 +132,36 @@ def reproduce(repeats: int = 21) -> dict:
             "dof": lin.dof, "states": list(lin.states), "imag": pos, "notes": list(lin.notes),
             "agrees": len(pos) == 2 and all(_agrees(a, b) for a, b in zip(pos, PAPER_SINGULAR)),
         }
-    return {"table1": table1, "table2": table2, "singular": singular}
+    return {"table1": table1, "table2": table2, "singular": singular, **pendulum(max(3, repeats // 4))}
+
+
+def _upper(s, count=4):
+    s = s[s.imag > 0]
+    return s[np.argsort(s.imag)][:count]
+
+
+def pendulum(repeats: int = 5) -> dict:
+    """Tables 3, 4 and 5: the flexible double pendulum, four lowest modes (``eigs=4``)."""
+    from models import flexible_pendulum
+
+    rows = []
+    table3 = None
+    for n_p in PAPER_TABLE4:
+        mech = flexible_pendulum.build(n_p=n_p)
+        op = static_equilibrium(mech)
+        opts = {"mcs": {}, "rcs": {}, "ucs": PENDULUM_UCS}
+        s = {meth: _upper(linearize(mech, op, meth, eigs=4, **opts[meth]).eigenvalues()) for meth in METHODS}
+        if n_p == 50:
+            table3 = {"s": [v.imag for v in s["mcs"]], "paper": list(PAPER_TABLE3),
+                      "agrees": all(_agrees(v.imag, ref) for v, ref in zip(s["mcs"], PAPER_TABLE3))}
+        err = {meth: [float(np.max(np.abs(s[meth].real - s["mcs"].real))),
+                      float(np.max(np.abs(s[meth].imag - s["mcs"].imag)))] for meth in ("rcs", "ucs")}
+        rows.append({"n_p": n_p, "n": mech.n,
+                     "s": {meth: [[v.real, v.imag] for v in vals] for meth, vals in s.items()},
+                     "seconds": {meth: time_linearize(mech, op, meth, repeats, eigs=4, **opts[meth]) for meth in METHODS},
+                     "paper_seconds": dict(zip(METHODS, PAPER_TABLE4[n_p])),
+                     "error": err, "paper_error": dict(zip(("rcs_re", "ucs_re", "rcs_im", "ucs_im"), PAPER_TABLE5[n_p]))})
+    return {"table3": table3, "table4_5": rows}
 
 
 def format_report(res: dict) -> str:
@@ -154,4 +195,18 @@ def format_report(res: dict) -> str:
                    + ("" if r["agrees"] else "  !"))
         for note in r["notes"]:
             out.append(f"        note: {note}")
+    t3 = res["table3"]
+    out += ["", "Table 3 - flexible double pendulum, n_p = 50: first four eigenvalues (MCS)",
+            "   paper: " + "  ".join(f"+-{v:.4f}i" for v in t3["paper"]),
+            "   ours:  " + "  ".join(f"+-{v:.4f}i" for v in t3["s"]) + ("" if t3["agrees"] else "  !"),
+            "", "Tables 4 and 5 - flexible pendulum: time (s) for the four lowest modes, ours (paper's), and max",
+            "   differences to MCS of the first four eigenvalues, ours (paper's); UCS alpha = 1e7, xi = 1, omega = 10",
+            f"{'n_p':>4} {'n':>4} {'MCS s':>15} {'RCS s':>15} {'UCS s':>15}   {'RCS dRe':>17} {'RCS dIm':>17} "
+            f"{'UCS dRe':>17} {'UCS dIm':>17}"]
+    for r in res["table4_5"]:
+        t = " ".join(f"{r['seconds'][k]:6.3f}({r['paper_seconds'][k]:6.3f})" for k in METHODS)
+        pe = r["paper_error"]
+        e = (f"{r['error']['rcs'][0]:7.1e}({pe['rcs_re']:7.1e}) {r['error']['rcs'][1]:7.1e}({pe['rcs_im']:7.1e}) "
+             f"{r['error']['ucs'][0]:7.1e}({pe['ucs_re']:7.1e}) {r['error']['ucs'][1]:7.1e}({pe['ucs_im']:7.1e})")
+        out.append(f"{r['n_p']:>4} {r['n']:>4} {t}   {e}")
     return "\n".join(out)

@@ -45,6 +45,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from threadpoolctl import ThreadpoolController
 
 from .errors import ConvergenceError, MethodError
 from .matrices import _equilibration, to_dense
@@ -53,6 +54,12 @@ __all__ = ["DENSE_EIG_MAX", "Spectrum", "sort_eigenvalues", "spectrum"]
 
 #: Largest pencil solved by dense QZ when the whole spectrum is asked for.
 DENSE_EIG_MAX = 6000
+
+# Handles to the loaded BLAS libraries.  Dense QZ runs with one BLAS thread:
+# measured with ``linexport bench`` on this 2-core machine, a second thread never
+# made it faster (ratios 0.96-1.04 for pencils of 14 to 1200) and, with the other
+# core busy, made a pencil of 86 three times slower (32 ms against 10 ms).
+_BLAS = ThreadpoolController()
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,11 +135,12 @@ def _qz(A, E, vectors: bool):
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(E))):
         raise ConvergenceError("the linearized matrices contain non-finite entries; check the operating point")
     try:
-        if vectors:
-            (alpha, beta), V = sla.eig(A, E, right=True, homogeneous_eigvals=True, check_finite=False)
-            return alpha, beta, V
-        alpha, beta = sla.eig(A, E, right=False, homogeneous_eigvals=True, check_finite=False)
-        return alpha, beta, None
+        with _BLAS.limit(limits=1, user_api="blas"):
+            if vectors:
+                (alpha, beta), V = sla.eig(A, E, right=True, homogeneous_eigvals=True, check_finite=False)
+                return alpha, beta, V
+            alpha, beta = sla.eig(A, E, right=False, homogeneous_eigvals=True, check_finite=False)
+            return alpha, beta, None
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ConvergenceError(f"the QZ eigen-solution failed ({exc})") from None
 
