@@ -247,6 +247,22 @@ def _time(t) -> float:
     return t
 
 
+def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank_tol) -> OperatingPoint:
+    """The OperatingPoint of a static solution, with its residuals (T: the terms at q)."""
+    zero = _frozen(np.zeros(mech.n))
+    residuals = {
+        "force": float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf)),
+        "constraint": float(np.linalg.norm(T.phi, np.inf)) if mech.m else 0.0,
+        "velocity": 0.0,
+    }
+    return OperatingPoint(
+        q=_frozen(q), qd=zero, qdd=zero, u=_frozen(u), t=float(t), lam=_frozen(lam), kind=kind, static=True,
+        constraint_rank=constraint_rank(T.phi_q, rank_tol), residuals=residuals, iterations=iterations,
+        seconds=time.perf_counter() - start, coordinates=mech.coordinates, parameter_values=mech.parameter_values,
+        options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol},
+    )
+
+
 def static_equilibrium(
     mech: Mechanism,
     q_guess: Sequence[float] | Mapping[str, float] | None = None,
@@ -343,18 +359,7 @@ def static_equilibrium(
                 f"static equilibrium of {mech.name!r}: the constraints move at t = {t:g} "
                 f"(|dPhi/dt| = {np.linalg.norm(phi_t, np.inf):.3e}), so the mechanism cannot be at rest; "
                 "linearize about a moving state from lx.operating_point instead")
-    residuals = {
-        "force": float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf)),
-        "constraint": float(np.linalg.norm(T.phi, np.inf)) if m else 0.0,
-        "velocity": 0.0,
-    }
-    return OperatingPoint(
-        q=_frozen(q), qd=_frozen(zero), qdd=_frozen(zero), u=_frozen(uu), t=t, lam=_frozen(lam),
-        kind="constrained", static=True, constraint_rank=constraint_rank(T.phi_q, rank_tol),
-        residuals=residuals, iterations=iterations, seconds=time.perf_counter() - start,
-        coordinates=mech.coordinates, parameter_values=mech.parameter_values,
-        options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol},
-    )
+    return _at_rest(mech, "constrained", q, uu, t, lam, T, iterations, start, tol, max_iter, rank_tol)
 
 
 def penalty_equilibrium(
@@ -408,18 +413,7 @@ def penalty_equilibrium(
                             lambda q, G: np.linalg.norm(G, np.inf) <= math.sqrt(tol) * fscale,
                             max_iter, rank_tol, f"penalty equilibrium of {mech.name!r}", n, np.full(n, 1.0 / fscale))
     T, lam = terms(q)
-    residuals = {
-        "force": float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf)),
-        "constraint": float(np.linalg.norm(T.phi, np.inf)),
-        "velocity": 0.0,
-    }
-    return OperatingPoint(
-        q=_frozen(q), qd=_frozen(zero), qdd=_frozen(zero), u=op.u, t=op.t, lam=_frozen(lam),
-        kind="penalty", static=True, constraint_rank=constraint_rank(T.phi_q, rank_tol),
-        residuals=residuals, iterations=iterations, seconds=time.perf_counter() - start,
-        coordinates=mech.coordinates, parameter_values=mech.parameter_values,
-        options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol},
-    )
+    return _at_rest(mech, "penalty", q, op.u, op.t, lam, T, iterations, start, tol, max_iter, rank_tol)
 
 
 def operating_point(
