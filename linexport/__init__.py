@@ -20,12 +20,14 @@ from .errors import (
 from .linearize import METHODS, Linearization, MCSOptions, RCSOptions, UCSOptions, linearize
 from .model import Mechanism, Parameter, mechanism
 from .spectrum import Spectrum
+from .systems import DescriptorSystem, descriptor
 
 __version__ = "0.1.0"
 
 __all__ = [
     "METHODS",
     "ConvergenceError",
+    "DescriptorSystem",
     "ExportError",
     "Linearization",
     "LinexportError",
@@ -41,6 +43,7 @@ __all__ = [
     "SingularConfigurationError",
     "Spectrum",
     "UCSOptions",
+    "descriptor",
     "linearize",
     "mechanism",
     "operating_point",

@@ -102,6 +102,9 @@ class _Graph:
         self.M_fun = ca.Function("M", [q, p], [M], ["q", "p"], ["M"])
         self.f_fun = ca.Function("f", [q, qd, u, p, t], [f], ["q", "qd", "u", "p", "t"], ["f"])
         self.phi_fun = ca.Function("Phi", [q, p, t], [phi], ["q", "p", "t"], ["Phi"])
+        h = ca.vertcat(*outputs.values()) if outputs else self.sym(0, 1)
+        self.h = h
+        self.h_fun = ca.Function("h", [q, qd, u, p, t], [h], ["q", "qd", "u", "p", "t"], ["y"])
 
 
 @dataclass(frozen=True, eq=False)
@@ -152,6 +155,11 @@ class Mechanism:
     def n_inputs(self) -> int:
         """Number of inputs."""
         return len(self.inputs)
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        """Names of the declared outputs y = h(q, q̇, u, p, t), in order."""
+        return tuple(self.graph.outputs)
 
     @property
     def parameter_dict(self) -> dict[str, float]:

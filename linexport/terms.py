@@ -36,6 +36,7 @@ __all__ = [
     "jacobian",
     "first_order_terms",
     "mass_acceleration_jacobian",
+    "output_terms",
     "constraint_rates",
     "penalty_function",
     "projected_function",
@@ -244,6 +245,19 @@ def first_order_terms(mech: Mechanism, q, qd, u, t, lam) -> FirstOrderTerms:
     fun = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
     out = fun(q, qd, u, mech.parameter_values, t, lam, dense=use_dense(mech.n))
     return FirstOrderTerms(*out)
+
+
+def _build_outputs(graph) -> ca.Function:
+    q, qd, u, p, t, _ = _symbols(graph)
+    h = graph.h
+    return ca.Function("output_terms", [q, qd, u, p, t], [h, jacobian(h, q), jacobian(h, qd), jacobian(h, u)],
+                       ["q", "qd", "u", "p", "t"], ["y", "y_q", "y_qd", "y_u"])
+
+
+def output_terms(mech: Mechanism, q, qd, u, t) -> tuple:
+    """y = h(q, q̇, u) and its exact Jacobians (∂h/∂q, ∂h/∂q̇, ∂h/∂u), dense (outputs are few)."""
+    fun = _cached(mech, ("outputs",), _build_outputs, ("y",))
+    return tuple(fun(q, qd, u, mech.parameter_values, t, dense=True))
 
 
 def _build_mass_acceleration(graph) -> ca.Function:

@@ -12,6 +12,10 @@ coordinates (q_fx, q_fy, q_fθ) per node — linear axial and cubic Hermite
 Coordinates (n = 6 n_p + 12), per link i = 1, 2: ``x{i}, y{i}, th{i}`` and
 ``qfx{i}_{k}, qfy{i}_{k}, qfth{i}_{k}`` for the nodes k = 0..n_p.
 
+Input ``tau``: a torque at O on link 1.  Outputs: ``th1`` (the joint angle at
+O), ``x_tip``, ``y_tip`` (position of link 2's tip) and ``tip_deflection``
+(its transverse elastic deflection in link 2's frame).
+
 Constraints (m = 10): link 1's frame origin at O (2), link 2's frame origin
 at the deformed tip of link 1 (2), and q_f = 0 at the first node of each
 link (3 + 3), which makes the frames tangent frames.
@@ -206,7 +210,7 @@ def build(n_p: int = 50, **params: float):
     ints = link_integrals(n_p)
     q1, q2 = q[:nl], q[nl:]
     M1, Mqd1, V1, f1, tip1 = _link(q1, qd[:nl], pv, n_p, ints)
-    M2, Mqd2, V2, f2, _ = _link(q2, qd[nl:], pv, n_p, ints)
+    M2, Mqd2, V2, f2, tip2 = _link(q2, qd[nl:], pv, n_p, ints)
     M = ca.diagcat(M1, M2)
     Mqd = ca.vertcat(Mqd1, Mqd2)
     kinetic = 0.5 * ca.dot(qd, Mqd)
@@ -224,6 +228,8 @@ def build(n_p: int = 50, **params: float):
     guess = np.zeros(n)
     guess[2] = guess[nl + 2] = -math.pi / 2
     guess[nl + 1] = -L
+    outputs = {"th1": q1[2], "x_tip": q2[0] + tip2[0], "y_tip": q2[1] + tip2[1],
+               "tip_deflection": q2[nl - 2]}  # transverse elastic deflection of link 2's tip, in its frame
     mech = mechanism(NAME, q=q, qd=qd, M=M, f=f, phi=Phi, u=u, inputs=["tau"], p=p, parameters=PARAMETERS,
-                     coordinates=coords, q_guess=guess, structure={"n_p": n_p})
+                     coordinates=coords, q_guess=guess, outputs=outputs, structure={"n_p": n_p})
     return mech.with_parameters(**params)

@@ -18,6 +18,7 @@ from ..equilibrium import OperatingPoint, static_equilibrium
 from ..errors import MethodError
 from ..model import Mechanism
 from ..spectrum import spectrum
+from ..terms import output_terms
 from .mcs import MCSOptions, linearize_mcs
 from .rcs import RCSOptions, linearize_rcs
 from ..matrices import to_csc, use_dense
@@ -119,6 +120,7 @@ def linearize(
         notes = (*notes, "moving operating point: a frozen-time linearization; its eigenvalues depend on the "
                          "method and the coordinates and are not the stability of the motion")
     residuals = {**{f"operating_point_{k}": v for k, v in op.residuals.items()}, **residuals}
+    y0, Cq, Cqd, Du = output_terms(mech, op.q, op.qd, op.u, op.t)
     lin = Linearization(
         method=method, model=mech.name, parameters=MappingProxyType(mech.parameter_dict),
         coordinates=mech.coordinates, states=tuple(states), operating_point=op,
@@ -126,6 +128,7 @@ def linearize(
         M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F), G=None if G is None else to_csc(G),
         R=None if R is None else to_csc(R), n=mech.n, m=mech.m, constraint_rank=rank, dof=dof,
         spectrum=None, residuals=MappingProxyType(residuals), times=MappingProxyType(times), notes=tuple(notes),
+        inputs=mech.inputs, outputs=mech.outputs, y0=y0, Cq=Cq, Cqd=Cqd, Du=Du,
     )
     if eigs is None:
         return lin

@@ -71,6 +71,12 @@ class Linearization:
         point ``equilibrium`` (the penalty equilibrium).
     notes : tuple of str
         Things the user should know (e.g. independent velocities re-selected).
+    inputs, outputs : tuple of str
+        Names of the inputs u and of the outputs y = h(q, q̇, u).
+    y0 : ndarray
+        Outputs at the operating point.
+    Cq, Cqd, Du : ndarray
+        Exact output Jacobians ∂h/∂q, ∂h/∂q̇ (ny × n) and ∂h/∂u.
     """
 
     method: str
@@ -94,7 +100,81 @@ class Linearization:
     residuals: Mapping[str, float]
     times: Mapping[str, float]
     notes: tuple[str, ...] = field(default=())
+    inputs: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
+    y0: np.ndarray | None = None
+    Cq: np.ndarray | None = None
+    Cqd: np.ndarray | None = None
+    Du: np.ndarray | None = None
 
+    def _output_names(self, outputs):
+        if outputs is None:
+            return list(range(len(self.outputs)))
+        idx = []
+        for name in ([outputs] if isinstance(outputs, str) else outputs):
+            if name not in self.outputs:
+                raise MethodError(f"unknown output {name!r}; expected some of {', '.join(self.outputs) or '(none)'}")
+            idx.append(self.outputs.index(name))
+        return idx
+
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the first-order states: x and ẋ (plus the multipliers for RCS)."""
+        names = (*self.states, *(f"{s}_dot" for s in self.states))
+        if self.method == "rcs":
+            names += tuple(f"lambda{i}" for i in range(self.G.shape[0]))
+        return names
+
+    def to_descriptor(self, outputs=None):
+        """The RCS descriptor system (Eq. 9) with outputs, as a :class:`~linexport.DescriptorSystem`."""
+        from ..systems import descriptor
+
+        if self.method != "rcs":
+            raise MethodError(f"to_descriptor: the {self.method.upper()} linearization is an ODE; use to_statespace()")
+        idx = self._output_names(outputs)
+        E, A, B = self.pencil()
+        r = self.G.shape[0]
+        C = np.hstack([self.Cq[idx], self.Cqd[idx], np.zeros((len(idx), r))])
+        return descriptor(E.toarray(), A.toarray(), B.toarray(), C, self.Du[idx], states=self.state_names(),
+                          inputs=self.inputs, outputs=[self.outputs[i] for i in idx], n_finite=2 * self.dof,
+                          metadata=self._metadata())
+
+    def _metadata(self) -> dict:
+        op = self.operating_point
+        return {"model": self.model, "method": self.method, "parameters": dict(self.parameters),
+                "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.options.items()},
+                "coordinates": list(self.coordinates), "q0": op.q, "qd0": op.qd, "u0": op.u, "lambda0": op.lam,
+                "y0": self.y0}
+
+    def to_statespace(self, outputs=None):
+        r"""A python-control ``StateSpace`` with named states, inputs and outputs.
+
+        MCS: x = [δz; δż] (2(n − r) states), UCS: x = [δq; δq̇] (2n),
+        RCS: the exact finite part of the descriptor by ordered QZ
+        (:meth:`DescriptorSystem.to_statespace`).  Outputs are deviations
+        δy = y − y0 (``y0`` is kept in the attribute).
+        """
+        import control as ct
+
+        if self.method == "rcs":
+            return self.to_descriptor(outputs).to_statespace()
+        idx = self._output_names(outputs)
+        k = self.M.shape[0]
+        if 2 * k > 6000:
+            raise MethodError(f"to_statespace: {2 * k} states are too many for a dense StateSpace; "
+                              "reduce the model first")
+        M, C, K, F = (x.toarray() for x in (self.M, self.C, self.K, self.F))
+        try:
+            MK, MC, MF = np.linalg.solve(M, K), np.linalg.solve(M, C), np.linalg.solve(M, F)
+        except np.linalg.LinAlgError:
+            raise MethodError(f"to_statespace: the {self.method.upper()} mass matrix is singular") from None
+        A = np.block([[np.zeros((k, k)), np.eye(k)], [-MK, -MC]])
+        B = np.vstack([np.zeros((k, F.shape[1])), MF])
+        Cq, Cqd = self.Cq[idx], self.Cqd[idx]
+        if self.method == "mcs":
+            R = self.R.toarray()
+            Cq, Cqd = Cq @ R, Cqd @ R
+        return ct.ss(A, B, np.hstack([Cq, Cqd]), self.Du[idx], states=list(self.state_names()),
+                     inputs=list(self.inputs), outputs=[self.outputs[i] for i in idx])
     def eigenvalues(self) -> np.ndarray:
         """The physical eigenvalues (sorted by modulus); spurious ones are in ``spectrum.spurious``."""
         if self.spectrum is None:

@@ -1,0 +1,166 @@
+r"""Descriptor (generalized state-space) systems, which python-control does not have.
+
+A :class:`DescriptorSystem` is
+
+.. math:: \mathbf E\dot{\mathbf x} = \mathbf A\mathbf x + \mathbf B\mathbf u,\qquad
+          \mathbf y = \mathbf C\mathbf x + \mathbf D\mathbf u,
+
+with E possibly singular — the RCS linearization of Eqs. 8–9 with
+x = [δq; δq̇; δλ].  :meth:`DescriptorSystem.to_statespace` reduces it exactly
+to its finite (slow) part: an ordered QZ decomposition (scipy.linalg.ordqz)
+puts the finite eigenvalues first,
+
+.. math:: \mathbf Q^{\mathrm T}(\mathbf A, \mathbf E)\mathbf Z =
+   \left(\begin{bmatrix}\mathbf A_{11} & \mathbf A_{12}\\ 0 & \mathbf A_{22}\end{bmatrix},
+         \begin{bmatrix}\mathbf E_{11} & \mathbf E_{12}\\ 0 & \mathbf E_{22}\end{bmatrix}\right),
+
+the generalized Sylvester equation (LAPACK tgsyl) A11 X + Y A22 = −A12,
+E11 X + Y E22 = −E12 decouples the two blocks, and the infinite block,
+whose E22 is nilpotent, contributes only the feedthrough −C₂A₂₂⁻¹B₂ (any
+derivative terms C₂N^kA₂₂⁻¹B₂, N = A₂₂⁻¹E₂₂, are checked to vanish).  The
+result is a python-control StateSpace with the same input–output behaviour.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from ..errors import ConvergenceError, MethodError
+from ..matrices import _equilibration, to_dense
+
+__all__ = ["DescriptorSystem", "descriptor"]
+
+
+def _frozen(x):
+    a = np.array(to_dense(x), dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class DescriptorSystem:
+    """E ẋ = A x + B u, y = C x + D u, with names (continuous time unless ``dt``).
+
+    Create with :func:`descriptor` or ``Linearization.to_descriptor()``.
+
+    Attributes
+    ----------
+    E, A, B, C, D : ndarray
+    states, inputs, outputs : tuple of str
+    n_finite : int or None
+        Number of finite eigenvalues if known (RCS: 2(n − r)); otherwise they
+        are told apart by the chordal gap of the QZ pairs.
+    metadata : Mapping
+        Model, method, operating point … carried into exports.
+    """
+
+    E: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    n_finite: int | None = None
+    metadata: Mapping[str, object] = field(default_factory=dict)
+
+    def _finite_mask(self, alpha, beta) -> np.ndarray:
+        chord = np.abs(beta) / np.maximum(np.hypot(np.abs(alpha), np.abs(beta)), np.finfo(float).tiny)
+        if self.n_finite is not None:
+            mask = np.zeros(alpha.size, bool)
+            mask[np.argsort(-chord, kind="stable")[: self.n_finite]] = True
+            return mask
+        return chord > 1e3 * np.finfo(float).eps * max(1.0, np.linalg.norm(self.A, 1) / max(np.linalg.norm(self.E, 1), 1e-300))
+
+    def finite_eigenvalues(self) -> np.ndarray:
+        """The finite generalized eigenvalues of (A, E), sorted by modulus."""
+        alpha, beta = sla.eig(self.A, self.E, right=False, homogeneous_eigvals=True)
+        mask = self._finite_mask(alpha, beta)
+        s = alpha[mask] / beta[mask]
+        return s[np.lexsort((s.imag, np.round(np.abs(s), 12)))]
+
+    def frequency_response(self, omega) -> np.ndarray:
+        """G(jω) = C (jωE − A)⁻¹ B + D, shape (len(omega), outputs, inputs)."""
+        omega = np.atleast_1d(np.asarray(omega, dtype=float))
+        out = np.empty((omega.size, self.C.shape[0], self.B.shape[1]), dtype=complex)
+        for i, w in enumerate(omega):
+            out[i] = self.C @ np.linalg.solve(1j * w * self.E - self.A, self.B) + self.D
+        return out
+
+    def to_statespace(self):
+        """The exactly equivalent python-control StateSpace of the finite subsystem (ordered QZ).
+
+        Its states are QZ coordinates of the finite part, named ``x0, x1, …``.
+        """
+        import control as ct
+
+        # Ruiz equilibration (D1 A D2, D1 E D2, D1 B, C D2) leaves the transfer function unchanged
+        r, c = _equilibration(np.abs(self.A) + np.abs(self.E))
+        A, E = r[:, None] * self.A * c[None, :], r[:, None] * self.E * c[None, :]
+        Bs, Cs = r[:, None] * self.B, self.C * c[None, :]
+        # the finite eigenvalues are those of largest chordal |β|/hypot(α, β): sort them first
+        alpha, beta = sla.eig(A, E, right=False, homogeneous_eigvals=True)
+        mask = self._finite_mask(alpha, beta)
+        nf = int(mask.sum())
+        chord = np.abs(beta) / np.maximum(np.hypot(np.abs(alpha), np.abs(beta)), np.finfo(float).tiny)
+        cut = 0.5 * (chord[mask].min() + (chord[~mask].max() if (~mask).any() else 0.0))
+
+        def finite(a, b):
+            return np.abs(b) > cut * np.hypot(np.abs(a), np.abs(b))
+
+        AA, EE, _, _, Q, Z = sla.ordqz(A, E, sort=finite, output="real")
+        A11, A12, A22 = AA[:nf, :nf], AA[:nf, nf:], AA[nf:, nf:]
+        E11, E12, E22 = EE[:nf, :nf], EE[:nf, nf:], EE[nf:, nf:]
+        Bq, Cz = Q.T @ Bs, Cs @ Z
+        if nf < A.shape[0]:
+            # decouple: [I Y; 0 I] (A, E) [I X; 0 I] block diagonal; tgsyl solves A11 R - L A22 = C, E11 R - L E22 = F
+            R, L, scale, _, info = sla.lapack.dtgsyl(A11, A22, -A12, E11, E22, -E12)
+            if info != 0:
+                raise ConvergenceError(f"the generalized Sylvester equation of the QZ reduction failed (info {info})")
+            X, Y = R / scale, -L / scale  # A11 X + Y A22 = -A12, E11 X + Y E22 = -E12
+            B1 = Bq[:nf] + Y @ Bq[nf:]
+            C1, C2 = Cz[:, :nf], Cz[:, nf:] + Cz[:, :nf] @ X
+            B2 = Bq[nf:]
+            try:
+                A22inv_B2 = np.linalg.solve(A22, B2)
+            except np.linalg.LinAlgError:
+                raise MethodError("the descriptor system is not regular (det(sE - A) = 0)") from None
+            D = self.D - C2 @ A22inv_B2
+            N = np.linalg.solve(A22, E22)
+            term, scale_ref = A22inv_B2, max(np.abs(D).max(), np.abs(C1).max() * np.abs(B1).max(), 1e-300)
+            for _ in range(A22.shape[0]):
+                term = N @ term
+                if np.abs(C2 @ term).max() > 1e-8 * scale_ref:
+                    raise MethodError("the descriptor system has an improper transfer function "
+                                      "(outputs respond to derivatives of the inputs)")
+        else:
+            B1, C1, D = Bq, Cz, self.D
+        A_ss = np.linalg.solve(E11, A11)
+        B_ss = np.linalg.solve(E11, B1)
+        return ct.ss(A_ss, B_ss, C1, D, states=[f"x{i}" for i in range(nf)], inputs=list(self.inputs),
+                     outputs=list(self.outputs))
+
+
+def descriptor(E, A, B, C, D=None, *, states=None, inputs=None, outputs=None, n_finite=None,
+               metadata=None) -> DescriptorSystem:
+    """Create a :class:`DescriptorSystem`, checking shapes and names."""
+    E, A, B, C = (_frozen(x) for x in (E, A, B, C))
+    n, nu, ny = A.shape[0], B.shape[1], C.shape[0]
+    D = _frozen(np.zeros((ny, nu)) if D is None else D)
+    for M, shape, what in ((E, (n, n), "E"), (A, (n, n), "A"), (B, (n, nu), "B"), (C, (ny, n), "C"),
+                           (D, (ny, nu), "D")):
+        if M.shape != shape:
+            raise MethodError(f"descriptor {what}: expected shape {shape}, received {M.shape}")
+    names = []
+    for given, size, prefix in ((states, n, "x"), (inputs, nu, "u"), (outputs, ny, "y")):
+        given = tuple(given) if given is not None else tuple(f"{prefix}{i}" for i in range(size))
+        if len(given) != size:
+            raise MethodError(f"descriptor names: expected {size} {prefix}-names, received {len(given)}")
+        names.append(given)
+    return DescriptorSystem(E, A, B, C, D, *names, n_finite=n_finite, metadata=dict(metadata or {}))

@@ -1,0 +1,83 @@
+"""StateSpace and descriptor systems from every method; cross-method frequency responses."""
+
+import control as ct
+import numpy as np
+import pytest
+
+import linexport as lx
+from models import flexible_pendulum, fourbar
+
+
+def freq(sys, w):
+    return np.array([sys(1j * x) for x in w])
+
+
+@pytest.fixture(scope="module")
+def fb():
+    mech = fourbar.build(N=5, c=1.0)
+    op = lx.static_equilibrium(mech)
+    return mech, op, {m: lx.linearize(mech, op, m, **({"independent": ("phi",)} if m == "mcs" else {}))
+                      for m in lx.METHODS}
+
+
+def test_named_statespace(fb):
+    mech, op, lins = fb
+    sys = lins["mcs"].to_statespace()
+    assert isinstance(sys, ct.StateSpace) and sys.nstates == 2
+    assert sys.state_labels == ["phi", "phi_dot"] and sys.input_labels == ["tau"]
+    assert sys.output_labels == ["phi", "xBN", "yBN"]
+    assert lins["ucs"].to_statespace().nstates == 2 * mech.n
+    assert lins["rcs"].to_statespace().nstates == 2 * (mech.n - mech.m)
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(sys.A)), np.sort_complex(lins["mcs"].eigenvalues()),
+                               rtol=1e-12)
+
+
+def test_frequency_responses_agree(fb):
+    """MCS, the RCS descriptor and its QZ reduction agree to 1e-8 relative; UCS within its penalty error."""
+    _, _, lins = fb
+    w = np.logspace(-1, 2, 40)  # spans the mode at 1.53 rad/s
+    ref = freq(lins["mcs"].to_statespace(), w)
+    d = lins["rcs"].to_descriptor()
+    for other in (d.frequency_response(w), freq(d.to_statespace(), w)):
+        assert np.max(np.abs(other - ref) / np.abs(ref)) < 1e-8
+    assert np.max(np.abs(freq(lins["ucs"].to_statespace(), w) - ref) / np.abs(ref)) < 1e-4
+
+
+def test_output_selection_and_errors(fb):
+    _, _, lins = fb
+    assert lins["mcs"].to_statespace(outputs=["yBN"]).output_labels == ["yBN"]
+    with pytest.raises(lx.MethodError, match="unknown output 'zz'"):
+        lins["mcs"].to_statespace(outputs=["zz"])
+    with pytest.raises(lx.MethodError, match="is an ODE"):
+        lins["mcs"].to_descriptor()
+
+
+def test_output_jacobian_finite_differences():
+    """The exact output Jacobian against differences of h (x position of B_N moves with phi)."""
+    mech = fourbar.build(N=2)
+    q = fourbar.configuration(2, 1.9)
+    y, yq, yqd, yu = lx.terms.output_terms(mech, q, np.zeros(mech.n), np.zeros(1), 0.0)
+    h = 1e-6
+    for j in range(mech.n):
+        e = np.zeros(mech.n)
+        e[j] = h
+        fd = (lx.terms.output_terms(mech, q + e, np.zeros(mech.n), np.zeros(1), 0.0)[0]
+              - lx.terms.output_terms(mech, q - e, np.zeros(mech.n), np.zeros(1), 0.0)[0]) / (2 * h)
+        np.testing.assert_allclose(yq[:, j], fd, atol=1e-8)
+
+
+def test_lqr_from_mcs(fb):
+    _, _, lins = fb
+    K, S, E = ct.lqr(lins["mcs"].to_statespace(), np.eye(2), np.eye(1))
+    assert np.all(np.real(E) < 0)
+
+
+def test_pendulum_descriptor_reduction():
+    """Flexible pendulum, n_p = 4: the QZ-reduced RCS model matches MCS in frequency response."""
+    mech = flexible_pendulum.build(n_p=4)
+    op = lx.static_equilibrium(mech)
+    sm = lx.linearize(mech, op, "mcs").to_statespace(outputs=["th1", "tip_deflection"])
+    sr = lx.linearize(mech, op, "rcs").to_statespace(outputs=["th1", "tip_deflection"])
+    w = np.logspace(-1, 2, 25)
+    ref = freq(sm, w)
+    assert np.max(np.abs(freq(sr, w) - ref)) <= 1e-8 * np.max(np.abs(ref))
