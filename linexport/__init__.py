@@ -19,6 +19,7 @@ from .errors import (
 )
 from .linearize import METHODS, Linearization, MCSOptions, RCSOptions, UCSOptions, linearize
 from .model import Mechanism, Parameter, mechanism
+from .export import export, load
 from .spectrum import Spectrum
 from .systems import DescriptorSystem, descriptor
 
@@ -44,7 +45,9 @@ __all__ = [
     "Spectrum",
     "UCSOptions",
     "descriptor",
+    "export",
     "linearize",
+    "load",
     "mechanism",
     "operating_point",
     "penalty_equilibrium",

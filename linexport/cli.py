@@ -123,6 +123,35 @@ def _linearize(args) -> dict:
     return doc
 
 
+def _export(args) -> str:
+    import pathlib
+
+    import models
+
+    from .export import export
+
+    params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
+    mech = models.build(args.model, **params)
+    guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
+    op = static_equilibrium(mech, models.guess(args.model, mech, guess) if guess else None)
+    given = _pairs(args.option, "--option")
+    lin = linearize(mech, op, args.method, eigs=None, **_method_options(args.method, given))
+    unknown = sorted(set(given) - {f.name for f in fields(options_class(args.method))})
+    if unknown:
+        raise MethodError(f"unknown option(s) {', '.join(unknown)} for method {args.method}")
+    outputs = [s for s in args.outputs.split(",") if s] if args.outputs else None
+    path = pathlib.Path(args.output)
+    if args.format and path.suffix.lower() != f".{args.format}":
+        path = path.with_name(path.name + f".{args.format}")
+    if args.descriptor:
+        if args.dt is not None:
+            raise MethodError("--dt applies to state-space models; a descriptor is exported in continuous time")
+        system = lin.to_descriptor(outputs)
+    else:
+        system = lin.to_statespace(outputs, dt=args.dt)
+    return str(export(system, path, overwrite=args.overwrite))
+
+
 def _print_linearize(doc: dict) -> None:
     eq = doc["equilibrium"]
     print(f"{doc['model']}  " + " ".join(f"{k}={v:g}" for k, v in doc["parameters"].items()))
@@ -169,6 +198,18 @@ def _parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("reproduce", help="the paper's Tables 1, 2 and the singular case beside ours")
     rp.add_argument("--json", action="store_true")
     rp.add_argument("--repeats", type=int, default=21, help="timing repeats (median)")
+    ep = sub.add_parser("export", help="linearize a gallery model and write its state space to .mat/.npz")
+    ep.add_argument("model")
+    ep.add_argument("-p", "--param", action="append", metavar="NAME=VALUE", help="model parameter (repeatable)")
+    ep.add_argument("--method", default="mcs", choices=METHODS)
+    ep.add_argument("-O", "--option", action="append", metavar="NAME=VALUE", help="method option (repeatable)")
+    ep.add_argument("--guess", action="append", metavar="COORD=VALUE", help="initial guess for a coordinate")
+    ep.add_argument("--format", choices=("mat", "npz"), help="file format (default: from the file name)")
+    ep.add_argument("-o", "--output", required=True, help="file to write")
+    ep.add_argument("--outputs", help="comma-separated output names (default: the model's)")
+    ep.add_argument("--descriptor", action="store_true", help="RCS: export E, A, B, C, D instead of the reduction")
+    ep.add_argument("--dt", type=float, help="zero-order-hold discretisation with this sample time [s]")
+    ep.add_argument("--overwrite", action="store_true", help="replace an existing file")
     bp = sub.add_parser("bench", help="time the three methods")
     bp.add_argument("--json", action="store_true")
     bp.add_argument("--repeats", type=int, default=21)
@@ -190,6 +231,8 @@ def _run(args) -> int:
         elif args.command == "linearize":
             doc = _linearize(args)
             print(json.dumps(doc, indent=1)) if args.json else _print_linearize(doc)
+        elif args.command == "export":
+            print(_export(args))
         elif args.command == "reproduce":
             from .reproduce import format_report, reproduce
 

@@ -145,18 +145,23 @@ class Linearization:
                 "coordinates": list(self.coordinates), "q0": op.q, "qd0": op.qd, "u0": op.u, "lambda0": op.lam,
                 "y0": self.y0}
 
-    def to_statespace(self, outputs=None):
+    def to_statespace(self, outputs=None, dt: float | None = None):
         r"""A python-control ``StateSpace`` with named states, inputs and outputs.
 
         MCS: x = [δz; δż] (2(n − r) states), UCS: x = [δq; δq̇] (2n),
         RCS: the exact finite part of the descriptor by ordered QZ
         (:meth:`DescriptorSystem.to_statespace`).  Outputs are deviations
-        δy = y − y0 (``y0`` is kept in the attribute).
+        δy = y − y0 (``y0`` is kept in the attribute).  With ``dt`` the
+        zero-order-hold discretisation.  The operating point, method, options
+        and model travel in the attribute ``linexport_metadata`` (and into
+        :func:`linexport.export`).
         """
         import control as ct
 
+        from ..systems.descriptor import finish_statespace
+
         if self.method == "rcs":
-            return self.to_descriptor(outputs).to_statespace()
+            return self.to_descriptor(outputs).to_statespace(dt)
         idx = self._output_names(outputs)
         k = self.M.shape[0]
         if 2 * k > 6000:
@@ -173,8 +178,9 @@ class Linearization:
         if self.method == "mcs":
             R = self.R.toarray()
             Cq, Cqd = Cq @ R, Cqd @ R
-        return ct.ss(A, B, np.hstack([Cq, Cqd]), self.Du[idx], states=list(self.state_names()),
-                     inputs=list(self.inputs), outputs=[self.outputs[i] for i in idx])
+        sys = ct.ss(A, B, np.hstack([Cq, Cqd]), self.Du[idx], states=list(self.state_names()),
+                    inputs=list(self.inputs), outputs=[self.outputs[i] for i in idx])
+        return finish_statespace(sys, dt, self._metadata())
     def eigenvalues(self) -> np.ndarray:
         """The physical eigenvalues (sorted by modulus); spurious ones are in ``spectrum.spurious``."""
         if self.spectrum is None:

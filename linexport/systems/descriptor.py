@@ -33,7 +33,7 @@ import scipy.sparse as sp
 from ..errors import ConvergenceError, MethodError
 from ..matrices import _equilibration, to_dense
 
-__all__ = ["DescriptorSystem", "descriptor"]
+__all__ = ["DescriptorSystem", "descriptor", "finish_statespace"]
 
 
 def _frozen(x):
@@ -93,10 +93,12 @@ class DescriptorSystem:
             out[i] = self.C @ np.linalg.solve(1j * w * self.E - self.A, self.B) + self.D
         return out
 
-    def to_statespace(self):
+    def to_statespace(self, dt: float | None = None):
         """The exactly equivalent python-control StateSpace of the finite subsystem (ordered QZ).
 
         Its states are QZ coordinates of the finite part, named ``x0, x1, …``.
+        With ``dt`` the zero-order-hold discretisation (python-control ``sample``).
+        The descriptor's metadata travel in the attribute ``linexport_metadata``.
         """
         import control as ct
 
@@ -143,8 +145,19 @@ class DescriptorSystem:
             B1, C1, D = Bq, Cz, self.D
         A_ss = np.linalg.solve(E11, A11)
         B_ss = np.linalg.solve(E11, B1)
-        return ct.ss(A_ss, B_ss, C1, D, states=[f"x{i}" for i in range(nf)], inputs=list(self.inputs),
-                     outputs=list(self.outputs))
+        sys = ct.ss(A_ss, B_ss, C1, D, states=[f"x{i}" for i in range(nf)], inputs=list(self.inputs),
+                    outputs=list(self.outputs))
+        return finish_statespace(sys, dt, self.metadata)
+
+
+def finish_statespace(sys, dt, meta):
+    """Discretise (zero-order hold) if ``dt`` is given and attach linexport's metadata."""
+    if dt is not None:
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not np.isfinite(dt) or dt <= 0:
+            raise MethodError(f"dt: expected a positive sample time, received {dt!r}")
+        sys = sys.sample(float(dt), method="zoh", copy_names=True)
+    sys.linexport_metadata = {**dict(meta), "dt": 0.0 if dt is None else float(dt)}
+    return sys
 
 
 def descriptor(E, A, B, C, D=None, *, states=None, inputs=None, outputs=None, n_finite=None,

@@ -1,0 +1,184 @@
+r"""Export and load linear models: MATLAB ``.mat`` (scipy.io) and NumPy ``.npz``.
+
+Both formats hold the same fields (see the README for the full list):
+
+* ``A, B, C, D`` (and ``E`` for a descriptor system), float64;
+* ``states, inputs, outputs``: names (a cell array in .mat, a unicode array in .npz);
+* ``dt``: 0 for continuous time, the sample time otherwise;
+* ``kind``: ``"statespace"`` or ``"descriptor"``;
+* ``q0, qd0, u0, lambda0, y0`` and ``coordinates``: the operating point;
+* ``model, method, options, parameters``: where the model came from (options and
+  parameters as JSON text);
+* ``linexport_version`` and ``linexport_format`` (``"linexport-export/1"``), by which
+  :func:`load` recognises its files.
+
+Files are written atomically: to a temporary file in the target directory,
+flushed and fsync'ed, then renamed over the target, so a failed write leaves
+no partial file and never half-overwrites an existing one.  An existing file
+is only replaced with ``overwrite=True``.  ``.npz`` files are read with
+``allow_pickle=False``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import tempfile
+
+import numpy as np
+import scipy.io
+
+from ..errors import ExportError
+from ..systems import DescriptorSystem, descriptor
+
+__all__ = ["FORMAT", "export", "load", "metadata"]
+
+FORMAT = "linexport-export/1"
+_META_ARRAYS = ("q0", "qd0", "u0", "lambda0", "y0")
+
+
+def metadata(system) -> dict:
+    """The linexport metadata carried by a StateSpace or DescriptorSystem (may be empty)."""
+    if isinstance(system, DescriptorSystem):
+        return dict(system.metadata)
+    return dict(getattr(system, "linexport_metadata", {}) or {})
+
+
+def _fields(system) -> dict:
+    from .. import __version__
+
+    meta = metadata(system)
+    if isinstance(system, DescriptorSystem):
+        mats = {"E": system.E, "A": system.A, "B": system.B, "C": system.C, "D": system.D}
+        names = (system.states, system.inputs, system.outputs)
+        kind, dt = "descriptor", 0.0
+    else:
+        import control as ct
+
+        if not isinstance(system, ct.StateSpace):
+            raise ExportError(f"export: expected a control.StateSpace or a linexport.DescriptorSystem, "
+                              f"received {type(system).__name__}")
+        mats = {"A": system.A, "B": system.B, "C": system.C, "D": system.D}
+        names = (system.state_labels, system.input_labels, system.output_labels)
+        kind = "statespace"
+        dt = 0.0 if system.dt in (0, None) else float(True if system.dt is True else system.dt)
+    out = {k: np.array(v, dtype=float) for k, v in mats.items()}
+    out.update(states=list(names[0]), inputs=list(names[1]), outputs=list(names[2]), dt=dt, kind=kind,
+               model=str(meta.get("model", "")), method=str(meta.get("method", "")),
+               options=json.dumps(meta.get("options", {})), parameters=json.dumps(meta.get("parameters", {})),
+               coordinates=list(meta.get("coordinates", [])), linexport_version=__version__,
+               linexport_format=FORMAT)
+    for key in _META_ARRAYS:
+        out[key] = np.array(meta.get(key, []), dtype=float).ravel()
+    return out
+
+
+def _names(x) -> np.ndarray:
+    return np.array([str(s) for s in x], dtype=np.str_)
+
+
+def export(system, path, *, overwrite: bool = False) -> pathlib.Path:
+    """Write ``system`` to ``path`` (``.mat`` or ``.npz``, from the suffix), atomically.
+
+    Parameters
+    ----------
+    system : control.StateSpace or DescriptorSystem
+        From ``Linearization.to_statespace()`` / ``to_descriptor()``.
+    path : str or Path
+        Target file; its directory must exist.
+    overwrite : bool
+        Replace an existing file (atomically).  Without it an existing file is an error.
+    """
+    path = pathlib.Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".mat", ".npz"):
+        raise ExportError(f"export: expected a .mat or .npz file name, received {path.name!r}")
+    if path.exists() and not overwrite:
+        raise ExportError(f"export: {path} exists; pass overwrite=True (--overwrite) to replace it")
+    if not path.parent.is_dir():
+        raise ExportError(f"export: directory {path.parent} does not exist")
+    fields = _fields(system)
+    tmp = None
+    try:
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.stem}.", suffix=suffix,
+                                         delete=False) as fh:
+            tmp = fh.name
+            if suffix == ".mat":
+                mat = dict(fields)
+                for key in ("states", "inputs", "outputs", "coordinates"):
+                    cell = np.empty((len(mat[key]),), dtype=object)
+                    cell[:] = mat[key]
+                    mat[key] = cell
+                scipy.io.savemat(fh.file, mat, do_compression=False, oned_as="column")
+            else:
+                npz = {k: (_names(v) if k in ("states", "inputs", "outputs", "coordinates") else
+                           np.array(v) if not isinstance(v, np.ndarray) else v) for k, v in fields.items()}
+                np.savez(fh.file, **npz)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        tmp = None
+    except OSError as exc:
+        raise ExportError(f"export: cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def _text(x) -> str:
+    x = np.asarray(x)
+    return str(x.item()) if x.size == 1 else "" if x.size == 0 else str(x.ravel()[0])
+
+
+def _name_list(x) -> list[str]:
+    x = np.asarray(x, dtype=object).ravel()
+    out = []
+    for item in x:
+        item = np.asarray(item)
+        out.append(str(item.item()) if item.size == 1 else "".join(map(str, item.ravel())))
+    return out
+
+
+def load(path):
+    """Read a linexport export back: a control.StateSpace (with ``linexport_metadata``) or a DescriptorSystem."""
+    import control as ct
+
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ExportError(f"load: no such file {path}")
+    try:
+        if path.suffix.lower() == ".mat":
+            raw = scipy.io.loadmat(path, squeeze_me=False, chars_as_strings=True)
+            get = {k: v for k, v in raw.items() if not k.startswith("__")}
+        elif path.suffix.lower() == ".npz":
+            with np.load(path, allow_pickle=False) as z:
+                get = {k: z[k] for k in z.files}
+        else:
+            raise ExportError(f"load: expected a .mat or .npz file, received {path.name!r}")
+    except (ValueError, OSError, EOFError) as exc:
+        raise ExportError(f"load: {path} is not a readable .mat/.npz file ({exc})") from None
+    if _text(get.get("linexport_format", "")) != FORMAT:
+        raise ExportError(f"load: {path} is not a linexport export (no linexport_format = {FORMAT!r})")
+    try:
+        mats = {k: np.array(get[k], dtype=float) for k in ("A", "B", "C", "D")}
+        n, nu, ny = mats["A"].shape[0], mats["B"].shape[1], mats["C"].shape[0]
+        names = [_name_list(get[k]) if np.asarray(get[k]).size else [] for k in ("states", "inputs", "outputs")]
+        meta = {"model": _text(get["model"]), "method": _text(get["method"]),
+                "options": json.loads(_text(get["options"]) or "{}"),
+                "parameters": json.loads(_text(get["parameters"]) or "{}"),
+                "coordinates": _name_list(get["coordinates"]) if np.asarray(get["coordinates"]).size else [],
+                "linexport_version": _text(get["linexport_version"])}
+        for key in _META_ARRAYS:
+            meta[key] = np.array(get[key], dtype=float).ravel()
+        kind, dt = _text(get["kind"]), float(np.asarray(get["dt"]).ravel()[0])
+    except (KeyError, ValueError, IndexError) as exc:
+        raise ExportError(f"load: {path} is a damaged linexport export ({exc})") from None
+    if kind == "descriptor":
+        return descriptor(np.array(get["E"], dtype=float), mats["A"], mats["B"], mats["C"], mats["D"],
+                          states=names[0], inputs=names[1], outputs=names[2], metadata=meta)
+    sys = ct.ss(mats["A"], mats["B"], mats["C"], mats["D"], dt if dt > 0 else 0,
+                states=names[0] or n, inputs=names[1] or nu, outputs=names[2] or ny)
+    sys.linexport_metadata = meta
+    return sys

@@ -1,0 +1,109 @@
+"""Export to .mat/.npz and load back: exact round trips, names, metadata, atomic writes, bad input."""
+
+import os
+
+import numpy as np
+import pytest
+import scipy.io
+
+import linexport as lx
+from linexport.cli import main
+from models import fourbar
+
+
+@pytest.fixture(scope="module")
+def lins():
+    mech = fourbar.build(N=5, c=1.0)
+    op = lx.static_equilibrium(mech)
+    return {m: lx.linearize(mech, op, m) for m in lx.METHODS}
+
+
+@pytest.mark.parametrize("suffix", [".mat", ".npz"])
+@pytest.mark.parametrize("kind", ["mcs", "rcs", "rcs-descriptor", "mcs-discrete"])
+def test_round_trip_is_exact(tmp_path, lins, suffix, kind):
+    method = kind.split("-")[0]
+    if kind.endswith("descriptor"):
+        system = lins[method].to_descriptor()
+    else:
+        system = lins[method].to_statespace(dt=0.01 if kind.endswith("discrete") else None)
+    back = lx.load(lx.export(system, tmp_path / f"plant{suffix}"))
+    if isinstance(system, lx.DescriptorSystem):
+        for k in "EABCD":
+            assert np.array_equal(getattr(system, k), getattr(back, k))  # bitwise
+        assert back.states == system.states and back.outputs == system.outputs
+        meta = back.metadata
+    else:
+        for k in "ABCD":
+            assert np.array_equal(getattr(system, k), getattr(back, k))
+        assert back.state_labels == system.state_labels and back.output_labels == system.output_labels
+        assert back.input_labels == ["tau"]
+        assert back.dt == system.dt
+        meta = back.linexport_metadata
+    assert meta["model"] == "fourbar" and meta["method"] == method
+    assert meta["parameters"]["N"] == 5 and meta["parameters"]["c"] == 1.0
+    assert np.array_equal(meta["q0"], lins[method].operating_point.q)
+    assert meta["linexport_version"] == lx.__version__
+
+
+def test_mat_is_matlab_shaped(tmp_path, lins):
+    path = lx.export(lins["rcs"].to_descriptor(), tmp_path / "d.mat")
+    info = dict((name, (shape, cls)) for name, shape, cls in scipy.io.whosmat(path))
+    assert info["E"][1] == "double" and info["states"][1] == "cell" and info["outputs"][1] == "cell"
+    assert {"A", "B", "C", "D", "E", "q0", "qd0", "u0", "lambda0", "dt", "model", "method"} <= set(info)
+
+
+def test_existing_file_is_kept_and_writes_are_atomic(tmp_path, lins, monkeypatch):
+    target = tmp_path / "plant.npz"
+    sys = lins["mcs"].to_statespace()
+    lx.export(sys, target)
+    before = target.read_bytes()
+    with pytest.raises(lx.ExportError, match="exists"):
+        lx.export(sys, target)
+
+    def broken(src, dst):  # the rename fails: no partial file, the old file untouched
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", broken)
+    with pytest.raises(lx.ExportError, match="cannot write"):
+        lx.export(lins["ucs"].to_statespace(), target, overwrite=True)
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plant.npz"]
+
+
+def test_bad_files(tmp_path, lins):
+    junk = tmp_path / "junk.npz"
+    np.savez(junk, A=np.eye(2))
+    with pytest.raises(lx.ExportError, match="not a linexport export"):
+        lx.load(junk)
+    (tmp_path / "x.npz").write_bytes(b"not a zip")
+    with pytest.raises(lx.ExportError, match="not a readable"):
+        lx.load(tmp_path / "x.npz")
+    with pytest.raises(lx.ExportError, match="no such file"):
+        lx.load(tmp_path / "missing.mat")
+    with pytest.raises(lx.ExportError, match=".mat or .npz"):
+        lx.export(lins["mcs"].to_statespace(), tmp_path / "plant.txt")
+    with pytest.raises(lx.ExportError, match="does not exist"):
+        lx.export(lins["mcs"].to_statespace(), tmp_path / "nodir" / "plant.mat")
+    with pytest.raises(lx.ExportError, match="expected a control.StateSpace"):
+        lx.export("plant", tmp_path / "plant.mat")
+    with pytest.raises(lx.MethodError, match="positive sample time"):
+        lins["mcs"].to_statespace(dt=0.0)
+
+
+def test_discretisation_is_zero_order_hold(lins):
+    import scipy.linalg as sla
+
+    c = lins["mcs"].to_statespace()
+    d = lins["mcs"].to_statespace(dt=0.05)
+    np.testing.assert_allclose(d.A, sla.expm(0.05 * c.A), rtol=1e-12)
+
+
+def test_cli_export(tmp_path, capsys):
+    out = tmp_path / "plant.mat"
+    assert main(["export", "fourbar", "-p", "N=5", "--method", "rcs", "--format", "mat", "-o", str(out)]) == 0
+    sys = lx.load(out)
+    assert sys.nstates == 2 and sys.output_labels == ["phi", "xBN", "yBN"]
+    assert main(["export", "fourbar", "--method", "rcs", "--descriptor", "-o", str(tmp_path / "d.npz")]) == 0
+    assert isinstance(lx.load(tmp_path / "d.npz"), lx.DescriptorSystem)
+    assert main(["export", "fourbar", "-o", str(out)]) == 1
+    assert "exists" in capsys.readouterr().err
