@@ -81,3 +81,34 @@ def test_pendulum_descriptor_reduction():
     w = np.logspace(-1, 2, 25)
     ref = freq(sm, w)
     assert np.max(np.abs(freq(sr, w) - ref)) <= 1e-8 * np.max(np.abs(ref))
+
+
+@pytest.mark.parametrize("method", ["mcs", "rcs", "ucs"])
+def test_modal_rom_matches_below_its_highest_mode(method):
+    """6 modes of the flexible pendulum (up to 50.7 rad/s) reproduce the full model below 30 rad/s."""
+    mech = flexible_pendulum.build(n_p=20)
+    op = lx.static_equilibrium(mech)
+    outs = ["th1", "tip_deflection"]
+    full = lx.linearize(mech, op, "mcs").to_statespace(outputs=outs)
+    lin = lx.linearize(mech, op, method, eigs=None, **({"alpha": 1e7} if method == "ucs" else {}))
+    rom = lin.to_statespace(outputs=outs, modes=6)
+    assert rom.nstates == 12
+    w = np.logspace(-1, np.log10(30.0), 40)
+    G, Gr = freq(full, w), freq(rom, w)
+    err = np.max(np.abs(Gr - G) / np.abs(G).max(axis=0, keepdims=True))
+    assert err < (1e-3 if method != "ucs" else 1e-2)
+    # exact at zero frequency (residual flexibility)
+    g0 = full.dcgain()
+    np.testing.assert_allclose(rom.dcgain(), g0, rtol=1e-6 if method != "ucs" else 1e-3, atol=1e-6 * np.abs(g0).max())
+
+
+def test_descriptor_modal_rom_and_errors():
+    mech = flexible_pendulum.build(n_p=6)
+    op = lx.static_equilibrium(mech)
+    lin = lx.linearize(mech, op, "rcs", eigs=None)
+    rom = lin.to_descriptor(outputs=["th1"]).to_statespace(modes=2)
+    s = np.sort(np.abs(np.linalg.eigvals(rom.A)))
+    np.testing.assert_allclose(s[[0, 2]], np.abs(lx.linearize(mech, op, "mcs", eigs=2).eigenvalues())[[0, 2]],
+                               rtol=1e-8)
+    with pytest.raises(lx.MethodError, match="degrees of freedom"):
+        lin.to_statespace(modes=10_000)

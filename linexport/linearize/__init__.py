@@ -108,6 +108,7 @@ def linearize(
     else:
         op_used = op
         M, C, K, F, op, phi_q, residuals = linearize_ucs(mech, op, opts)
+        G = phi_q
         if op is not op_used:
             times["equilibrium"] = op.seconds
         rank = op.constraint_rank

@@ -52,7 +52,8 @@ class Linearization:
         Second-order matrices: (M_r, C_r, K_r, F_r), (M_q, C_q, K_q, ∂f/∂u)
         or (M_p, C_p, K_p, F_p).
     G : scipy.sparse.csc_array or None
-        RCS: the retained (linearly independent) rows of Φ_q, r × n.
+        RCS: the retained (linearly independent) rows of Φ_q, r × n; UCS: Φ_q
+        at the penalty equilibrium (used to tell spurious modes apart).
     R : scipy.sparse.csc_array or None
         MCS: the velocity transformation q̇ = R ż at the operating point.
     n, m : int
@@ -145,21 +146,68 @@ class Linearization:
                 "coordinates": list(self.coordinates), "q0": op.q, "qd0": op.qd, "u0": op.u, "lambda0": op.lam,
                 "y0": self.y0}
 
-    def to_statespace(self, outputs=None, dt: float | None = None):
+    def _state_output_matrix(self, idx) -> np.ndarray:
+        Cq, Cqd = self.Cq[idx], self.Cqd[idx]
+        if self.method == "mcs":
+            R = self.R.toarray()
+            return np.hstack([Cq @ R, Cqd @ R])
+        if self.method == "rcs":
+            return np.hstack([Cq, Cqd, np.zeros((len(idx), self.G.shape[0]))])
+        return np.hstack([Cq, Cqd])
+
+    def modal_statespace(self, modes: int, outputs=None, *, sigma: complex = 0.0, dt: float | None = None,
+                         static_correction: bool = True):
+        """A reduced-order StateSpace from the ``modes`` modes nearest ``sigma`` (sparse eigen-solver).
+
+        Each mode contributes two real states (a conjugate pair) or one (a
+        real eigenvalue), named ``mode{i}_re``, ``mode{i}_im`` / ``mode{i}``;
+        see :mod:`linexport.systems.modal`.  Spurious eigenvalues (RCS
+        infinite, UCS penalty) are never kept.
+        """
+        import control as ct
+
+        from ..systems.descriptor import finish_statespace
+        from ..systems.modal import modal_realization
+
+        idx = self._output_names(outputs)
+        if modes > self.dof:
+            raise MethodError(f"modes: {modes} requested, the linearization has {self.dof} degrees of freedom")
+        E, A, B = self.pencil()
+        Ar, Br, Cr, Dr, s = modal_realization(
+            E, A, B, self._state_output_matrix(idx), self.Du[idx], modes, sigma=sigma,
+            n=self.n if self.method == "ucs" else None, phi_q=self.G if self.method == "ucs" else None,
+            static_correction=static_correction)
+        names, i = [], 0
+        for v in s[np.lexsort((s.imag, np.round(np.abs(s), 12)))]:
+            if v.imag > 1e-9 * max(abs(v), 1.0):
+                names += [f"mode{i}_re", f"mode{i}_im"]
+                i += 1
+            elif abs(v.imag) <= 1e-9 * max(abs(v), 1.0):
+                names.append(f"mode{i}")
+                i += 1
+        if len(names) != Ar.shape[0]:
+            names = [f"x{j}" for j in range(Ar.shape[0])]
+        sys = ct.ss(Ar, Br, Cr, Dr, states=names, inputs=list(self.inputs), outputs=[self.outputs[j] for j in idx])
+        return finish_statespace(sys, dt, {**self._metadata(), "modes": int(modes)})
+
+    def to_statespace(self, outputs=None, dt: float | None = None, modes: int | None = None):
         r"""A python-control ``StateSpace`` with named states, inputs and outputs.
 
         MCS: x = [δz; δż] (2(n − r) states), UCS: x = [δq; δq̇] (2n),
         RCS: the exact finite part of the descriptor by ordered QZ
         (:meth:`DescriptorSystem.to_statespace`).  Outputs are deviations
         δy = y − y0 (``y0`` is kept in the attribute).  With ``dt`` the
-        zero-order-hold discretisation.  The operating point, method, options
-        and model travel in the attribute ``linexport_metadata`` (and into
-        :func:`linexport.export`).
+        zero-order-hold discretisation; with ``modes`` the modal reduced-order
+        model of :meth:`modal_statespace`.  The operating point, method,
+        options and model travel in the attribute ``linexport_metadata`` (and
+        into :func:`linexport.export`).
         """
         import control as ct
 
         from ..systems.descriptor import finish_statespace
 
+        if modes is not None:
+            return self.modal_statespace(modes, outputs, dt=dt)
         if self.method == "rcs":
             return self.to_descriptor(outputs).to_statespace(dt)
         idx = self._output_names(outputs)
@@ -174,11 +222,7 @@ class Linearization:
             raise MethodError(f"to_statespace: the {self.method.upper()} mass matrix is singular") from None
         A = np.block([[np.zeros((k, k)), np.eye(k)], [-MK, -MC]])
         B = np.vstack([np.zeros((k, F.shape[1])), MF])
-        Cq, Cqd = self.Cq[idx], self.Cqd[idx]
-        if self.method == "mcs":
-            R = self.R.toarray()
-            Cq, Cqd = Cq @ R, Cqd @ R
-        sys = ct.ss(A, B, np.hstack([Cq, Cqd]), self.Du[idx], states=list(self.state_names()),
+        sys = ct.ss(A, B, self._state_output_matrix(idx), self.Du[idx], states=list(self.state_names()),
                     inputs=list(self.inputs), outputs=[self.outputs[i] for i in idx])
         return finish_statespace(sys, dt, self._metadata())
     def eigenvalues(self) -> np.ndarray:

@@ -93,8 +93,11 @@ class DescriptorSystem:
             out[i] = self.C @ np.linalg.solve(1j * w * self.E - self.A, self.B) + self.D
         return out
 
-    def to_statespace(self, dt: float | None = None):
+    def to_statespace(self, dt: float | None = None, modes: int | None = None, sigma: complex = 0.0):
         """The exactly equivalent python-control StateSpace of the finite subsystem (ordered QZ).
+
+        With ``modes`` instead the modal reduced-order model from the ``modes``
+        modes nearest ``sigma`` (sparse shift-invert; :mod:`linexport.systems.modal`).
 
         Its states are QZ coordinates of the finite part, named ``x0, x1, …``.
         With ``dt`` the zero-order-hold discretisation (python-control ``sample``).
@@ -102,6 +105,13 @@ class DescriptorSystem:
         """
         import control as ct
 
+        if modes is not None:
+            from .modal import modal_realization
+
+            Ar, Br, Cr, Dr, _ = modal_realization(self.E, self.A, self.B, self.C, self.D, modes, sigma=sigma)
+            sys = ct.ss(Ar, Br, Cr, Dr, states=[f"x{i}" for i in range(Ar.shape[0])], inputs=list(self.inputs),
+                        outputs=list(self.outputs))
+            return finish_statespace(sys, dt, {**self.metadata, "modes": int(modes)})
         # Ruiz equilibration (D1 A D2, D1 E D2, D1 B, C D2) leaves the transfer function unchanged
         r, c = _equilibration(np.abs(self.A) + np.abs(self.E))
         A, E = r[:, None] * self.A * c[None, :], r[:, None] * self.E * c[None, :]
