@@ -135,7 +135,7 @@ def linearize(
         return lin
     t1 = time.perf_counter()
     dense = use_dense(mech.n) and eigs == "all"
-    E, A, _ = first_order_pencil(M, C, K, F, G, dense)
+    E, A, _ = first_order_pencil(M, C, K, F, G if method == "rcs" else None, dense)
     spec = spectrum(method, A, E, mech.n, dof, rank, phi_q, None if eigs == "all" else int(eigs), sigma)
     times["eigen"] = time.perf_counter() - t1
     object.__setattr__(lin, "spectrum", spec)
