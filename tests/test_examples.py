@@ -26,3 +26,16 @@ def test_stability_fourbar(tmp_path):
     # stiffer: more upright, and slower as the branch approaches the pitchfork at k_c
     assert np.all(np.diff(phi0) < 0) and np.all(np.diff(s1.imag) < 0)
     assert np.all(s1.real < 0)
+
+
+def test_lqr_fourbar(tmp_path):
+    """The upright equilibrium is unstable (closed form s = sqrt((2 g m l - k l^2 / 2) / I) for N = 1, with
+    I = m l^2 (2/3 + 1)); open loop the nonlinear linkage falls, with LQR it returns."""
+    res = load("lqr_fourbar").main(["--out", str(tmp_path)])
+    assert (tmp_path / "lqr_fourbar.png").stat().st_size > 10_000
+    s = res["eigenvalues"]
+    assert np.max(s.real) == pytest.approx(np.sqrt((9.81 * 2 - 25 / 2) / (5 / 3)), rel=1e-10)
+    up = np.pi / 2
+    open_phi, closed_phi = res["open"].y[0], res["closed"].y[0]
+    assert np.max(np.abs(open_phi - up)) > 0.5  # falls towards the leaning equilibrium
+    assert abs(closed_phi[-1] - up) < 1e-3 and np.max(np.abs(closed_phi - up)) <= 0.1 + 1e-9
