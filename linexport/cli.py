@@ -13,7 +13,8 @@ Commands
 ``linexport bench [--json]``
     Timings of the three methods (see ``linexport.bench``).
 
-Errors print one line on stderr and exit with status 1 (2 for usage errors).
+Errors print one line on stderr and exit with status 1 (2 for usage errors,
+3 for an unexpected internal error, which is a bug to report).
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ def _linearize(args) -> dict:
         "results": [],
     }
     for meth in methods:
-        lin = linearize(mech, op, meth, eigs=args.eigs if args.eigs else "all", sigma=args.sigma,
+        lin = linearize(mech, op, meth, eigs="all" if args.eigs is None else args.eigs, sigma=args.sigma,
                         **_method_options(meth, given))
         lop = lin.operating_point
         times = {"equilibrium": op.seconds, **dict(lin.times)}
@@ -142,7 +143,7 @@ def _export(args) -> str:
     outputs = [s for s in args.outputs.split(",") if s] if args.outputs else None
     path = pathlib.Path(args.output)
     if args.format and path.suffix.lower() != f".{args.format}":
-        path = path.with_name(path.name + f".{args.format}")
+        raise ParameterError(f"--format {args.format} does not match the file name {path.name!r}")
     if args.descriptor:
         if args.dt is not None:
             raise MethodError("--dt applies to state-space models; a descriptor is exported in continuous time")

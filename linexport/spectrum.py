@@ -155,9 +155,13 @@ def _shift_invert(A, E, nev: int, sigma: complex):
         raise ConvergenceError(f"A - sigma E is singular at sigma = {sigma} ({exc}); "
                                "choose another shift (sigma=...)") from None
     dtype = complex if np.iscomplexobj(shifted.data) else float
+    N = A.shape[0]
+    if nev >= N - 1:
+        raise MethodError(f"{nev} eigenpairs requested from a pencil of size {N}: too many for ARPACK")
     op = spla.LinearOperator(A.shape, matvec=lambda x: lu.solve(np.asarray(E @ x, dtype=dtype)), dtype=dtype)
+    v0 = np.ones(N, dtype=dtype) / np.sqrt(N)  # a fixed start: the same eigenpairs on every run
     try:
-        nu, V = spla.eigs(op, k=nev, which="LM", tol=0, ncv=min(A.shape[0] - 1, max(2 * nev + 1, 30)))
+        nu, V = spla.eigs(op, k=nev, which="LM", tol=0, v0=v0, ncv=min(N, max(2 * nev + 1, 30)))
     except spla.ArpackNoConvergence as exc:
         raise ConvergenceError(f"ARPACK did not converge for {nev} eigenpairs near {sigma} ({exc})") from None
     return sigma + 1.0 / nu, V
@@ -270,7 +274,7 @@ def spectrum(method: str, A, E, n: int, dof: int, rank: int, phi_q=None, k: int 
         extra = 2 * rank + 4 if method == "ucs" else 2
         nev = 2 * k + extra
         while True:
-            if nev >= As.shape[0] - 1:  # ARPACK needs nev < N - 1: the whole spectrum is cheaper
+            if nev >= As.shape[0] - 2:  # ARPACK needs nev < N - 1: the whole spectrum is cheaper
                 full = spectrum(method, A, E, n, dof, rank, phi_q, None, violation_tol=violation_tol)
                 idx = _first_modes(full.physical, k, sigma)
                 return Spectrum(full.physical[idx], full.spurious, infinite, full.criterion, full.separation,
@@ -294,7 +298,7 @@ def spectrum(method: str, A, E, n: int, dof: int, rank: int, phi_q=None, k: int 
                     crit = "none" if method == "mcs" else "shift-invert"
                     return Spectrum(s[idx][order], np.zeros(0, complex), infinite, crit, np.inf,
                                     np.zeros(idx.size), "shift-invert", k, sigma)
-            nev = min(2 * nev, As.shape[0] - 1)
+            nev = min(2 * nev, As.shape[0] - 2)
     if method == "mcs":
         return Spectrum(sort_eigenvalues(s), np.zeros(0, complex), 0, "none", np.inf, np.zeros(s.size), "qz")
     measure = _velocity_violation(phi_q, (c[:, None] * V)[:n])

@@ -107,3 +107,23 @@ def test_cli_export(tmp_path, capsys):
     assert isinstance(lx.load(tmp_path / "d.npz"), lx.DescriptorSystem)
     assert main(["export", "fourbar", "-o", str(out)]) == 1
     assert "exists" in capsys.readouterr().err
+
+
+def test_damaged_exports(tmp_path, lins):
+    good = lx.export(lins["rcs"].to_descriptor(), tmp_path / "d.mat")
+    raw = {k: v for k, v in scipy.io.loadmat(good).items() if not k.startswith("__")}
+    for change, name in ((lambda d: d.pop("E"), "noE"), (lambda d: d.update(kind="garbage"), "kind"),
+                         (lambda d: d.update(dt=-1.0), "dt"), (lambda d: d.update(A=np.eye(3)), "shape")):
+        bad = dict(raw)
+        change(bad)
+        scipy.io.savemat(tmp_path / f"{name}.mat", bad)
+        with pytest.raises(lx.ExportError, match="damaged"):
+            lx.load(tmp_path / f"{name}.mat")
+    assert lx.load(good).n_finite == 2  # the count of finite eigenvalues travels with the descriptor
+
+
+def test_cli_export_errors(tmp_path, capsys):
+    assert main(["export", "fourbar", "-o", str(tmp_path / "a.npz"), "--format", "mat"]) == 1
+    assert "does not match" in capsys.readouterr().err
+    assert main(["linearize", "fourbar", "--eigs", "0"]) == 1
+    assert "positive number of modes" in capsys.readouterr().err

@@ -112,3 +112,39 @@ def test_descriptor_modal_rom_and_errors():
                                rtol=1e-8)
     with pytest.raises(lx.MethodError, match="degrees of freedom"):
         lin.to_statespace(modes=10_000)
+
+
+def test_rcs_statespace_on_the_papers_pendulum():
+    """n_p = 50 (the paper's case): the RCS reduction exists and has the MCS eigenvalues."""
+    mech = flexible_pendulum.build(n_p=50)
+    op = lx.static_equilibrium(mech)
+    sys = lx.linearize(mech, op, "rcs", eigs=None).to_statespace(outputs=["th1"])
+    assert sys.nstates == 2 * (mech.n - mech.m)
+    s = np.linalg.eigvals(sys.A)
+    low = np.sort(np.abs(s.imag[s.imag > 0]))[:2]
+    np.testing.assert_allclose(low, [1.33573126, 3.52442542], rtol=1e-6)
+
+
+def test_modal_rom_near_a_complex_shift():
+    mech = flexible_pendulum.build(n_p=10)
+    op = lx.static_equilibrium(mech)
+    lin = lx.linearize(mech, op, "mcs", eigs=None)
+    rom = lin.to_statespace(outputs=["tip_deflection"], modes=1, sigma=9.4j)
+    assert rom.nstates == 2 and rom.state_labels == ["mode0_re", "mode0_im"]
+    np.testing.assert_allclose(np.abs(np.linalg.eigvals(rom.A)), 9.4175, rtol=1e-4)
+
+
+def test_eigs_near_the_number_of_modes():
+    mech = flexible_pendulum.build(n_p=1)
+    op = lx.static_equilibrium(mech)
+    full = lx.linearize(mech, op, "mcs").eigenvalues()
+    part = lx.linearize(mech, op, "mcs", eigs=6).eigenvalues()
+    np.testing.assert_allclose(part, full[:12], rtol=1e-8)
+
+
+def test_partial_spectra_are_deterministic():
+    mech = flexible_pendulum.build(n_p=30)
+    op = lx.static_equilibrium(mech)
+    a = lx.linearize(mech, op, "rcs", eigs=4).eigenvalues()
+    b = lx.linearize(mech, op, "rcs", eigs=4).eigenvalues()
+    assert np.array_equal(a, b)

@@ -5,6 +5,7 @@ Both formats hold the same fields (see the README for the full list):
 * ``A, B, C, D`` (and ``E`` for a descriptor system), float64;
 * ``states, inputs, outputs``: names (a cell array in .mat, a unicode array in .npz);
 * ``dt``: 0 for continuous time, the sample time otherwise;
+* ``n_finite``: a descriptor's number of finite eigenvalues (−1 if unknown or a state space);
 * ``kind``: ``"statespace"`` or ``"descriptor"``;
 * ``q0, qd0, u0, lambda0, y0`` and ``coordinates``: the operating point;
 * ``model, method, options, parameters``: where the model came from (options and
@@ -29,7 +30,7 @@ import tempfile
 import numpy as np
 import scipy.io
 
-from ..errors import ExportError
+from ..errors import ExportError, LinexportError
 from ..systems import DescriptorSystem, descriptor
 
 __all__ = ["FORMAT", "export", "load", "metadata"]
@@ -53,6 +54,7 @@ def _fields(system) -> dict:
         mats = {"E": system.E, "A": system.A, "B": system.B, "C": system.C, "D": system.D}
         names = (system.states, system.inputs, system.outputs)
         kind, dt = "descriptor", 0.0
+        n_finite = -1 if system.n_finite is None else int(system.n_finite)
     else:
         import control as ct
 
@@ -61,14 +63,14 @@ def _fields(system) -> dict:
                               f"received {type(system).__name__}")
         mats = {"A": system.A, "B": system.B, "C": system.C, "D": system.D}
         names = (system.state_labels, system.input_labels, system.output_labels)
-        kind = "statespace"
+        kind, n_finite = "statespace", -1
         dt = 0.0 if system.dt in (0, None) else float(True if system.dt is True else system.dt)
     out = {k: np.array(v, dtype=float) for k, v in mats.items()}
     out.update(states=list(names[0]), inputs=list(names[1]), outputs=list(names[2]), dt=dt, kind=kind,
                model=str(meta.get("model", "")), method=str(meta.get("method", "")),
                options=json.dumps(meta.get("options", {})), parameters=json.dumps(meta.get("parameters", {})),
                coordinates=list(meta.get("coordinates", [])), linexport_version=__version__,
-               linexport_format=FORMAT)
+               linexport_format=FORMAT, n_finite=float(n_finite))
     for key in _META_ARRAYS:
         out[key] = np.array(meta.get(key, []), dtype=float).ravel()
     return out
@@ -173,12 +175,19 @@ def load(path):
         for key in _META_ARRAYS:
             meta[key] = np.array(get[key], dtype=float).ravel()
         kind, dt = _text(get["kind"]), float(np.asarray(get["dt"]).ravel()[0])
-    except (KeyError, ValueError, IndexError) as exc:
+        n_finite = int(np.asarray(get.get("n_finite", -1)).ravel()[0])
+        if kind not in ("statespace", "descriptor"):
+            raise ValueError(f"kind {kind!r}")
+        if not (np.isfinite(dt) and dt >= 0):
+            raise ValueError(f"dt = {dt}")
+        if kind == "descriptor":
+            return descriptor(np.array(get["E"], dtype=float), mats["A"], mats["B"], mats["C"], mats["D"],
+                              states=names[0], inputs=names[1], outputs=names[2],
+                              n_finite=None if n_finite < 0 else n_finite, metadata=meta)
+        sys = ct.ss(mats["A"], mats["B"], mats["C"], mats["D"], dt if dt > 0 else 0,
+                    states=names[0] or n, inputs=names[1] or nu, outputs=names[2] or ny)
+    except (KeyError, ValueError, IndexError, TypeError, ct.ControlDimension, ct.ControlArgument,
+            LinexportError) as exc:
         raise ExportError(f"load: {path} is a damaged linexport export ({exc})") from None
-    if kind == "descriptor":
-        return descriptor(np.array(get["E"], dtype=float), mats["A"], mats["B"], mats["C"], mats["D"],
-                          states=names[0], inputs=names[1], outputs=names[2], metadata=meta)
-    sys = ct.ss(mats["A"], mats["B"], mats["C"], mats["D"], dt if dt > 0 else 0,
-                states=names[0] or n, inputs=names[1] or nu, outputs=names[2] or ny)
     sys.linexport_metadata = meta
     return sys

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..equilibrium import OperatingPoint
-from ..errors import MethodError
+from ..errors import ConvergenceError, MethodError
 from ..matrices import block
 from ..spectrum import Spectrum
 
@@ -133,6 +133,9 @@ class Linearization:
             raise MethodError(f"to_descriptor: the {self.method.upper()} linearization is an ODE; use to_statespace()")
         idx = self._output_names(outputs)
         E, A, B = self.pencil()
+        if E.shape[0] > 6000:
+            raise MethodError(f"to_descriptor: a dense descriptor of {E.shape[0]} states is too large; use "
+                              "pencil() for the sparse matrices or to_statespace(modes=k) for a modal model")
         r = self.G.shape[0]
         C = np.hstack([self.Cq[idx], self.Cqd[idx], np.zeros((len(idx), r))])
         return descriptor(E.toarray(), A.toarray(), B.toarray(), C, self.Du[idx], states=self.state_names(),
@@ -170,27 +173,46 @@ class Linearization:
         from ..systems.modal import modal_realization
 
         idx = self._output_names(outputs)
-        if modes > self.dof:
-            raise MethodError(f"modes: {modes} requested, the linearization has {self.dof} degrees of freedom")
+        if not isinstance(modes, (int, np.integer)) or isinstance(modes, bool) or modes > 2 * self.dof:
+            raise MethodError(f"modes: {modes!r} requested, the linearization has at most {2 * self.dof} modes "
+                              f"({self.dof} degrees of freedom)")
         E, A, B = self.pencil()
         Ar, Br, Cr, Dr, s = modal_realization(
             E, A, B, self._state_output_matrix(idx), self.Du[idx], modes, sigma=sigma,
             n=self.n if self.method == "ucs" else None, phi_q=self.G if self.method == "ucs" else None,
             static_correction=static_correction)
-        names, i = [], 0
-        for v in s[np.lexsort((s.imag, np.round(np.abs(s), 12)))]:
-            if v.imag > 1e-9 * max(abs(v), 1.0):
-                names += [f"mode{i}_re", f"mode{i}_im"]
-                i += 1
-            elif abs(v.imag) <= 1e-9 * max(abs(v), 1.0):
-                names.append(f"mode{i}")
-                i += 1
-        if len(names) != Ar.shape[0]:
-            names = [f"x{j}" for j in range(Ar.shape[0])]
+        names = []
+        for i, v in enumerate(s):  # one value per block, in block order
+            names += [f"mode{i}"] if abs(v.imag) <= 1e-9 * max(abs(v), 1.0) else [f"mode{i}_re", f"mode{i}_im"]
         sys = ct.ss(Ar, Br, Cr, Dr, states=names, inputs=list(self.inputs), outputs=[self.outputs[j] for j in idx])
         return finish_statespace(sys, dt, {**self._metadata(), "modes": int(modes)})
 
-    def to_statespace(self, outputs=None, dt: float | None = None, modes: int | None = None):
+    def _nullspace_statespace(self, outputs, dt, why: str):
+        import control as ct
+        import scipy.linalg as sla
+
+        from ..systems.descriptor import finish_statespace
+
+        idx = self._output_names(outputs)
+        Nb = sla.null_space(self.G.toarray())
+        k = Nb.shape[1]
+        M, C, K = (Nb.T @ x.toarray() @ Nb for x in (self.M, self.C, self.K))
+        F = Nb.T @ self.F.toarray()
+        # mass-normalised coordinates η = Lᵀξ (M = L Lᵀ): A holds L⁻¹KL⁻ᵀ, not the ill-conditioned M⁻¹K
+        try:
+            L = np.linalg.cholesky(0.5 * (M + M.T))
+        except np.linalg.LinAlgError:
+            raise MethodError("to_statespace: the reduced mass matrix is not positive definite") from None
+        Li = sla.solve_triangular(L, np.eye(k), lower=True)
+        A = np.block([[np.zeros((k, k)), np.eye(k)], [-Li @ K @ Li.T, -Li @ C @ Li.T]])
+        B = np.vstack([np.zeros((k, F.shape[1])), Li @ F])
+        Cx = np.hstack([self.Cq[idx] @ Nb @ Li.T, self.Cqd[idx] @ Nb @ Li.T])
+        sys = ct.ss(A, B, Cx, self.Du[idx], states=[f"x{i}" for i in range(2 * k)], inputs=list(self.inputs),
+                    outputs=[self.outputs[i] for i in idx])
+        return finish_statespace(sys, dt, {**self._metadata(), "reduction": f"null-space (ordered QZ: {why})"})
+
+    def to_statespace(self, outputs=None, dt: float | None = None, modes: int | None = None,
+                      sigma: complex = 0.0):
         r"""A python-control ``StateSpace`` with named states, inputs and outputs.
 
         MCS: x = [δz; δż] (2(n − r) states), UCS: x = [δq; δq̇] (2n),
@@ -207,9 +229,14 @@ class Linearization:
         from ..systems.descriptor import finish_statespace
 
         if modes is not None:
-            return self.modal_statespace(modes, outputs, dt=dt)
+            return self.modal_statespace(modes, outputs, sigma=sigma, dt=dt)
         if self.method == "rcs":
-            return self.to_descriptor(outputs).to_statespace(dt)
+            try:
+                return self.to_descriptor(outputs).to_statespace(dt)
+            except ConvergenceError as exc:
+                # the reordering of an ill-conditioned pencil failed; the finite part of Eq. 9 is then
+                # obtained exactly by restricting it to δq = N ξ, N a basis of null(G) (Section 3.1's R)
+                return self._nullspace_statespace(outputs, dt, str(exc))
         idx = self._output_names(outputs)
         k = self.M.shape[0]
         if 2 * k > 6000:

@@ -76,11 +76,19 @@ class DescriptorSystem:
             mask = np.zeros(alpha.size, bool)
             mask[np.argsort(-chord, kind="stable")[: self.n_finite]] = True
             return mask
-        return chord > 1e3 * np.finfo(float).eps * max(1.0, np.linalg.norm(self.A, 1) / max(np.linalg.norm(self.E, 1), 1e-300))
+        # without a known count: the largest gap (≥ 1e6) in the chordal values of the equilibrated pencil
+        order = np.sort(chord)[::-1]
+        ratios = order[:-1] / np.maximum(order[1:], np.finfo(float).tiny)
+        mask = np.ones(alpha.size, bool)
+        if ratios.size and ratios.max() >= 1e6:
+            mask = chord >= order[int(np.argmax(ratios))]
+        return mask
 
     def finite_eigenvalues(self) -> np.ndarray:
         """The finite generalized eigenvalues of (A, E), sorted by modulus."""
-        alpha, beta = sla.eig(self.A, self.E, right=False, homogeneous_eigvals=True)
+        r, c = _equilibration(np.abs(self.A) + np.abs(self.E))
+        alpha, beta = sla.eig(r[:, None] * self.A * c[None, :], r[:, None] * self.E * c[None, :], right=False,
+                              homogeneous_eigvals=True)
         mask = self._finite_mask(alpha, beta)
         s = alpha[mask] / beta[mask]
         return s[np.lexsort((s.imag, np.round(np.abs(s), 12)))]
@@ -126,7 +134,12 @@ class DescriptorSystem:
         def finite(a, b):
             return np.abs(b) > cut * np.hypot(np.abs(a), np.abs(b))
 
-        AA, EE, _, _, Q, Z = sla.ordqz(A, E, sort=finite, output="real")
+        if nf == 0:
+            raise MethodError("the descriptor system has no finite eigenvalues")
+        try:
+            AA, EE, _, _, Q, Z = sla.ordqz(A, E, sort=finite, output="real")
+        except ValueError as exc:
+            raise ConvergenceError(f"the ordered QZ reordering failed ({exc})") from None
         A11, A12, A22 = AA[:nf, :nf], AA[:nf, nf:], AA[nf:, nf:]
         E11, E12, E22 = EE[:nf, :nf], EE[:nf, nf:], EE[nf:, nf:]
         Bq, Cz = Q.T @ Bs, Cs @ Z

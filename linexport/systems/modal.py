@@ -25,7 +25,7 @@ import scipy.sparse.linalg as spla
 
 from ..errors import ConvergenceError, MethodError
 from ..matrices import _equilibration
-from ..spectrum import _first_modes, _physical_count, _shift_invert, _velocity_violation
+from ..spectrum import _first_modes, _physical_count, _shift_invert, _velocity_violation, _with_conjugates
 
 __all__ = ["modal_realization"]
 
@@ -48,7 +48,7 @@ def _left_vectors(As, Es, s, nev, sigma):
 
 def modal_realization(E, A, B, C, D, k: int, *, sigma: complex = 0.0, n: int | None = None, phi_q=None,
                       static_correction: bool = True):
-    """Real modal state-space matrices (Ar, Br, Cr, Dr) and the kept eigenvalues.
+    """Real modal state-space matrices (Ar, Br, Cr, Dr) and the kept eigenvalues, one per block in block order.
 
     Parameters
     ----------
@@ -72,10 +72,12 @@ def modal_realization(E, A, B, C, D, k: int, *, sigma: complex = 0.0, n: int | N
     N = As.shape[0]
     nev = 2 * k + (2 * phi_q.shape[0] + 4 if phi_q is not None else 2)
     while True:
-        if nev >= N - 1:
+        if nev >= N - 2:
             raise MethodError(f"modes: {k} modes requested from a model of {N} states; "
                               "use the full model (to_statespace() without modes)")
         s, V = _shift_invert(As, Es, nev, sigma)
+        if np.iscomplexobj(sigma) and np.imag(sigma) != 0:
+            s, V = _with_conjugates(s, V)
         if phi_q is not None:
             measure = _velocity_violation(phi_q, (c[:, None] * V)[:n])
             order = np.argsort(measure, kind="stable")
@@ -86,19 +88,25 @@ def modal_realization(E, A, B, C, D, k: int, *, sigma: complex = 0.0, n: int | N
         if idx is not None:
             sel = keep[idx]
             break
-        nev = min(2 * nev, N - 2)
+        nev = min(2 * nev, N - 3)
     s, V = s[sel], V[:, sel]
     # right vectors of the unscaled pencil: x = D_c y; left vectors: w = D_r z
     W = _left_vectors(As, Es, s, nev, sigma)
     Vx = c[:, None] * V
     Wx = r[:, None] * W
     blocks_A, cols_B, cols_C, done = [], [], [], set()
+    values = []
     for j, v in enumerate(s):
         if j in done:
             continue
         w, x = Wx[:, j], Vx[:, j]
+        values.append(v)
         beta = (np.conj(w) @ B) / (np.conj(w) @ (E @ x))
         if abs(v.imag) <= 1e-9 * max(abs(v), 1.0):
+            # a real eigenvalue's vectors may carry an arbitrary complex phase: rotate them real
+            k0 = int(np.argmax(np.abs(x)))
+            x = x * (abs(x[k0]) / x[k0])
+            beta = (np.conj(w) @ B) / (np.conj(w) @ (E @ x))
             blocks_A.append(np.array([[v.real]]))
             cols_B.append(beta.real[None, :])
             cols_C.append((C @ x).real[:, None] * 1.0)
@@ -122,4 +130,4 @@ def modal_realization(E, A, B, C, D, k: int, *, sigma: complex = 0.0, n: int | N
             raise MethodError("modes: the model is singular at s = 0; pass static_correction=False") from None
         rom0 = -Cr @ np.linalg.solve(Ar, Br) + D
         Dr = Dr + (full0 - rom0)
-    return Ar, Br, Cr, Dr, s
+    return Ar, Br, Cr, Dr, np.array(values)
