@@ -145,11 +145,11 @@ def _export(args) -> str:
     if args.format and path.suffix.lower() != f".{args.format}":
         raise ParameterError(f"--format {args.format} does not match the file name {path.name!r}")
     if args.descriptor:
-        if args.dt is not None:
-            raise MethodError("--dt applies to state-space models; a descriptor is exported in continuous time")
+        if args.dt is not None or args.modes is not None:
+            raise MethodError("--dt and --modes apply to state-space models, not to --descriptor")
         system = lin.to_descriptor(outputs)
     else:
-        system = lin.to_statespace(outputs, dt=args.dt)
+        system = lin.to_statespace(outputs, dt=args.dt, modes=args.modes, sigma=args.sigma)
     return str(export(system, path, overwrite=args.overwrite))
 
 
@@ -210,6 +210,8 @@ def _parser() -> argparse.ArgumentParser:
     ep.add_argument("--outputs", help="comma-separated output names (default: the model's)")
     ep.add_argument("--descriptor", action="store_true", help="RCS: export E, A, B, C, D instead of the reduction")
     ep.add_argument("--dt", type=float, help="zero-order-hold discretisation with this sample time [s]")
+    ep.add_argument("--modes", type=int, help="a modal reduced-order model of this many modes")
+    ep.add_argument("--sigma", type=complex, default=0.0, help="with --modes: keep the modes nearest this shift")
     ep.add_argument("--overwrite", action="store_true", help="replace an existing file")
     bp = sub.add_parser("bench", help="time the three methods")
     bp.add_argument("--json", action="store_true")

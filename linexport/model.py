@@ -92,8 +92,8 @@ class _Graph:
     Not part of the public API.
     """
 
-    def __init__(self, q, qd, u, p, t, M, f, phi, outputs):
-        self.q, self.qd, self.u, self.p, self.t = q, qd, u, p, t
+    def __init__(self, q, qd, u, p, t, M, f, phi, outputs, lam):
+        self.q, self.qd, self.u, self.p, self.t, self.lam = q, qd, u, p, t, lam
         self.M, self.f, self.phi = M, f, phi
         self.outputs = outputs
         self.sym = ca.SX if isinstance(q, ca.SX) else ca.MX
@@ -104,7 +104,8 @@ class _Graph:
         self.phi_fun = ca.Function("Phi", [q, p, t], [phi], ["q", "p", "t"], ["Phi"])
         h = ca.vertcat(*outputs.values()) if outputs else self.sym(0, 1)
         self.h = h
-        self.h_fun = ca.Function("h", [q, qd, u, p, t], [h], ["q", "qd", "u", "p", "t"], ["y"])
+        self.h_fun = ca.Function("h", [q, qd, u, p, t, lam], [h], ["q", "qd", "u", "p", "t", "lam"], ["y"])
+        self.lambda_outputs = frozenset(k for k, e in outputs.items() if lam.numel() and ca.depends_on(e, lam))
 
 
 @dataclass(frozen=True, eq=False)
@@ -267,6 +268,7 @@ def mechanism(
     parameters: Sequence[Parameter] = (),
     t=None,
     outputs: Mapping[str, Any] | None = None,
+    lam=None,
     structure: Mapping[str, Any] | None = None,
 ) -> Mechanism:
     """Build a :class:`Mechanism` from CasADi symbols and expressions.
@@ -294,7 +296,10 @@ def mechanism(
     t : symbol, optional
         Time symbol (scalar) if ``f`` or ``phi`` depend on time.
     outputs : mapping of str to expression, optional
-        Scalar output expressions y = h(q, q̇, u, p, t).
+        Scalar output expressions y = h(q, q̇, u, p, t, λ).
+    lam : symbol, optional
+        Column symbol of the m Lagrange multipliers, if outputs use them
+        (reaction forces; only the RCS method linearizes those).
     structure : mapping, optional
         Structural options that shaped the graph (reported, not symbolic).
 
@@ -331,6 +336,12 @@ def mechanism(
                 raise ModelError(f"{what} must not depend on {oname}")
     if ca.depends_on(M, t):
         raise ModelError("M must not depend on t")
+    lam = _column_symbol(lam, "lam", sym)
+    if lam.numel() not in (0, phi.numel()):
+        raise ModelError(f"lam: expected {phi.numel()} entries (one per constraint), received {lam.numel()}")
+    for expr, what in ((M, "M"), (f, "f"), (phi, "phi")):
+        if lam.numel() and ca.depends_on(expr, lam):
+            raise ModelError(f"{what} must not depend on lam (the multipliers may enter outputs only)")
     coordinates = _check_names(coordinates, n, "coordinates")
     inputs = _check_names(inputs, u.numel(), "inputs")
     parameters = tuple(parameters)
@@ -356,7 +367,7 @@ def mechanism(
             raise ModelError(f"output {key!r}: expected a scalar expression, received shape {expr.shape}")
         outs[key] = expr
     try:
-        graph = _Graph(q, qd, u, p, t, M, f, phi, MappingProxyType(outs))
+        graph = _Graph(q, qd, u, p, t, M, f, phi, MappingProxyType(outs), lam)
     except RuntimeError as exc:  # free symbols not among the declared inputs
         first = str(exc).strip().splitlines()[-1]
         raise ModelError(f"model {name!r}: expressions use undeclared symbols ({first})") from None

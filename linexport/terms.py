@@ -249,15 +249,17 @@ def first_order_terms(mech: Mechanism, q, qd, u, t, lam) -> FirstOrderTerms:
 
 def _build_outputs(graph) -> ca.Function:
     q, qd, u, p, t, _ = _symbols(graph)
+    lam = graph.lam if graph.lam.numel() else graph.sym.sym("lam", graph.phi.numel())
     h = graph.h
-    return ca.Function("output_terms", [q, qd, u, p, t], [h, jacobian(h, q), jacobian(h, qd), jacobian(h, u)],
-                       ["q", "qd", "u", "p", "t"], ["y", "y_q", "y_qd", "y_u"])
+    return ca.Function("output_terms", [q, qd, u, p, t, lam],
+                       [h, jacobian(h, q), jacobian(h, qd), jacobian(h, u), jacobian(h, lam)],
+                       ["q", "qd", "u", "p", "t", "lam"], ["y", "y_q", "y_qd", "y_u", "y_lam"])
 
 
-def output_terms(mech: Mechanism, q, qd, u, t) -> tuple:
-    """y = h(q, q̇, u) and its exact Jacobians (∂h/∂q, ∂h/∂q̇, ∂h/∂u), dense (outputs are few)."""
+def output_terms(mech: Mechanism, q, qd, u, t, lam) -> tuple:
+    """y = h(q, q̇, u, λ) and its exact Jacobians (∂h/∂q, ∂h/∂q̇, ∂h/∂u, ∂h/∂λ), dense (outputs are few)."""
     fun = _cached(mech, ("outputs",), _build_outputs, ("y",))
-    return tuple(fun(q, qd, u, mech.parameter_values, t, dense=True))
+    return tuple(fun(q, qd, u, mech.parameter_values, t, lam, dense=True))
 
 
 def _build_mass_acceleration(graph) -> ca.Function:

@@ -35,7 +35,9 @@ kinematic coordinate without inertia (its row of M is zero).
 
 Input ``tau``: a torque on the crank :math:`A_0B_0`, applied as the force
 :math:`\tau/l^2\,(-(y_{B_0}), x_{B_0})` on :math:`B_0` (exact for a rigid rod).
-Outputs: ``phi`` and the position ``xBN, yBN`` of :math:`B_N`.
+Outputs: ``phi``, the position ``xBN, yBN`` of :math:`B_N`, and ``F_rod0``,
+the constraint force of the first crank on :math:`B_0` along the rod
+(:math:`-2l\lambda_0`; a reaction force, so only RCS linearizes it).
 """
 
 from __future__ import annotations
@@ -151,6 +153,7 @@ def build(N: int = 1, phi_guess: float = 2.0, **params: float):
         raise ParameterError(f"four-bar: phi_guess must be a real number, received {phi_guess!r}") from None
     coords = [f"{a}B{i}" for i in range(N + 1) for a in ("x", "y")] + ["phi"]
 
+    lam = ca.SX.sym("lam", Phi.numel())
     mech = mechanism(
         NAME,
         q=q,
@@ -164,7 +167,10 @@ def build(N: int = 1, phi_guess: float = 2.0, **params: float):
         parameters=PARAMETERS,
         coordinates=coords,
         q_guess=guess,
-        outputs={"phi": phi, "xBN": B[N][0], "yBN": B[N][1]},
+        outputs={"phi": phi, "xBN": B[N][0], "yBN": B[N][1],
+                 # the constraint force of rod A0-B0 on B0 along the rod, -2 l lambda_0 (positive outwards)
+                 "F_rod0": -2 * l * lam[0]},
+        lam=lam,
         structure={"N": N},
     )
     return mech.with_parameters(**params)

@@ -102,7 +102,7 @@ def test_cli_export(tmp_path, capsys):
     out = tmp_path / "plant.mat"
     assert main(["export", "fourbar", "-p", "N=5", "--method", "rcs", "--format", "mat", "-o", str(out)]) == 0
     sys = lx.load(out)
-    assert sys.nstates == 2 and sys.output_labels == ["phi", "xBN", "yBN"]
+    assert sys.nstates == 2 and sys.output_labels == ["phi", "xBN", "yBN", "F_rod0"]  # RCS: the reaction too
     assert main(["export", "fourbar", "--method", "rcs", "--descriptor", "-o", str(tmp_path / "d.npz")]) == 0
     assert isinstance(lx.load(tmp_path / "d.npz"), lx.DescriptorSystem)
     assert main(["export", "fourbar", "-o", str(out)]) == 1

@@ -36,11 +36,34 @@ def test_frequency_responses_agree(fb):
     """MCS, the RCS descriptor and its QZ reduction agree to 1e-8 relative; UCS within its penalty error."""
     _, _, lins = fb
     w = np.logspace(-1, 2, 40)  # spans the mode at 1.53 rad/s
-    ref = freq(lins["mcs"].to_statespace(), w)
-    d = lins["rcs"].to_descriptor()
+    outs = ["phi", "xBN", "yBN"]
+    ref = freq(lins["mcs"].to_statespace(outs), w)
+    d = lins["rcs"].to_descriptor(outs)
     for other in (d.frequency_response(w), freq(d.to_statespace(), w)):
         assert np.max(np.abs(other - ref) / np.abs(ref)) < 1e-8
-    assert np.max(np.abs(freq(lins["ucs"].to_statespace(), w) - ref) / np.abs(ref)) < 1e-4
+    assert np.max(np.abs(freq(lins["ucs"].to_statespace(outs), w) - ref) / np.abs(ref)) < 1e-4
+
+
+def test_four_bar_modal_rom(fb):
+    """One mode is the whole four-bar: the modal ROM equals the full model (MCS and RCS)."""
+    _, _, lins = fb
+    w = np.logspace(-1, 2, 30)
+    ref = freq(lins["mcs"].to_statespace(["phi"]), w)
+    for method in ("mcs", "rcs"):
+        rom = lins[method].to_statespace(["phi"], modes=1)
+        assert rom.nstates == 2
+        assert np.max(np.abs(freq(rom, w) - ref) / np.abs(ref)) < 1e-8
+
+
+def test_pendulum_ucs_frequency_response():
+    """UCS (alpha = 1e7) agrees with MCS within its penalty error on the flexible pendulum."""
+    mech = flexible_pendulum.build(n_p=4)
+    op = lx.static_equilibrium(mech)
+    outs = ["th1", "tip_deflection"]
+    w = np.logspace(-1, 0.9, 25)  # up to 8 rad/s, below the third mode
+    ref = freq(lx.linearize(mech, op, "mcs").to_statespace(outs), w)
+    ucs = freq(lx.linearize(mech, op, "ucs", alpha=1e7).to_statespace(outs), w)
+    assert np.max(np.abs(ucs - ref)) < 1e-3 * np.max(np.abs(ref))
 
 
 def test_output_selection_and_errors(fb):
@@ -56,14 +79,32 @@ def test_output_jacobian_finite_differences():
     """The exact output Jacobian against differences of h (x position of B_N moves with phi)."""
     mech = fourbar.build(N=2)
     q = fourbar.configuration(2, 1.9)
-    y, yq, yqd, yu = lx.terms.output_terms(mech, q, np.zeros(mech.n), np.zeros(1), 0.0)
+    lam = np.linspace(-1.0, 1.0, mech.m)
+    y, yq, yqd, yu, ylam = lx.terms.output_terms(mech, q, np.zeros(mech.n), np.zeros(1), 0.0, lam)
     h = 1e-6
     for j in range(mech.n):
         e = np.zeros(mech.n)
         e[j] = h
-        fd = (lx.terms.output_terms(mech, q + e, np.zeros(mech.n), np.zeros(1), 0.0)[0]
-              - lx.terms.output_terms(mech, q - e, np.zeros(mech.n), np.zeros(1), 0.0)[0]) / (2 * h)
+        fd = (lx.terms.output_terms(mech, q + e, np.zeros(mech.n), np.zeros(1), 0.0, lam)[0]
+              - lx.terms.output_terms(mech, q - e, np.zeros(mech.n), np.zeros(1), 0.0, lam)[0]) / (2 * h)
         np.testing.assert_allclose(yq[:, j], fd, atol=1e-8)
+    assert ylam[mech.outputs.index("F_rod0"), 0] == pytest.approx(-2.0)  # F_rod0 = -2 l lambda_0
+
+
+def test_reaction_force_output_rcs_only():
+    """The reaction force is an RCS output; its static gain equals differences of the nonlinear equilibria."""
+    mech = fourbar.build(N=1, c=0.5)
+    op = lx.static_equilibrium(mech)
+    sys = lx.linearize(mech, op, "rcs").to_statespace(outputs=["F_rod0"])
+    eps = 1e-4
+    F = [-2.0 * lx.static_equilibrium(mech, op.q, u=[u]).lam[0] for u in (eps, -eps)]
+    assert sys.dcgain() == pytest.approx((F[0] - F[1]) / (2 * eps), rel=1e-6)
+    # an instantaneous torque changes the reaction at once: the feedthrough is d lambda / d u at fixed state
+    Fd = [-2.0 * lx.operating_point(mech, op.q, u=[u]).lam[0] for u in (eps, -eps)]
+    assert sys.D[0, 0] == pytest.approx((Fd[0] - Fd[1]) / (2 * eps), rel=1e-6)
+    with pytest.raises(lx.MethodError, match="only the RCS"):
+        lx.linearize(mech, op, "mcs").to_statespace(outputs=["F_rod0"])
+    assert "F_rod0" not in lx.linearize(mech, op, "ucs").to_statespace().output_labels
 
 
 def test_lqr_from_mcs(fb):

@@ -100,10 +100,11 @@ def linearize(
     t0 = time.perf_counter()
     R = G = phi_q = None
     notes = ()
+    rows_used = ()
     if method == "mcs":
         M, C, K, F, R, states, rank, notes, residuals = linearize_mcs(mech, op, opts)
     elif method == "rcs":
-        M, C, K, F, G, rank, notes, residuals = linearize_rcs(mech, op, opts)
+        M, C, K, F, G, rank, notes, residuals, rows_used = linearize_rcs(mech, op, opts)
         states = mech.coordinates
     else:
         op_used = op
@@ -121,7 +122,7 @@ def linearize(
         notes = (*notes, "moving operating point: a frozen-time linearization; its eigenvalues depend on the "
                          "method and the coordinates and are not the stability of the motion")
     residuals = {**{f"operating_point_{k}": v for k, v in op.residuals.items()}, **residuals}
-    y0, Cq, Cqd, Du = output_terms(mech, op.q, op.qd, op.u, op.t)
+    y0, Cq, Cqd, Du, Clam = output_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
     lin = Linearization(
         method=method, model=mech.name, parameters=MappingProxyType(mech.parameter_dict),
         coordinates=mech.coordinates, states=tuple(states), operating_point=op,
@@ -130,6 +131,7 @@ def linearize(
         R=None if R is None else to_csc(R), n=mech.n, m=mech.m, constraint_rank=rank, dof=dof,
         spectrum=None, residuals=MappingProxyType(residuals), times=MappingProxyType(times), notes=tuple(notes),
         inputs=mech.inputs, outputs=mech.outputs, y0=y0, Cq=Cq, Cqd=Cqd, Du=Du,
+        Clam=Clam, lambda_outputs=tuple(sorted(mech.graph.lambda_outputs)), constraint_rows=rows_used,
     )
     if eigs is None:
         return lin

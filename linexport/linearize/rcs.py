@@ -45,7 +45,7 @@ class RCSOptions:
 
 
 def linearize_rcs(mech: Mechanism, op: OperatingPoint, opts: RCSOptions):
-    """Return (M_q, C_q, K_q, F, G, rank, notes, residuals)."""
+    """Return (M_q, C_q, K_q, F, G, rank, notes, residuals, retained constraint rows)."""
     T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
     K = T.H - T.f_q
     if not op.static:
@@ -56,4 +56,4 @@ def linearize_rcs(mech: Mechanism, op: OperatingPoint, opts: RCSOptions):
         notes = (f"singular configuration: Φ_q has rank {len(rows)} < m = {mech.m}; "
                  f"{mech.m - len(rows)} redundant constraint rows removed from the pencil",)
     G = T.phi_q[list(rows)]
-    return T.M, -T.f_qd, K, T.f_u, G, len(rows), notes, {}
+    return T.M, -T.f_qd, K, T.f_u, G, len(rows), notes, {}, tuple(rows)

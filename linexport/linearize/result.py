@@ -76,8 +76,12 @@ class Linearization:
         Names of the inputs u and of the outputs y = h(q, q̇, u).
     y0 : ndarray
         Outputs at the operating point.
-    Cq, Cqd, Du : ndarray
-        Exact output Jacobians ∂h/∂q, ∂h/∂q̇ (ny × n) and ∂h/∂u.
+    Cq, Cqd, Du, Clam : ndarray
+        Exact output Jacobians ∂h/∂q, ∂h/∂q̇ (ny × n), ∂h/∂u and ∂h/∂λ.
+    lambda_outputs : tuple of str
+        Outputs that depend on the multipliers (reaction forces): RCS only.
+    constraint_rows : tuple of int
+        RCS: the constraint rows kept in the pencil (their multipliers are δλ).
     """
 
     method: str
@@ -107,10 +111,14 @@ class Linearization:
     Cq: np.ndarray | None = None
     Cqd: np.ndarray | None = None
     Du: np.ndarray | None = None
+    Clam: np.ndarray | None = None
+    lambda_outputs: tuple[str, ...] = ()
+    constraint_rows: tuple[int, ...] = ()
 
     def _output_names(self, outputs):
-        if outputs is None:
-            return list(range(len(self.outputs)))
+        if outputs is None:  # every output this method can give (reaction forces need RCS)
+            return [i for i, name in enumerate(self.outputs)
+                    if self.method == "rcs" or name not in self.lambda_outputs]
         idx = []
         for name in ([outputs] if isinstance(outputs, str) else outputs):
             if name not in self.outputs:
@@ -136,8 +144,7 @@ class Linearization:
         if E.shape[0] > 6000:
             raise MethodError(f"to_descriptor: a dense descriptor of {E.shape[0]} states is too large; use "
                               "pencil() for the sparse matrices or to_statespace(modes=k) for a modal model")
-        r = self.G.shape[0]
-        C = np.hstack([self.Cq[idx], self.Cqd[idx], np.zeros((len(idx), r))])
+        C = self._state_output_matrix(idx)
         return descriptor(E.toarray(), A.toarray(), B.toarray(), C, self.Du[idx], states=self.state_names(),
                           inputs=self.inputs, outputs=[self.outputs[i] for i in idx], n_finite=2 * self.dof,
                           metadata=self._metadata())
@@ -150,12 +157,16 @@ class Linearization:
                 "y0": self.y0}
 
     def _state_output_matrix(self, idx) -> np.ndarray:
+        wants = [self.outputs[i] for i in idx if self.outputs[i] in self.lambda_outputs]
+        if wants and self.method != "rcs":
+            raise MethodError(f"output(s) {', '.join(wants)} depend on the Lagrange multipliers; only the RCS "
+                              f"method has them as states, not {self.method.upper()}")
         Cq, Cqd = self.Cq[idx], self.Cqd[idx]
         if self.method == "mcs":
             R = self.R.toarray()
             return np.hstack([Cq @ R, Cqd @ R])
         if self.method == "rcs":
-            return np.hstack([Cq, Cqd, np.zeros((len(idx), self.G.shape[0]))])
+            return np.hstack([Cq, Cqd, self.Clam[idx][:, list(self.constraint_rows)]])
         return np.hstack([Cq, Cqd])
 
     def modal_statespace(self, modes: int, outputs=None, *, sigma: complex = 0.0, dt: float | None = None,
@@ -234,6 +245,8 @@ class Linearization:
             try:
                 return self.to_descriptor(outputs).to_statespace(dt)
             except ConvergenceError as exc:
+                if any(self.outputs[i] in self.lambda_outputs for i in self._output_names(outputs)):
+                    raise
                 # the reordering of an ill-conditioned pencil failed; the finite part of Eq. 9 is then
                 # obtained exactly by restricting it to δq = N ξ, N a basis of null(G) (Section 3.1's R)
                 return self._nullspace_statespace(outputs, dt, str(exc))

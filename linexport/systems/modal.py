@@ -70,28 +70,45 @@ def modal_realization(E, A, B, C, D, k: int, *, sigma: complex = 0.0, n: int | N
     As = sp.csc_array(sp.diags_array(r) @ A @ sp.diags_array(c))
     Es = sp.csc_array(sp.diags_array(r) @ E @ sp.diags_array(c))
     N = As.shape[0]
-    nev = 2 * k + (2 * phi_q.shape[0] + 4 if phi_q is not None else 2)
-    while True:
-        if nev >= N - 2:
-            raise MethodError(f"modes: {k} modes requested from a model of {N} states; "
-                              "use the full model (to_statespace() without modes)")
-        s, V = _shift_invert(As, Es, nev, sigma)
-        if np.iscomplexobj(sigma) and np.imag(sigma) != 0:
-            s, V = _with_conjugates(s, V)
+    if N <= 2000:  # small: dense QZ with left and right vectors
+        import scipy.linalg as sla
+
+        (alpha, beta), Wd, Vd = sla.eig(As.toarray(), Es.toarray(), left=True, right=True,
+                                        homogeneous_eigvals=True)
+        finite = np.abs(beta) > 1e-10 * np.hypot(np.abs(alpha), np.abs(beta))
+        s, V, W = alpha[finite] / beta[finite], Vd[:, finite], Wd[:, finite]
+        keep = np.arange(s.size)
         if phi_q is not None:
             measure = _velocity_violation(phi_q, (c[:, None] * V)[:n])
-            order = np.argsort(measure, kind="stable")
-            keep = np.sort(order[:_physical_count(measure, 1e-3)])
-        else:
-            keep = np.arange(s.size)
+            keep = np.sort(np.argsort(measure, kind="stable")[:_physical_count(measure, 1e-3)])
         idx = _first_modes(s[keep], k, sigma)
-        if idx is not None:
-            sel = keep[idx]
-            break
-        nev = min(2 * nev, N - 3)
-    s, V = s[sel], V[:, sel]
+        if idx is None:
+            raise MethodError(f"modes: {k} modes requested, the model has fewer")
+        sel = keep[idx]
+        s, V, W = s[sel], V[:, sel], W[:, sel]
+    else:
+        nev = 2 * k + (2 * phi_q.shape[0] + 4 if phi_q is not None else 2)
+        while True:
+            if nev >= N - 2:
+                raise MethodError(f"modes: {k} modes requested from a model of {N} states; "
+                                  "use the full model (to_statespace() without modes)")
+            s, V = _shift_invert(As, Es, nev, sigma)
+            if np.iscomplexobj(sigma) and np.imag(sigma) != 0:
+                s, V = _with_conjugates(s, V)
+            if phi_q is not None:
+                measure = _velocity_violation(phi_q, (c[:, None] * V)[:n])
+                order = np.argsort(measure, kind="stable")
+                keep = np.sort(order[:_physical_count(measure, 1e-3)])
+            else:
+                keep = np.arange(s.size)
+            idx = _first_modes(s[keep], k, sigma)
+            if idx is not None:
+                sel = keep[idx]
+                break
+            nev = min(2 * nev, N - 3)
+        s, V = s[sel], V[:, sel]
+        W = _left_vectors(As, Es, s, nev, sigma)
     # right vectors of the unscaled pencil: x = D_c y; left vectors: w = D_r z
-    W = _left_vectors(As, Es, s, nev, sigma)
     Vx = c[:, None] * V
     Wx = r[:, None] * W
     blocks_A, cols_B, cols_C, done = [], [], [], set()
