@@ -12,7 +12,9 @@ coordinates (q_fx, q_fy, q_fθ) per node — linear axial and cubic Hermite
 Coordinates (n = 6 n_p + 12), per link i = 1, 2: ``x{i}, y{i}, th{i}`` and
 ``qfx{i}_{k}, qfy{i}_{k}, qfth{i}_{k}`` for the nodes k = 0..n_p.
 
-Input ``tau``: a torque at O on link 1.  Outputs: ``th1`` (the joint angle at
+Input ``tau``: a torque at O on link 1.  Optional dissipation (both 0 by
+default, as in the paper): ``beta``, stiffness-proportional damping β K q̇_f of
+the elastic coordinates, and ``c_joint``, viscous damping of both joints.  Outputs: ``th1`` (the joint angle at
 O), ``x_tip``, ``y_tip`` (position of link 2's tip) and ``tip_deflection``
 (its transverse elastic deflection in link 2's frame).
 
@@ -63,6 +65,8 @@ PARAMETERS = (
     Parameter("r", 0.15, "radius of the circular section [m]", lower=0.0, positive=True),
     Parameter("gx", 0.0, "gravity, x component [m/s^2]"),
     Parameter("gy", -9.81, "gravity, y component [m/s^2]"),
+    Parameter("beta", 0.0, "stiffness-proportional (Rayleigh) damping of the elastic coordinates [s]", lower=0.0),
+    Parameter("c_joint", 0.0, "viscous damping of the joints at O and P1 [N m s/rad]", lower=0.0),
 )
 
 _GAUSS = np.polynomial.legendre.leggauss(5)
@@ -150,7 +154,7 @@ def _link(q, qd, p_vals, n_p, ints):
     through a large assembled block matrix costs far more than through its
     blocks.
     """
-    L, rho, E, r, gx, gy = p_vals
+    L, rho, E, r, gx, gy, beta = p_vals[:7]
     nf = 3 * (n_p + 1)
     mu = rho * ca.pi * r**2
     le = L / n_p
@@ -186,7 +190,7 @@ def _link(q, qd, p_vals, n_p, ints):
     g = ca.vertcat(gx, gy)
     V_g = -ca.dot(g, m * R + ca.mtimes(A, S0 + Sq))
     K = EA / le * _dm(ints["Ka"]) + EI / le**3 * (B0 + le * B1 + le**2 * B2)
-    f_el = ca.vertcat(ca.MX.zeros(3), -ca.mtimes(K, qf))
+    f_el = ca.vertcat(ca.MX.zeros(3), -ca.mtimes(K, qf + beta * qfd))
     return M, Mqd, V_g, f_el, ca.mtimes(A, ca.vertcat(L, 0) + qf[nf - 3 : nf - 1])
 
 
@@ -215,8 +219,13 @@ def build(n_p: int = 50, **params: float):
     Mqd = ca.vertcat(Mqd1, Mqd2)
     kinetic = 0.5 * ca.dot(qd, Mqd)
     quad = ca.jtimes(Mqd, q, qd) - ca.gradient(kinetic, q)  # Ṁq̇ − ∂T/∂q
+    c_joint = pv[7]
     torque = ca.MX.zeros(n)
-    torque[2] = u  # a torque at O on link 1
+    torque[2] = u - c_joint * qd[2]  # the input torque at O on link 1, and the joint's damping
+    w_rel = qd[nl + 2] - qd[2] - qd[nl - 1]  # link 2 relative to the tangent of link 1's tip
+    torque[nl + 2] = -c_joint * w_rel
+    torque[2] += c_joint * w_rel
+    torque[nl - 1] = c_joint * w_rel
     f = -ca.gradient(V1 + V2, q) + ca.vertcat(f1, f2) - quad + torque
     Phi = ca.vertcat(q1[0:2], q2[0:2] - (q1[0:2] + tip1), q1[3:6], q2[3:6])
     coords = []

@@ -39,3 +39,13 @@ def test_lqr_fourbar(tmp_path):
     open_phi, closed_phi = res["open"].y[0], res["closed"].y[0]
     assert np.max(np.abs(open_phi - up)) > 0.5  # falls towards the leaning equilibrium
     assert abs(closed_phi[-1] - up) < 1e-3 and np.max(np.abs(closed_phi - up)) <= 0.1 + 1e-9
+
+
+def test_kalman_flexible_pendulum(tmp_path):
+    """The estimation error of the tip deflection shrinks to near the filter's steady-state prediction."""
+    res = load("kalman_flexible_pendulum").main(["--out", str(tmp_path)])
+    assert (tmp_path / "kalman_flexible_pendulum.png").stat().st_size > 10_000
+    assert res["rom_states"] < res["full_states"] / 4
+    assert res["late"] < 0.1 * res["early"]  # shrinks
+    assert res["late"] < 0.15 * res["rms"]  # small against the deflection itself
+    assert res["late"] < 2.0 * res["predicted"]  # near what the Riccati solution predicts
