@@ -169,6 +169,38 @@ class Mechanism:
         d.update({p.name: float(v) for p, v in zip(self.parameters, self.parameter_values)})
         return d
 
+    @property
+    def symbols(self):
+        """The graph's symbols (q, qd, u, p, t, lam), for writing further outputs (:meth:`with_outputs`)."""
+        from types import SimpleNamespace
+
+        g = self.graph
+        return SimpleNamespace(q=g.q, qd=g.qd, u=g.u, p=g.p, t=g.t, lam=g.lam)
+
+    def with_outputs(self, outputs: Mapping[str, Any], *, replace: bool = False) -> "Mechanism":
+        """A copy with further outputs (or only these, with ``replace``), as expressions of :attr:`symbols`.
+
+        Outputs that use ``symbols.lam`` are reaction forces, linearized by the
+        RCS method only.  The new mechanism has its own graph (its derivative
+        functions are compiled again on first use).
+        """
+        g = self.graph
+        merged = {} if replace else dict(g.outputs)
+        for key, expr in outputs.items():
+            if key in merged:
+                raise ModelError(f"output {key!r} exists already; pass replace=True to redefine the outputs")
+            _check_names([key], 1, "outputs")
+            expr = _expression(expr, g.sym, f"output {key!r}")
+            if expr.numel() != 1:
+                raise ModelError(f"output {key!r}: expected a scalar expression, received shape {expr.shape}")
+            merged[key] = expr
+        try:
+            graph = _Graph(g.q, g.qd, g.u, g.p, g.t, g.M, g.f, g.phi, MappingProxyType(merged), g.lam)
+        except RuntimeError as exc:
+            first = str(exc).strip().splitlines()[-1]
+            raise ModelError(f"model {self.name!r}: outputs use undeclared symbols ({first})") from None
+        return dataclasses.replace(self, graph=graph)
+
     def index(self, coordinate: str) -> int:
         """Position of a coordinate, or :class:`ModelError` naming the valid ones."""
         try:
@@ -336,8 +368,8 @@ def mechanism(
                 raise ModelError(f"{what} must not depend on {oname}")
     if ca.depends_on(M, t):
         raise ModelError("M must not depend on t")
-    lam = _column_symbol(lam, "lam", sym)
-    if lam.numel() not in (0, phi.numel()):
+    lam = sym.sym("lam", phi.numel()) if lam is None else _column_symbol(lam, "lam", sym)
+    if lam.numel() != phi.numel():
         raise ModelError(f"lam: expected {phi.numel()} entries (one per constraint), received {lam.numel()}")
     for expr, what in ((M, "M"), (f, "f"), (phi, "phi")):
         if lam.numel() and ca.depends_on(expr, lam):

@@ -189,3 +189,18 @@ def test_partial_spectra_are_deterministic():
     a = lx.linearize(mech, op, "rcs", eigs=4).eigenvalues()
     b = lx.linearize(mech, op, "rcs", eigs=4).eigenvalues()
     assert np.array_equal(a, b)
+
+
+def test_user_outputs_including_a_reaction():
+    """with_outputs adds outputs; the vertical reaction at O carries the pendulum's whole weight, 2 rho pi r^2 L g."""
+    mech = flexible_pendulum.build(n_p=6)
+    S = mech.symbols
+    mech = mech.with_outputs({"th2": S.q[mech.index("th2")], "Ry_O": -S.lam[1]})
+    op = lx.static_equilibrium(mech)
+    lin = lx.linearize(mech, op, "rcs")
+    weight = 2 * 1500.0 * np.pi * 0.15**2 * 4.0 * 9.81
+    assert lin.y0[mech.outputs.index("Ry_O")] == pytest.approx(weight, rel=1e-10)
+    assert lin.y0[mech.outputs.index("th2")] == pytest.approx(-np.pi / 2, abs=1e-12)
+    assert lin.to_statespace(outputs=["Ry_O"]).output_labels == ["Ry_O"]
+    with pytest.raises(lx.ModelError, match="exists already"):
+        mech.with_outputs({"th2": S.q[0]})
