@@ -118,10 +118,13 @@ def test_pendulum_descriptor_reduction():
     mech = flexible_pendulum.build(n_p=4)
     op = lx.static_equilibrium(mech)
     sm = lx.linearize(mech, op, "mcs").to_statespace(outputs=["th1", "tip_deflection"])
-    sr = lx.linearize(mech, op, "rcs").to_statespace(outputs=["th1", "tip_deflection"])
+    lin = lx.linearize(mech, op, "rcs")
+    sr = lin.to_statespace(outputs=["th1", "tip_deflection"])
+    d = lin.to_descriptor(outputs=["th1", "tip_deflection"])
     w = np.logspace(-1, 2, 25)
     ref = freq(sm, w)
     assert np.max(np.abs(freq(sr, w) - ref)) <= 1e-8 * np.max(np.abs(ref))
+    assert np.max(np.abs(d.frequency_response(w) - ref)) <= 1e-8 * np.max(np.abs(ref))
 
 
 @pytest.mark.parametrize("method", ["mcs", "rcs", "ucs"])
