@@ -150,6 +150,12 @@ def _export(args) -> str:
         system = lin.to_descriptor(outputs)
     else:
         system = lin.to_statespace(outputs, dt=args.dt, modes=args.modes, sigma=args.sigma)
+    if path.suffix.lower() == ".fmu":
+        from .export import export_fmu
+
+        return str(export_fmu(system, path, overwrite=args.overwrite, absolute=args.absolute))
+    if args.absolute:
+        raise MethodError("--absolute applies to FMU export only")
     return str(export(system, path, overwrite=args.overwrite))
 
 
@@ -205,7 +211,9 @@ def _parser() -> argparse.ArgumentParser:
     ep.add_argument("--method", default="mcs", choices=METHODS)
     ep.add_argument("-O", "--option", action="append", metavar="NAME=VALUE", help="method option (repeatable)")
     ep.add_argument("--guess", action="append", metavar="COORD=VALUE", help="initial guess for a coordinate")
-    ep.add_argument("--format", choices=("mat", "npz"), help="file format (default: from the file name)")
+    ep.add_argument("--format", choices=("mat", "npz", "fmu"), help="file format (default: from the file name)")
+    ep.add_argument("--absolute", action="store_true",
+                    help="FMU: absolute inputs and outputs (u0 + du, y0 + dy) instead of deviations")
     ep.add_argument("-o", "--output", required=True, help="file to write")
     ep.add_argument("--outputs", help="comma-separated output names (default: the model's)")
     ep.add_argument("--descriptor", action="store_true", help="RCS: export E, A, B, C, D instead of the reduction")

@@ -80,7 +80,7 @@ def test_bad_files(tmp_path, lins):
         lx.load(tmp_path / "x.npz")
     with pytest.raises(lx.ExportError, match="no such file"):
         lx.load(tmp_path / "missing.mat")
-    with pytest.raises(lx.ExportError, match=".mat or .npz"):
+    with pytest.raises(lx.ExportError, match=".mat, .npz or .fmu"):
         lx.export(lins["mcs"].to_statespace(), tmp_path / "plant.txt")
     with pytest.raises(lx.ExportError, match="does not exist"):
         lx.export(lins["mcs"].to_statespace(), tmp_path / "nodir" / "plant.mat")

@@ -1,5 +1,6 @@
-"""Export of linear models to files: .mat and .npz (FMU export is planned)."""
+"""Export of linear models to files: .mat, .npz and FMI 3.0 FMUs."""
 
 from .files import FORMAT, export, load, metadata
+from .fmu import export_fmu
 
-__all__ = ["FORMAT", "export", "load", "metadata"]
+__all__ = ["FORMAT", "export", "export_fmu", "load", "metadata"]

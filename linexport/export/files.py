@@ -81,7 +81,10 @@ def _names(x) -> np.ndarray:
 
 
 def export(system, path, *, overwrite: bool = False) -> pathlib.Path:
-    """Write ``system`` to ``path`` (``.mat`` or ``.npz``, from the suffix), atomically.
+    """Write ``system`` to ``path`` (``.mat``, ``.npz`` or ``.fmu``, from the suffix), atomically.
+
+    ``.fmu``: an FMI 3.0 model-exchange FMU of a continuous StateSpace
+    (:func:`linexport.export.fmu.export_fmu`, which has more options).
 
     Parameters
     ----------
@@ -94,8 +97,12 @@ def export(system, path, *, overwrite: bool = False) -> pathlib.Path:
     """
     path = pathlib.Path(path)
     suffix = path.suffix.lower()
+    if suffix == ".fmu":
+        from .fmu import export_fmu
+
+        return export_fmu(system, path, overwrite=overwrite)
     if suffix not in (".mat", ".npz"):
-        raise ExportError(f"export: expected a .mat or .npz file name, received {path.name!r}")
+        raise ExportError(f"export: expected a .mat, .npz or .fmu file name, received {path.name!r}")
     if path.exists() and not overwrite:
         raise ExportError(f"export: {path} exists; pass overwrite=True (--overwrite) to replace it")
     if not path.parent.is_dir():

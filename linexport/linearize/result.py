@@ -147,14 +147,15 @@ class Linearization:
         C = self._state_output_matrix(idx)
         return descriptor(E.toarray(), A.toarray(), B.toarray(), C, self.Du[idx], states=self.state_names(),
                           inputs=self.inputs, outputs=[self.outputs[i] for i in idx], n_finite=2 * self.dof,
-                          metadata=self._metadata())
+                          metadata=self._metadata(idx))
 
-    def _metadata(self) -> dict:
+    def _metadata(self, idx=None) -> dict:
         op = self.operating_point
+        idx = list(range(len(self.outputs))) if idx is None else list(idx)
         return {"model": self.model, "method": self.method, "parameters": dict(self.parameters),
                 "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.options.items()},
                 "coordinates": list(self.coordinates), "q0": op.q, "qd0": op.qd, "u0": op.u, "lambda0": op.lam,
-                "y0": self.y0}
+                "y0": self.y0[idx]}
 
     def _state_output_matrix(self, idx) -> np.ndarray:
         wants = [self.outputs[i] for i in idx if self.outputs[i] in self.lambda_outputs]
@@ -196,7 +197,7 @@ class Linearization:
         for i, v in enumerate(s):  # one value per block, in block order
             names += [f"mode{i}"] if abs(v.imag) <= 1e-9 * max(abs(v), 1.0) else [f"mode{i}_re", f"mode{i}_im"]
         sys = ct.ss(Ar, Br, Cr, Dr, states=names, inputs=list(self.inputs), outputs=[self.outputs[j] for j in idx])
-        return finish_statespace(sys, dt, {**self._metadata(), "modes": int(modes)})
+        return finish_statespace(sys, dt, {**self._metadata(idx), "modes": int(modes)})
 
     def _nullspace_statespace(self, outputs, dt, why: str):
         import control as ct
@@ -220,7 +221,7 @@ class Linearization:
         Cx = np.hstack([self.Cq[idx] @ Nb @ Li.T, self.Cqd[idx] @ Nb @ Li.T])
         sys = ct.ss(A, B, Cx, self.Du[idx], states=[f"x{i}" for i in range(2 * k)], inputs=list(self.inputs),
                     outputs=[self.outputs[i] for i in idx])
-        return finish_statespace(sys, dt, {**self._metadata(), "reduction": f"null-space (ordered QZ: {why})"})
+        return finish_statespace(sys, dt, {**self._metadata(idx), "reduction": f"null-space (ordered QZ: {why})"})
 
     def to_statespace(self, outputs=None, dt: float | None = None, modes: int | None = None,
                       sigma: complex = 0.0):
@@ -264,7 +265,7 @@ class Linearization:
         B = np.vstack([np.zeros((k, F.shape[1])), MF])
         sys = ct.ss(A, B, self._state_output_matrix(idx), self.Du[idx], states=list(self.state_names()),
                     inputs=list(self.inputs), outputs=[self.outputs[i] for i in idx])
-        return finish_statespace(sys, dt, self._metadata())
+        return finish_statespace(sys, dt, self._metadata(idx))
     def eigenvalues(self) -> np.ndarray:
         """The physical eigenvalues (sorted by modulus); spurious ones are in ``spectrum.spurious``."""
         if self.spectrum is None:

@@ -1,0 +1,187 @@
+r"""FMI 3.0 model-exchange FMUs of linear plants, built with CasADi's own FMU export.
+
+:func:`export_fmu` turns a python-control StateSpace (from
+``Linearization.to_statespace()``) into an FMU: a ``casadi.DaeBuilder`` with one
+continuous state per state of the plant, ẋ = A x + B δu, y = C x + D δu, is
+exported (``export_fmu``), compiled with the FMI 3 headers that ship with FMPy
+(``compile_fmu``, the system C compiler) and packed (``pack_fmu``).
+
+CasADi 3.8's exporter is experimental; its model description needs three
+repairs before it validates (FMPy) and accepts initial states, all made on the
+generated ``modelDescription.xml`` before packing:
+
+1. it declares ``variableNamingConvention="structured"`` but names helper
+   variables ``__assign__der(x)__``, which that convention forbids: the
+   convention is set to ``"flat"``;
+2. states are ``initial="calculated"`` without start values, so an importer
+   cannot set the initial state: they become ``initial="exact"`` with start 0
+   (the operating point, and the generated code's own default);
+3. linexport's metadata (operating point, method, model) is added as the
+   ``description`` and as an ``Annotations`` element.
+
+Limits of the exporter, as found: FMI 3.0 model exchange only (no FMU 2, no
+co-simulation), no event handling, binaries for the building platform only;
+the generated code writes to the current directory, so the build runs in a
+temporary directory that is removed afterwards.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import pathlib
+import re
+import shutil
+import tempfile
+import xml.sax.saxutils as saxutils
+
+import numpy as np
+
+from ..errors import ExportError
+
+__all__ = ["export_fmu", "sanitize_identifier"]
+
+_IDENT = re.compile(r"[^A-Za-z0-9_]")
+
+
+def sanitize_identifier(name: str, what: str = "model name") -> str:
+    """A C identifier from ``name`` (invalid characters become '_'), or ExportError if nothing usable is left."""
+    if not isinstance(name, str):
+        raise ExportError(f"{what}: expected a string, received {type(name).__name__}")
+    ident = _IDENT.sub("_", name.strip())
+    ident = re.sub(r"_+", "_", ident).strip("_")
+    if not ident or not ident[0].isalpha():
+        raise ExportError(f"{what} {name!r} cannot be made a C identifier (it must start with a letter)")
+    return ident[:64]
+
+
+@contextlib.contextmanager
+def _in_directory(path):
+    old = os.getcwd()
+    os.chdir(path)
+    try:
+        yield
+    finally:
+        os.chdir(old)
+
+
+def _fmi3_headers() -> str:
+    import fmpy
+
+    root = pathlib.Path(fmpy.__file__).parent / "c-code"
+    if not (root / "fmi3Functions.h").is_file():
+        raise ExportError("the FMI 3 headers (fmi3Functions.h) were not found in the FMPy installation")
+    return str(root)
+
+
+def _repair(xml: str, states: list[str], x0: np.ndarray, description: str, annotation: str) -> str:
+    xml = xml.replace('variableNamingConvention="structured"', 'variableNamingConvention="flat"')
+    for name, value in zip(states, x0):
+        pattern = re.compile(r'<Float64 initial="calculated" name="%s" valueReference="(\d+)"/>' % re.escape(name))
+        xml, count = pattern.subn(r'<Float64 initial="exact" start="%r" name="%s" valueReference="\1"/>'
+                                  % (float(value), name), xml)
+        if count != 1:
+            raise ExportError(f"FMU export: state {name!r} not found in CasADi's model description")
+    xml = xml.replace('modelName=', f'description={saxutils.quoteattr(description)} modelName=', 1)
+    ann = ('    <Annotations>\n        <Annotation type="org.linexport">'
+           f"{saxutils.escape(annotation)}</Annotation>\n    </Annotations>\n")
+    return xml.replace("</fmiModelDescription>", ann + "</fmiModelDescription>")
+
+
+def export_fmu(system, path, *, overwrite: bool = False, absolute: bool = False,
+               name: str | None = None) -> pathlib.Path:
+    """Write a continuous-time StateSpace as an FMI 3.0 model-exchange FMU.
+
+    Parameters
+    ----------
+    system : control.StateSpace
+        Continuous time, e.g. ``lin.to_statespace()``; its names (sanitised to
+        identifiers) become the FMU's variable names; a state named like an
+        input or output is prefixed ``x_``.
+    path : str or Path
+        The ``.fmu`` file (written atomically; ``overwrite`` to replace one).
+    absolute : bool
+        Expose absolute values u = u0 + δu and y = y0 + δy (from the plant's
+        operating point) instead of deviations.
+    name : str, optional
+        Model identifier (sanitised to a C identifier); default: the model name.
+
+    The states start at 0 (the operating point; the generated code's own
+    default, so the declared start value must be 0); an importer sets other
+    initial states as start values (e.g. FMPy's ``start_values``).
+    """
+    import casadi as ca
+    import control as ct
+
+    from .files import metadata
+
+    if not isinstance(system, ct.StateSpace):
+        raise ExportError(f"FMU export: expected a control.StateSpace, received {type(system).__name__}")
+    if system.dt not in (0, None):
+        raise ExportError("FMU export: a continuous-time StateSpace is expected (an FMU integrates it itself)")
+    path = pathlib.Path(path)
+    if path.suffix.lower() != ".fmu":
+        raise ExportError(f"FMU export: expected a .fmu file name, received {path.name!r}")
+    if path.exists() and not overwrite:
+        raise ExportError(f"FMU export: {path} exists; pass overwrite=True (--overwrite) to replace it")
+    if not path.parent.is_dir():
+        raise ExportError(f"FMU export: directory {path.parent} does not exist")
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        raise ExportError("FMU export needs a C compiler (gcc or cc) on the PATH; none was found")
+    meta = metadata(system)
+    ident = sanitize_identifier(name or meta.get("model") or path.stem)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (system.A, system.B, system.C, system.D))
+    nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
+    unames = [sanitize_identifier(s, "input name") for s in system.input_labels]
+    ynames = [sanitize_identifier(s, "output name") for s in system.output_labels]
+    # a state named like an input or output (MCS: phi is both) is prefixed x_
+    snames = [sanitize_identifier(s, "state name") for s in system.state_labels]
+    snames = [f"x_{s}" if s in unames or s in ynames else s for s in snames]
+    labels = [*snames, *unames, *ynames]
+    if len(set(labels)) != len(labels):
+        raise ExportError("FMU export: state, input and output names must be distinct after sanitising")
+    u0 = np.asarray(meta.get("u0", np.zeros(nu)), dtype=float).ravel() if absolute else np.zeros(nu)
+    y0 = np.asarray(meta.get("y0", np.zeros(ny)), dtype=float).ravel() if absolute else np.zeros(ny)
+    if absolute and (u0.size != nu or y0.size != ny):
+        raise ExportError("FMU export: absolute=True needs the plant's operating point (u0, y0) in its metadata")
+    x_start = np.zeros(nx)
+    description = (f"linexport {meta.get('method', '').upper()} linearization of {meta.get('model', '?')} "
+                   f"({'absolute' if absolute else 'deviation'} inputs and outputs)")
+    annotation = json.dumps({k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v)
+                             for k, v in meta.items()}, default=str)
+    build = tempfile.mkdtemp(prefix="linexport-fmu-")
+    tmp_fmu = None
+    try:
+        with _in_directory(build):
+            dae = ca.DaeBuilder(ident)
+            x = [dae.add(s, "local", "continuous", {}) for s in snames]
+            u = [dae.add(s, "input", "continuous", {}) for s in unames]
+            y = [dae.add(s, "output", "continuous", {}) for s in ynames]
+            du = [ui - u0i for ui, u0i in zip(u, u0)]
+
+            def row(M, i, vec):
+                return sum((float(M[i, j]) * vec[j] for j in np.flatnonzero(M[i])), ca.MX(0))
+
+            for i in range(nx):
+                dae.eq(dae.der(x[i]), row(A, i, x) + row(B, i, du))
+            for i in range(ny):
+                dae.eq(y[i], row(C, i, x) + row(D, i, du) + float(y0[i]))
+            files = dae.export_fmu({"no_warning": True})
+            files = dae.compile_fmu(files, {"include_dirs": [_fmi3_headers()]})
+            md = pathlib.Path("modelDescription.xml")
+            md.write_text(_repair(md.read_text(), snames, x_start, description, annotation))
+            tmp_fmu = os.path.join(build, f"{ident}.fmu")
+            dae.pack_fmu(files, {"path": tmp_fmu})
+        tmp = tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.stem}.", suffix=".fmu", delete=False)
+        tmp.close()
+        shutil.copyfile(tmp_fmu, tmp.name)
+        os.replace(tmp.name, path)
+    except RuntimeError as exc:
+        raise ExportError(f"FMU export: CasADi failed ({str(exc).strip().splitlines()[-1]})") from None
+    except OSError as exc:
+        raise ExportError(f"FMU export: cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
+    return path
