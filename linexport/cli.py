@@ -136,12 +136,20 @@ def _export(args) -> str:
     guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
     op = static_equilibrium(mech, models.guess(args.model, mech, guess) if guess else None)
     given = _pairs(args.option, "--option")
+    path = pathlib.Path(args.output)
+    if args.nonlinear:
+        if args.format not in (None, "fmu") or path.suffix.lower() != ".fmu":
+            raise ParameterError("--nonlinear writes an FMU: give -o NAME.fmu")
+        from .export import export_nonlinear_fmu
+
+        return str(export_nonlinear_fmu(mech, path, op=op, overwrite=args.overwrite,
+                                        **_method_options("ucs", {k: v for k, v in given.items()
+                                                                  if k in ("alpha", "xi", "omega")})))
     lin = linearize(mech, op, args.method, eigs=None, **_method_options(args.method, given))
     unknown = sorted(set(given) - {f.name for f in fields(options_class(args.method))})
     if unknown:
         raise MethodError(f"unknown option(s) {', '.join(unknown)} for method {args.method}")
     outputs = [s for s in args.outputs.split(",") if s] if args.outputs else None
-    path = pathlib.Path(args.output)
     if args.format and path.suffix.lower() != f".{args.format}":
         raise ParameterError(f"--format {args.format} does not match the file name {path.name!r}")
     if args.descriptor:
@@ -212,6 +220,8 @@ def _parser() -> argparse.ArgumentParser:
     ep.add_argument("-O", "--option", action="append", metavar="NAME=VALUE", help="method option (repeatable)")
     ep.add_argument("--guess", action="append", metavar="COORD=VALUE", help="initial guess for a coordinate")
     ep.add_argument("--format", choices=("mat", "npz", "fmu"), help="file format (default: from the file name)")
+    ep.add_argument("--nonlinear", action="store_true",
+                    help="FMU: the nonlinear mechanism (penalty ODE of Eq. 12) instead of its linearization")
     ep.add_argument("--absolute", action="store_true",
                     help="FMU: absolute inputs and outputs (u0 + du, y0 + dy) instead of deviations")
     ep.add_argument("-o", "--output", required=True, help="file to write")

@@ -79,3 +79,80 @@ def test_cli_fmu(tmp_path):
     out = tmp_path / "fourbar_lin.fmu"
     assert main(["export", "fourbar", "-p", "N=5", "--method", "mcs", "--format", "fmu", "-o", str(out)]) == 0
     assert validate_fmu(str(out)) == []
+
+
+@pytest.fixture(scope="module")
+def nonlinear(tmp_path_factory):
+    from linexport.export import export_nonlinear_fmu
+
+    mech = fourbar.build(N=1, c=0.5)
+    op = lx.static_equilibrium(mech)
+    d = tmp_path_factory.mktemp("nl")
+    nl = export_nonlinear_fmu(mech, d / "fourbar.fmu", op=op)
+    lin = lx.linearize(mech, op, "ucs")  # at the penalty equilibrium, like the nonlinear FMU's start
+    lin_fmu = export_fmu(lin.to_statespace(["xBN", "yBN"]), d / "fourbar_lin.fmu")
+    direction = lx.linearize(mech, op, "mcs").R.toarray()[:, 0]
+    return mech, lin, nl, lin_fmu, direction / np.linalg.norm(direction)
+
+
+def test_nonlinear_fmu_is_valid_and_at_rest(nonlinear):
+    mech, lin, nl, _, _ = nonlinear
+    assert validate_fmu(str(nl)) == []
+    res = simulate_fmu(str(nl), stop_time=1.0, relative_tolerance=1e-10, output=["phi", "xBN"])
+    np.testing.assert_allclose(res["phi"], lin.operating_point.q[-1], atol=1e-9)  # the penalty equilibrium
+
+
+def test_nonlinear_fmu_matches_linear_fmu_quadratically(nonlinear):
+    """A velocity kick eps along the mechanism's free direction: nonlinear minus linear response is O(eps^2)."""
+    mech, lin, nl, lin_fmu, v = nonlinear
+    names = [f"{c}_dot" for c in mech.coordinates]
+    lin_names = [f"x_{c}_dot" if f"{c}_dot" in ("xBN", "yBN") else f"{c}_dot" for c in mech.coordinates]
+    y0 = lin.y0[[mech.outputs.index("xBN"), mech.outputs.index("yBN")]]
+    errors = []
+    for eps in (0.02, 0.01):
+        kick = dict(zip(names, eps * v))
+        a = simulate_fmu(str(nl), stop_time=3.0, output_interval=0.01, relative_tolerance=1e-10,
+                         start_values=kick, output=["xBN", "yBN"])
+        b = simulate_fmu(str(lin_fmu), stop_time=3.0, output_interval=0.01, relative_tolerance=1e-10,
+                         start_values=dict(zip(lin_names, eps * v)), output=["xBN", "yBN"])
+        errors.append(max(np.max(np.abs(a[k] - y0[i] - b[k])) for i, k in enumerate(["xBN", "yBN"])))
+    assert 3.0 < errors[0] / errors[1] < 5.0  # quadratic: halving eps quarters the difference
+
+
+def test_nonlinear_fmu_matches_solve_ivp(nonlinear):
+    """The FMU integrates the same penalty ODE as an independent scipy integration, to tolerance."""
+    from scipy.integrate import solve_ivp
+
+    from linexport.export.fmu import penalty_acceleration
+
+    mech, lin, nl, _, v = nonlinear
+    acc, _ = penalty_acceleration(mech)
+    q0 = np.array(lin.operating_point.q)
+    qd0 = 0.05 * v
+
+    def rhs(t, x):
+        qdd = np.array(acc(x[: mech.n], x[mech.n:], [0.0], mech.parameter_values, 0.0)).ravel()
+        return np.concatenate([x[mech.n:], qdd])
+
+    # the penalty right-hand side carries rounding noise of order eps * alpha, so tolerances below ~1e-9
+    # only make the step size collapse; 1e-8 is the integration tolerance both sides meet
+    ref = solve_ivp(rhs, (0.0, 1.0), np.concatenate([q0, qd0]), method="DOP853", rtol=1e-8, atol=1e-10,
+                    dense_output=True)
+    res = simulate_fmu(str(nl), stop_time=1.0, output_interval=0.01, relative_tolerance=1e-8,
+                       start_values=dict(zip([f"{c}_dot" for c in mech.coordinates], qd0)), output=["phi"])
+    phi_ref = ref.sol(res["time"])[mech.n - 1]
+    assert np.max(np.abs(res["phi"] - phi_ref)) < 1e-5
+
+
+def test_cli_nonlinear_fmu(tmp_path):
+    out = tmp_path / "fourbar.fmu"
+    assert main(["export", "fourbar", "-p", "N=2", "--format", "fmu", "--nonlinear", "-o", str(out)]) == 0
+    assert validate_fmu(str(out)) == []
+
+
+def test_mx_models_are_refused(tmp_path):
+    from linexport.export import export_nonlinear_fmu
+    from models import flexible_pendulum
+
+    with pytest.raises(lx.ExportError, match="casadi.SX"):
+        export_nonlinear_fmu(flexible_pendulum.build(n_p=2), tmp_path / "p.fmu")

@@ -40,7 +40,7 @@ import numpy as np
 
 from ..errors import ExportError
 
-__all__ = ["export_fmu", "sanitize_identifier"]
+__all__ = ["export_fmu", "export_nonlinear_fmu", "penalty_acceleration", "sanitize_identifier"]
 
 _IDENT = re.compile(r"[^A-Za-z0-9_]")
 
@@ -120,16 +120,7 @@ def export_fmu(system, path, *, overwrite: bool = False, absolute: bool = False,
         raise ExportError(f"FMU export: expected a control.StateSpace, received {type(system).__name__}")
     if system.dt not in (0, None):
         raise ExportError("FMU export: a continuous-time StateSpace is expected (an FMU integrates it itself)")
-    path = pathlib.Path(path)
-    if path.suffix.lower() != ".fmu":
-        raise ExportError(f"FMU export: expected a .fmu file name, received {path.name!r}")
-    if path.exists() and not overwrite:
-        raise ExportError(f"FMU export: {path} exists; pass overwrite=True (--overwrite) to replace it")
-    if not path.parent.is_dir():
-        raise ExportError(f"FMU export: directory {path.parent} does not exist")
-    compiler = shutil.which("gcc") or shutil.which("cc")
-    if compiler is None:
-        raise ExportError("FMU export needs a C compiler (gcc or cc) on the PATH; none was found")
+    path = _check_target(path, overwrite)
     meta = metadata(system)
     ident = sanitize_identifier(name or meta.get("model") or path.stem)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (system.A, system.B, system.C, system.D))
@@ -151,23 +142,47 @@ def export_fmu(system, path, *, overwrite: bool = False, absolute: bool = False,
                    f"({'absolute' if absolute else 'deviation'} inputs and outputs)")
     annotation = json.dumps({k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v)
                              for k, v in meta.items()}, default=str)
+    def equations(dae):
+        x = [dae.add(s, "local", "continuous", {}) for s in snames]
+        u = [dae.add(s, "input", "continuous", {}) for s in unames]
+        y = [dae.add(s, "output", "continuous", {}) for s in ynames]
+        du = [ui - u0i for ui, u0i in zip(u, u0)]
+
+        def row(M, i, vec):
+            return sum((float(M[i, j]) * vec[j] for j in np.flatnonzero(M[i])), ca.MX(0))
+
+        for i in range(nx):
+            dae.eq(dae.der(x[i]), row(A, i, x) + row(B, i, du))
+        for i in range(ny):
+            dae.eq(y[i], row(C, i, x) + row(D, i, du) + float(y0[i]))
+
+    return _build(ident, equations, snames, x_start, description, annotation, path)
+
+
+def _check_target(path, overwrite) -> pathlib.Path:
+    path = pathlib.Path(path)
+    if path.suffix.lower() != ".fmu":
+        raise ExportError(f"FMU export: expected a .fmu file name, received {path.name!r}")
+    if path.exists() and not overwrite:
+        raise ExportError(f"FMU export: {path} exists; pass overwrite=True (--overwrite) to replace it")
+    if not path.parent.is_dir():
+        raise ExportError(f"FMU export: directory {path.parent} does not exist")
+    if (shutil.which("gcc") or shutil.which("cc")) is None:
+        raise ExportError("FMU export needs a C compiler (gcc or cc) on the PATH; none was found")
+    return path
+
+
+def _build(ident, equations, snames, x_start, description, annotation, path) -> pathlib.Path:
+    """Export, compile, repair and pack in a temporary directory; then move the FMU into place atomically."""
+    import casadi as ca
+
     build = tempfile.mkdtemp(prefix="linexport-fmu-")
-    tmp_fmu = None
     try:
         with _in_directory(build):
             dae = ca.DaeBuilder(ident)
-            x = [dae.add(s, "local", "continuous", {}) for s in snames]
-            u = [dae.add(s, "input", "continuous", {}) for s in unames]
-            y = [dae.add(s, "output", "continuous", {}) for s in ynames]
-            du = [ui - u0i for ui, u0i in zip(u, u0)]
-
-            def row(M, i, vec):
-                return sum((float(M[i, j]) * vec[j] for j in np.flatnonzero(M[i])), ca.MX(0))
-
-            for i in range(nx):
-                dae.eq(dae.der(x[i]), row(A, i, x) + row(B, i, du))
-            for i in range(ny):
-                dae.eq(y[i], row(C, i, x) + row(D, i, du) + float(y0[i]))
+            equations(dae)
+            for name, value in zip(snames, x_start):
+                dae.set_start(name, float(value))  # the generated code's own default initial state
             files = dae.export_fmu({"no_warning": True})
             files = dae.compile_fmu(files, {"include_dirs": [_fmi3_headers()]})
             md = pathlib.Path("modelDescription.xml")
@@ -176,8 +191,12 @@ def export_fmu(system, path, *, overwrite: bool = False, absolute: bool = False,
             dae.pack_fmu(files, {"path": tmp_fmu})
         tmp = tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.stem}.", suffix=".fmu", delete=False)
         tmp.close()
-        shutil.copyfile(tmp_fmu, tmp.name)
-        os.replace(tmp.name, path)
+        try:
+            shutil.copyfile(tmp_fmu, tmp.name)
+            os.replace(tmp.name, path)
+        finally:
+            if os.path.exists(tmp.name):
+                os.unlink(tmp.name)
     except RuntimeError as exc:
         raise ExportError(f"FMU export: CasADi failed ({str(exc).strip().splitlines()[-1]})") from None
     except OSError as exc:
@@ -185,3 +204,99 @@ def export_fmu(system, path, *, overwrite: bool = False, absolute: bool = False,
     finally:
         shutil.rmtree(build, ignore_errors=True)
     return path
+
+
+def penalty_acceleration(mech, options=None):
+    r"""The penalty ODE of Eq. 12 solved for q̈, as a CasADi Function acc(q, q̇, u, p, t).
+
+    H3 is linear in q̈: H3 = M_p q̈ + H3(q̈ = 0), so q̈ = −M_p⁻¹ H3(q, q̇, 0, u, t)
+    with M_p = M + Φ_qᵀΞΦ_q.  Built from the same exact expressions as the UCS
+    linearizer, so the FMU's dynamics linearize to exactly UCS's matrices.
+    """
+    import casadi as ca
+
+    from ..linearize import UCSOptions
+    from ..terms import _build_penalty
+
+    opts = options if isinstance(options, UCSOptions) else UCSOptions(**(options or {}))
+    g = mech.graph
+    if g.sym is not ca.SX:
+        raise ExportError("nonlinear FMU export supports mechanisms built on casadi.SX symbols; "
+                          f"{mech.name!r} uses MX (export its linearization instead)")
+    xi, theta, omega = opts.diagonals(mech.m)
+    pen = _build_penalty(g)
+    q, qd, u, p, t = g.q, g.qd, g.u, g.p, g.t
+    out = pen(q, qd, ca.SX.zeros(mech.n), u, p, t, xi, theta, omega)
+    H3_0, M_p = out[0], out[3]
+    return ca.Function("acc", [q, qd, u, p, t], [-ca.solve(M_p, H3_0)], ["q", "qd", "u", "p", "t"], ["qdd"]), opts
+
+
+def export_nonlinear_fmu(mech, path, *, op=None, overwrite: bool = False, name: str | None = None,
+                         **penalty) -> pathlib.Path:
+    r"""The nonlinear mechanism as an FMI 3.0 model-exchange FMU: the penalty (UCS) ODE of Eq. 12.
+
+    States q and q̇ (named after the coordinates, velocities ``<q>_dot``),
+    the model's inputs, its outputs (reaction forces excepted), and its
+    parameters as tunable FMU parameters at their current values.  The states
+    start at the penalty formulation's static equilibrium (computed from
+    ``op`` or from the model's default guess), where the ODE is at rest.
+
+    Parameters
+    ----------
+    mech : Mechanism
+        Built on casadi.SX symbols (the four-bar; MX models are refused).
+    penalty : alpha, xi, omega
+        Penalty parameters (:class:`linexport.UCSOptions`).
+    """
+    import casadi as ca
+
+    from ..equilibrium import penalty_equilibrium, static_equilibrium
+
+    path = _check_target(path, overwrite)
+    g = mech.graph
+    if ca.depends_on(ca.vertcat(g.f, g.phi, g.h), g.t):
+        raise ExportError(f"nonlinear FMU export: {mech.name!r} depends on time explicitly, which is not supported")
+    acc, opts = penalty_acceleration(mech, penalty)
+    if op is None:
+        op = static_equilibrium(mech)
+    xi, _, omega = opts.diagonals(mech.m)
+    op_p = op if op.kind == "penalty" else penalty_equilibrium(mech, op, xi, omega)
+    ident = sanitize_identifier(name or mech.name)
+    qn = [sanitize_identifier(c, "coordinate name") for c in mech.coordinates]
+    snames = qn + [f"{c}_dot" for c in qn]
+    unames = [sanitize_identifier(s, "input name") for s in mech.inputs]
+    pnames = [sanitize_identifier(prm.name, "parameter name") for prm in mech.parameters]
+    outs = [k for k in mech.outputs if k not in mech.graph.lambda_outputs]
+    ynames = [f"y_{sanitize_identifier(k, 'output name')}" if k in qn else sanitize_identifier(k, "output name")
+              for k in outs]
+    if len(set([*snames, *unames, *pnames, *ynames])) != len(snames) + len(unames) + len(pnames) + len(ynames):
+        raise ExportError("nonlinear FMU export: variable names must be distinct after sanitising")
+    h = ca.Function("h", [mech.graph.q, mech.graph.qd, mech.graph.u, mech.graph.p, mech.graph.t],
+                    [ca.vertcat(*[mech.graph.outputs[k] for k in outs]) if outs else ca.SX(0, 1)])
+    x_start = np.concatenate([op_p.q, np.zeros(mech.n)])
+
+    def equations(dae):
+        x = [dae.add(s, "local", "continuous", {}) for s in snames]
+        u = [dae.add(s, "input", "continuous", {}) for s in unames]
+        prm = []
+        for pn, value in zip(pnames, mech.parameter_values):
+            prm.append(dae.add(pn, "parameter", "tunable", {}))
+            dae.set_start(pn, float(value))
+        y = [dae.add(s, "output", "continuous", {}) for s in ynames]
+        Q, QD = ca.vertcat(*x[:mech.n]), ca.vertcat(*x[mech.n:])
+        U = ca.vertcat(*u) if u else ca.MX(0, 1)
+        P = ca.vertcat(*prm) if prm else ca.MX(0, 1)
+        qdd = acc(Q, QD, U, P, 0.0)  # autonomous (checked above)
+        for i in range(mech.n):
+            dae.eq(dae.der(x[i]), x[mech.n + i])
+            dae.eq(dae.der(x[mech.n + i]), qdd[i])
+        if outs:
+            Y = h(Q, QD, U, P, 0.0)
+            for i, yi in enumerate(y):
+                dae.eq(yi, Y[i])
+
+    description = (f"linexport: nonlinear {mech.name} as the penalty ODE of Eq. 12 "
+                   f"(alpha={opts.alpha:g}, xi={opts.xi:g}, omega={opts.omega:g})")
+    annotation = json.dumps({"model": mech.name, "parameters": mech.parameter_dict, "penalty": {
+        "alpha": opts.alpha, "xi": opts.xi, "omega": opts.omega}, "q0": op_p.q.tolist()})
+    return _build(ident, equations, snames, x_start, description, annotation, path)
