@@ -19,7 +19,7 @@ from .errors import (
 )
 from .linearize import METHODS, Linearization, MCSOptions, RCSOptions, UCSOptions, linearize
 from .model import Mechanism, Parameter, mechanism
-from .export import export, load
+from .export import export, export_fmu, load
 from .spectrum import Spectrum
 from .systems import DescriptorSystem, descriptor
 
@@ -46,6 +46,7 @@ __all__ = [
     "UCSOptions",
     "descriptor",
     "export",
+    "export_fmu",
     "linearize",
     "load",
     "mechanism",
