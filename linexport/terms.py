@@ -32,7 +32,6 @@ from .model import Mechanism
 __all__ = [
     "Evaluator",
     "FirstOrderTerms",
-    "as_csc",
     "jacobian",
     "first_order_terms",
     "mass_acceleration_jacobian",
@@ -41,16 +40,6 @@ __all__ = [
     "penalty_function",
     "projected_function",
 ]
-
-
-def as_csc(x: ca.DM) -> sp.csc_array:
-    """A CasADi ``DM`` as a ``scipy.sparse.csc_array`` with the same pattern."""
-    nrow, ncol = x.shape
-    colind, row = x.sparsity().get_ccs()
-    return sp.csc_array(
-        (np.array(x.nonzeros(), dtype=float), np.array(row, dtype=np.int64), np.array(colind, dtype=np.int64)),
-        shape=(nrow, ncol),
-    )
 
 
 class Evaluator:
