@@ -34,7 +34,7 @@ import scipy.linalg as sla
 
 from .errors import ConvergenceError, OperatingPointError
 from .matrices import block, scale_rows, solve_or_lstsq, to_dense, use_dense
-from .terms import constraint_rates, first_order_terms
+from .terms import constraint_rates, first_order_terms, penalty_first_order_terms
 from .model import Mechanism
 
 __all__ = ["OperatingPoint", "static_equilibrium", "penalty_equilibrium", "operating_point"]
@@ -400,8 +400,7 @@ def penalty_equilibrium(
     k = xi * omega
 
     def terms(q):
-        lam = k * first_order_terms(mech, q, zero, op.u, op.t, np.zeros(mech.m)).phi
-        return first_order_terms(mech, q, zero, op.u, op.t, lam), lam
+        return penalty_first_order_terms(mech, q, zero, op.u, op.t, k)
 
     def residual(q):
         T, lam = terms(q)

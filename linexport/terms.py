@@ -36,6 +36,7 @@ __all__ = [
     "first_order_terms",
     "mass_acceleration_jacobian",
     "output_terms",
+    "penalty_first_order_terms",
     "constraint_rates",
     "penalty_function",
     "projected_function",
@@ -91,11 +92,15 @@ class Evaluator:
         return out
 
 
-def _cached(mech: Mechanism, key: tuple, build, vectors: tuple[str, ...] = ()) -> Evaluator:
-    functions = mech.graph.functions
+def _cached_on(graph, key: tuple, build, vectors: tuple[str, ...] = ()) -> Evaluator:
+    functions = graph.functions
     if key not in functions:
-        functions[key] = Evaluator(build(mech.graph), vectors)
+        functions[key] = Evaluator(build(graph), vectors)
     return functions[key]
+
+
+def _cached(mech: Mechanism, key: tuple, build, vectors: tuple[str, ...] = ()) -> Evaluator:
+    return _cached_on(mech.graph, key, build, vectors)
 
 
 def _pattern(sp_: ca.Sparsity) -> tuple[np.ndarray, np.ndarray]:
@@ -234,6 +239,29 @@ def first_order_terms(mech: Mechanism, q, qd, u, t, lam) -> FirstOrderTerms:
     fun = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
     out = fun(q, qd, u, mech.parameter_values, t, lam, dense=use_dense(mech.n))
     return FirstOrderTerms(*out)
+
+
+def _build_penalty_first_order(graph) -> ca.Function:
+    q, qd, u, p, t, _ = _symbols(graph)
+    k = graph.sym.sym("k", graph.phi.numel())
+    # a thin wrapper around the compiled first-order function (no derivative is built again)
+    terms = _cached_on(graph, ("first_order",), _build_first_order, ("f", "Phi")).fun
+    lam = k * graph.phi  # λ = Ξ Ω Φ, Eq. 11 at rest
+    outs = terms(q, qd, u, p, t, lam)
+    return ca.Function("penalty_first_order_terms", [q, qd, u, p, t, k], [*outs, lam],
+                       ["q", "qd", "u", "p", "t", "k"], [*terms.name_out(), "lam"])
+
+
+def penalty_first_order_terms(mech: Mechanism, q, qd, u, t, k) -> tuple[FirstOrderTerms, np.ndarray]:
+    """The first-order terms with H evaluated at the penalty multipliers λ = k ∘ Φ(q), in one call.
+
+    ``k`` is the diagonal of Ξ Ω.  Used by the penalty equilibrium (Eq. 12 at
+    rest) and the static UCS linearization (Eq. 18), which would otherwise
+    need one call for Φ and a second for H(λ).
+    """
+    fun = _cached(mech, ("penalty_first_order",), _build_penalty_first_order, ("f", "Phi", "lam"))
+    *out, lam = fun(q, qd, u, mech.parameter_values, t, k, dense=use_dense(mech.n))
+    return FirstOrderTerms(*out), lam
 
 
 def _build_outputs(graph) -> ca.Function:

@@ -29,7 +29,7 @@ from ..equilibrium import OperatingPoint, penalty_equilibrium
 from ..errors import MethodError
 from ..model import Mechanism
 from ..matrices import scale_rows, use_dense
-from ..terms import first_order_terms, penalty_function
+from ..terms import first_order_terms, penalty_first_order_terms, penalty_function
 from .partition import check_rank_tol
 
 __all__ = ["UCSOptions", "linearize_ucs"]
@@ -87,16 +87,15 @@ def linearize_ucs(mech: Mechanism, op: OperatingPoint, opts: UCSOptions):
     if op.static and opts.penalty_equilibrium and op.kind != "penalty":
         op = penalty_equilibrium(mech, op, Xi, Omega, rank_tol=opts.rank_tol)
     if op.static:
-        lam = Xi * Omega * first_order_terms(mech, op.q, op.qd, op.u, op.t, np.zeros(mech.m)).phi
-        T = first_order_terms(mech, op.q, op.qd, op.u, op.t, lam)
+        T, lam = penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, Xi * Omega)
         G = T.phi_q
+        penalty_mass = G.T @ scale_rows(Xi, G)
         K = T.H + G.T @ scale_rows(Xi * Omega, G) - T.f_q
         C = G.T @ scale_rows(Xi * Theta, G) - T.f_qd
-        M = T.M + G.T @ scale_rows(Xi, G)
+        M = T.M + penalty_mass
         F = T.f_u
-        residuals = {"penalty_force": float(np.linalg.norm(T.f - G.T @ lam, np.inf))}
-        penalty_mass = G.T @ scale_rows(Xi, G)
-        residuals["penalty_mass_ratio"] = float(abs(penalty_mass).max() / max(abs(T.M).max(), 1e-300))
+        residuals = {"penalty_force": float(np.linalg.norm(T.f - G.T @ lam, np.inf)),
+                     "penalty_mass_ratio": float(abs(penalty_mass).max() / max(abs(T.M).max(), 1e-300))}
     else:
         out = penalty_function(mech)(op.q, op.qd, op.qdd, op.u, mech.parameter_values, op.t, Xi, Theta, Omega,
                                      dense=use_dense(mech.n))

@@ -28,7 +28,6 @@ from typing import Mapping
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.sparse as sp
 
 from ..errors import ConvergenceError, MethodError
 from ..matrices import _equilibration, to_dense
@@ -124,22 +123,22 @@ class DescriptorSystem:
         r, c = _equilibration(np.abs(self.A) + np.abs(self.E))
         A, E = r[:, None] * self.A * c[None, :], r[:, None] * self.E * c[None, :]
         Bs, Cs = r[:, None] * self.B, self.C * c[None, :]
-        # the finite eigenvalues are those of largest chordal |β|/hypot(α, β): sort them first
-        alpha, beta = sla.eig(A, E, right=False, homogeneous_eigvals=True)
-        mask = self._finite_mask(alpha, beta)
-        nf = int(mask.sum())
-        chord = np.abs(beta) / np.maximum(np.hypot(np.abs(alpha), np.abs(beta)), np.finfo(float).tiny)
-        cut = 0.5 * (chord[mask].min() + (chord[~mask].max() if (~mask).any() else 0.0))
+        # the finite eigenvalues (largest chordal |β|/hypot(α, β)) first; ordqz hands the callable all
+        # eigenvalues of its unordered QZ at once, so that one decomposition serves both
+        count = {}
 
         def finite(a, b):
-            return np.abs(b) > cut * np.hypot(np.abs(a), np.abs(b))
+            mask = self._finite_mask(a, b)
+            count["nf"] = int(mask.sum())
+            return mask
 
-        if nf == 0:
-            raise MethodError("the descriptor system has no finite eigenvalues")
         try:
             AA, EE, _, _, Q, Z = sla.ordqz(A, E, sort=finite, output="real")
         except ValueError as exc:
             raise ConvergenceError(f"the ordered QZ reordering failed ({exc})") from None
+        nf = count["nf"]
+        if nf == 0:
+            raise MethodError("the descriptor system has no finite eigenvalues")
         A11, A12, A22 = AA[:nf, :nf], AA[:nf, nf:], AA[nf:, nf:]
         E11, E12, E22 = EE[:nf, :nf], EE[:nf, nf:], EE[nf:, nf:]
         Bq, Cz = Q.T @ Bs, Cs @ Z
