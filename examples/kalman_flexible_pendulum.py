@@ -29,7 +29,7 @@ import control as ct
 import numpy as np
 
 import linexport as lx
-from models import flexible_pendulum
+from linexport.models import flexible_pendulum
 
 DT, T_END, T_BEFORE = 0.01, 30.0, 3.0
 TORQUE_STD, ANGLE_STD = 200.0, 1e-4  # N m per sample, rad

@@ -24,7 +24,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import linexport as lx
-from models import fourbar
+from linexport.models import fourbar
 
 N = 1
 

@@ -27,7 +27,7 @@ import pathlib
 import numpy as np
 
 import linexport as lx
-from models import fourbar
+from linexport.models import fourbar
 
 
 def spectrum(mech, op):

@@ -3,54 +3,89 @@
 Describe a mechanism as a CasADi graph (:func:`mechanism`), find its static
 equilibrium (:func:`static_equilibrium`) and linearize it with the three
 approaches of Gonzalez, Masarati, Cuadrado & Naya (2017) — MCS, RCS, UCS —
-using exact derivatives (:func:`linearize`).
+using exact derivatives (:func:`linearize`).  The pipeline, one module each:
+model → equilibrium → linearize (one module per method behind one contract)
+→ eigen → systems → export → cli.
 """
 
+from .eigen import Classifier, Spectrum, eigenpairs
 from .equilibrium import OperatingPoint, operating_point, penalty_equilibrium, static_equilibrium
 from .errors import (
+    AccuracyWarning,
     ConvergenceError,
     ExportError,
+    FallbackWarning,
     LinexportError,
+    LinexportWarning,
     MethodError,
     ModelError,
+    Note,
     OperatingPointError,
     ParameterError,
     SingularConfigurationError,
 )
-from .linearize import METHODS, Linearization, MCSOptions, RCSOptions, UCSOptions, linearize
+from .export import export, export_fmu, export_nonlinear_fmu, load
+from .linearize import (
+    METHODS,
+    Linearization,
+    MCSOptions,
+    Method,
+    MethodOptions,
+    MethodTerms,
+    RCSOptions,
+    UCSOptions,
+    get_method,
+    linearize,
+    methods,
+    penalty_ode,
+    register_method,
+)
 from .model import Mechanism, Parameter, mechanism
-from .export import export, export_fmu, load
-from .spectrum import Spectrum
-from .systems import DescriptorSystem, descriptor
-
-__version__ = "0.1.0"
+from .systems import DescriptorSystem, Realization, descriptor
+from .version import __version__
 
 __all__ = [
     "METHODS",
+    "AccuracyWarning",
+    "Classifier",
     "ConvergenceError",
     "DescriptorSystem",
     "ExportError",
+    "FallbackWarning",
     "Linearization",
     "LinexportError",
+    "LinexportWarning",
     "MCSOptions",
     "Mechanism",
+    "Method",
     "MethodError",
+    "MethodOptions",
+    "MethodTerms",
     "ModelError",
+    "Note",
     "OperatingPoint",
     "OperatingPointError",
     "Parameter",
     "ParameterError",
     "RCSOptions",
+    "Realization",
     "SingularConfigurationError",
     "Spectrum",
     "UCSOptions",
+    "__version__",
     "descriptor",
+    "eigenpairs",
     "export",
     "export_fmu",
+    "export_nonlinear_fmu",
+    "get_method",
     "linearize",
     "load",
     "mechanism",
+    "methods",
     "operating_point",
     "penalty_equilibrium",
+    "penalty_ode",
+    "register_method",
     "static_equilibrium",
 ]

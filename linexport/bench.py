@@ -24,13 +24,11 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 from .equilibrium import static_equilibrium
 from .linearize import METHODS, linearize
-from .reproduce import PAPER_TABLE1, time_linearize
+from .reproduce import FOURBAR_OPTIONS, PAPER_TABLE1, PENDULUM_OPTIONS, time_linearize
 
 __all__ = ["bench", "format_bench", "machine", "pendulum_case"]
 
 PENDULUM_SIZES = (10, 25, 50, 75, 100, 500, 2000)
-
-_MCS = {"independent": ("phi",)}
 
 
 def machine() -> dict:
@@ -51,7 +49,7 @@ def machine() -> dict:
 
 def pendulum_case(n_p: int, repeats: int = 3, modes: int = 8) -> dict:
     """One flexible-pendulum size, meant to run in a fresh process (its peak memory is reported)."""
-    from models import flexible_pendulum
+    from .models import flexible_pendulum
 
     t0 = time.perf_counter()
     mech = flexible_pendulum.build(n_p=n_p)
@@ -59,7 +57,7 @@ def pendulum_case(n_p: int, repeats: int = 3, modes: int = 8) -> dict:
     op = static_equilibrium(mech)  # includes compiling the derivative functions on first use
     out = {"n_p": n_p, "n": mech.n, "build_s": build, "equilibrium_s": op.seconds, "methods": {}}
     for meth in METHODS:
-        opts = {"alpha": 1e7} if meth == "ucs" else {}
+        opts = PENDULUM_OPTIONS[meth]
         samples, lin = [], None
         for _ in range(repeats):
             t1 = time.perf_counter()
@@ -74,7 +72,7 @@ def pendulum_case(n_p: int, repeats: int = 3, modes: int = 8) -> dict:
 
 def _blas_threads_dense(n_p: int = 25, repeats: int = 5) -> dict:
     """Dense QZ of the whole pendulum spectrum with default BLAS threads and with one thread."""
-    from models import flexible_pendulum
+    from .models import flexible_pendulum
 
     mech = flexible_pendulum.build(n_p=n_p)
     op = static_equilibrium(mech)
@@ -95,16 +93,16 @@ def _blas_threads_dense(n_p: int = 25, repeats: int = 5) -> dict:
 
 def bench(repeats: int = 21, pendulum_sizes=PENDULUM_SIZES) -> dict:
     """Time and error of every method on the four-bar of Table 1, and the flexible pendulum's scaling."""
-    from models import fourbar
+    from .models import fourbar
 
     rows = []
     for N in PAPER_TABLE1:
         mech = fourbar.build(N=N)
         op = static_equilibrium(mech)
-        ref = linearize(mech, op, "mcs", **_MCS).eigenvalues()
+        ref = linearize(mech, op, "mcs", **FOURBAR_OPTIONS["mcs"]).eigenvalues()
         row = {"N": N, "n": mech.n, "ms": {}, "ms_1thread": {}, "error": {}}
         for meth in METHODS:
-            opts = _MCS if meth == "mcs" else {}
+            opts = FOURBAR_OPTIONS[meth]
             row["ms"][meth] = 1e3 * time_linearize(mech, op, meth, repeats, **opts)
             with threadpool_limits(1):
                 row["ms_1thread"][meth] = 1e3 * time_linearize(mech, op, meth, repeats, **opts)

@@ -28,10 +28,11 @@ from dataclasses import fields
 
 import numpy as np
 
-from . import __version__
+from . import models as gallery
 from .equilibrium import static_equilibrium
-from .errors import LinexportError, MethodError, ParameterError
-from .linearize import METHODS, linearize, options_class
+from .errors import LinexportError, LinexportWarning, MethodError, ParameterError
+from .linearize import get_method, linearize, methods
+from .version import __version__
 
 __all__ = ["main"]
 
@@ -62,7 +63,7 @@ def _complex_pairs(values) -> list[list[float]]:
 
 def _method_options(method: str, given: dict[str, str]) -> dict:
     out = {}
-    for f in fields(options_class(method)):
+    for f in fields(get_method(method).Options):
         if f.name in given:
             text = given[f.name]
             if f.name == "independent":
@@ -79,19 +80,17 @@ def _method_options(method: str, given: dict[str, str]) -> dict:
 
 
 def _linearize(args) -> dict:
-    import models
-
     params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
-    mech = models.build(args.model, **params)
-    methods = METHODS if args.method == "all" else (args.method,)
+    mech = gallery.build(args.model, **params)
+    chosen = methods() if args.method == "all" else (args.method,)
     given = _pairs(args.option, "--option")
-    known = {f.name for m in methods for f in fields(options_class(m))}
+    known = {f.name for m in chosen for f in fields(get_method(m).Options)}
     unknown = sorted(set(given) - known)
     if unknown:
-        raise MethodError(f"unknown option(s) {', '.join(unknown)} for method(s) {', '.join(methods)}; "
+        raise MethodError(f"unknown option(s) {', '.join(unknown)} for method(s) {', '.join(chosen)}; "
                           f"expected some of {', '.join(sorted(known))}")
     guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
-    op = static_equilibrium(mech, models.guess(args.model, mech, guess) if guess else None)
+    op = static_equilibrium(mech, gallery.guess(args.model, mech, guess) if guess else None)
     doc = {
         "model": mech.name,
         "parameters": mech.parameter_dict,
@@ -101,14 +100,11 @@ def _linearize(args) -> dict:
         },
         "results": [],
     }
-    for meth in methods:
+    for meth in chosen:
         lin = linearize(mech, op, meth, eigs="all" if args.eigs is None else args.eigs, sigma=args.sigma,
                         **_method_options(meth, given))
         lop = lin.operating_point
         times = {"equilibrium": op.seconds, **dict(lin.times)}
-        if "equilibrium" in lin.times:
-            times["penalty_equilibrium"] = times.pop("equilibrium")
-            times["equilibrium"] = op.seconds
         spur = lin.spectrum.spurious
         doc["results"].append({
             "method": meth, "n": lin.n, "m": lin.m, "dof": lin.dof, "constraint_rank": lin.constraint_rank,
@@ -118,8 +114,8 @@ def _linearize(args) -> dict:
             "spurious": _complex_pairs(spur), "spurious_infinite": lin.spectrum.infinite,
             "solver": lin.spectrum.solver,
             "separation": lin.spectrum.separation if np.isfinite(lin.spectrum.separation) else None,
-            "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in lin.options.items()},
-            "notes": list(lin.notes), "times": times,
+            "options": dict(lin.options),
+            "notes": [n.as_dict() for n in lin.notes], "times": times,
         })
     return doc
 
@@ -127,14 +123,12 @@ def _linearize(args) -> dict:
 def _export(args) -> str:
     import pathlib
 
-    import models
-
     from .export import export
 
     params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
-    mech = models.build(args.model, **params)
+    mech = gallery.build(args.model, **params)
     guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
-    op = static_equilibrium(mech, models.guess(args.model, mech, guess) if guess else None)
+    op = static_equilibrium(mech, gallery.guess(args.model, mech, guess) if guess else None)
     given = _pairs(args.option, "--option")
     path = pathlib.Path(args.output)
     if args.nonlinear:
@@ -146,7 +140,7 @@ def _export(args) -> str:
                                         **_method_options("ucs", {k: v for k, v in given.items()
                                                                   if k in ("alpha", "xi", "omega")})))
     lin = linearize(mech, op, args.method, eigs=None, **_method_options(args.method, given))
-    unknown = sorted(set(given) - {f.name for f in fields(options_class(args.method))})
+    unknown = sorted(set(given) - {f.name for f in fields(get_method(args.method).Options)})
     if unknown:
         raise MethodError(f"unknown option(s) {', '.join(unknown)} for method {args.method}")
     outputs = [s for s in args.outputs.split(",") if s] if args.outputs else None
@@ -178,14 +172,12 @@ def _print_linearize(doc: dict) -> None:
         print(f"{r['method'].upper()}: n={r['n']} m={r['m']} dof={r['dof']}  eigenvalues: {vals}")
         print(f"     spurious: {len(r['spurious'])} finite, {r['spurious_infinite']} infinite; {ms}")
         for note in r["notes"]:
-            print(f"     note: {note}")
+            print(f"     note: {note['message']}")
 
 
 def _models(args) -> None:
-    import models
-
-    for name in models.available():
-        mod = models.get(name)
+    for name in gallery.available():
+        mod = gallery.get(name)
         print(f"{name}: {mod.DESCRIPTION}")
         for key, (kind, default, text) in mod.STRUCTURE.items():
             print(f"    {key:<8} {kind.__name__:<6} default {default:<10g} {text}")
@@ -202,7 +194,7 @@ def _parser() -> argparse.ArgumentParser:
     lp = sub.add_parser("linearize", help="static equilibrium and linearization of a gallery model")
     lp.add_argument("model")
     lp.add_argument("-p", "--param", action="append", metavar="NAME=VALUE", help="model parameter (repeatable)")
-    lp.add_argument("--method", default="all", choices=(*METHODS, "all"))
+    lp.add_argument("--method", default="all", choices=(*methods(), "all"))
     lp.add_argument("-O", "--option", action="append", metavar="NAME=VALUE",
                     help="method option, e.g. alpha=1e7, independent=phi (repeatable)")
     lp.add_argument("--guess", action="append", metavar="COORD=VALUE", help="initial guess for a coordinate")
@@ -216,7 +208,7 @@ def _parser() -> argparse.ArgumentParser:
     ep = sub.add_parser("export", help="linearize a gallery model and write its state space to .mat/.npz")
     ep.add_argument("model")
     ep.add_argument("-p", "--param", action="append", metavar="NAME=VALUE", help="model parameter (repeatable)")
-    ep.add_argument("--method", default="mcs", choices=METHODS)
+    ep.add_argument("--method", default="mcs", choices=methods())
     ep.add_argument("-O", "--option", action="append", metavar="NAME=VALUE", help="method option (repeatable)")
     ep.add_argument("--guess", action="append", metavar="COORD=VALUE", help="initial guess for a coordinate")
     ep.add_argument("--format", choices=("mat", "npz", "fmu"), help="file format (default: from the file name)")
@@ -240,8 +232,10 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     with warnings.catch_warnings():
-        # numerical trouble is reported by linexport's own errors, in one line
+        # numerical trouble is reported by linexport's own errors, in one line; linexport's warnings
+        # travel as notes in the output (printed by 'linearize', in the metadata of exports)
         warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.simplefilter("ignore", LinexportWarning)
         return _run(args)
 
 

@@ -4,12 +4,12 @@ The constrained static equilibrium solves the static form of Eq. 7,
 
 .. math::
 
-    \mathbf G(\mathbf q, \boldsymbol\lambda) =
+    \mathbf r(\mathbf q, \boldsymbol\lambda) =
     \begin{bmatrix} \mathbf f(\mathbf q, \mathbf 0, \mathbf u) -
         \boldsymbol\Phi_{\mathbf q}^{\mathrm T}\boldsymbol\lambda \\
         \boldsymbol\Phi(\mathbf q) \end{bmatrix} = \mathbf 0,
 
-by Newton's method on (q, λ) with an Armijo line search on ‖G‖.  The Newton
+by Newton's method on (q, λ) with an Armijo line search on ‖r‖.  The Newton
 steps are minimum-norm least-squares steps, so a rank-deficient Φ_q at the
 solution (a singular configuration, Section 5.1) does not stop the iteration;
 once q has converged the multipliers are recomputed as the minimum-norm
@@ -33,7 +33,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .errors import ConvergenceError, OperatingPointError
-from .matrices import block, scale_rows, solve_or_lstsq, to_dense, use_dense
+from .matrices import block, gram, solve_or_lstsq, to_dense
 from .terms import constraint_rates, first_order_terms, penalty_first_order_terms
 from .model import Mechanism
 
@@ -171,7 +171,7 @@ def _newton(
     nq: int,
     weights: np.ndarray,
 ) -> tuple[np.ndarray, int]:
-    """Damped Newton with Armijo backtracking on ‖w ∘ G‖; minimum-norm steps where J is singular.
+    """Damped Newton with Armijo backtracking on ‖w ∘ r‖; minimum-norm steps where J is singular.
 
     The weights make the merit function independent of units (forces beside
     constraint residuals in metres): without them a mechanism with small
@@ -184,42 +184,42 @@ def _newton(
     the iteration has stagnated and :class:`ConvergenceError` is raised.
     """
     x = np.array(x0, dtype=float)
-    G, J = residual(x)
+    res, J = residual(x)
     eps = np.finfo(float).eps
     for it in range(max_iter + 1):
-        if not np.all(np.isfinite(G)):
+        if not np.all(np.isfinite(res)):
             raise ConvergenceError(f"{what}: the residual became non-finite at iteration {it}")
-        if converged(x, G):
+        if converged(x, res):
             return x, it
         if it == max_iter:
             break
-        step = solve_or_lstsq(J, -G, rank_tol * 1e-3)
+        step = solve_or_lstsq(J, -res, rank_tol * 1e-3)
         if np.all(np.abs(step[:nq]) <= 1e3 * eps * (1.0 + np.abs(x[:nq]))):
             x_new = x + step
-            G_new, J_new = residual(x_new)
+            res_new, J_new = residual(x_new)
             # rounding floor of the residual: eps times the Jacobian's size times the coordinates'
             J_inf = float(abs(J_new).sum(axis=1).max()) if J_new.size else 0.0
             rounding = 1e3 * eps * J_inf * np.linalg.norm(x_new[:nq], np.inf)
-            if floor(x_new, G_new) or np.linalg.norm(G_new, np.inf) <= rounding:
+            if floor(x_new, res_new) or np.linalg.norm(res_new, np.inf) <= rounding:
                 return x_new, it + 1
             raise ConvergenceError(f"{what}: stagnated at iteration {it} with residual "
-                                   f"{np.linalg.norm(G_new, np.inf):.3e}; the Newton step no longer changes q")
-        norm0 = np.linalg.norm(weights * G)
-        alpha = 1.0
+                                   f"{np.linalg.norm(res_new, np.inf):.3e}; the Newton step no longer changes q")
+        norm0 = np.linalg.norm(weights * res)
+        t_step = 1.0
         for _ in range(40):
-            x_try = x + alpha * step
-            G_try, J_try = residual(x_try)
-            if np.all(np.isfinite(G_try)) and np.linalg.norm(weights * G_try) <= (1.0 - 1e-4 * alpha) * norm0:
+            x_try = x + t_step * step
+            res_try, J_try = residual(x_try)
+            if np.all(np.isfinite(res_try)) and np.linalg.norm(weights * res_try) <= (1.0 - 1e-4 * t_step) * norm0:
                 break
-            alpha *= 0.5
+            t_step *= 0.5
         else:
             raise ConvergenceError(
                 f"{what}: line search failed at iteration {it} with residual {norm0:.3e}; "
                 "the equations may have no solution near the initial guess"
             )
-        x, G, J = x_try, G_try, J_try
+        x, res, J = x_try, res_try, J_try
     raise ConvergenceError(
-        f"{what}: no convergence in {max_iter} iterations, residual {np.linalg.norm(G, np.inf):.3e}"
+        f"{what}: no convergence in {max_iter} iterations, residual {np.linalg.norm(res, np.inf):.3e}"
     )
 
 
@@ -314,7 +314,6 @@ def static_equilibrium(
     n, m = mech.n, mech.m
     uu = _inputs(mech, u)
     zero = np.zeros(n)
-    dense = use_dense(n)
 
     def terms(q, lam):
         return first_order_terms(mech, q, zero, uu, t, lam)
@@ -322,13 +321,13 @@ def static_equilibrium(
     def residual(x):
         q, lam = x[:n], x[n:]
         T = terms(q, lam)
-        G = np.concatenate([T.f - T.phi_q.T @ lam, T.phi])
-        J = block([[T.f_q - T.H, -T.phi_q.T], [T.phi_q, None]], dense)
-        return G, J
+        res = np.concatenate([T.f - T.phi_q.T @ lam, T.phi])
+        J = block([[T.f_q - T.H, -T.phi_q.T], [T.phi_q, None]])
+        return res, J
 
     q0 = mech.guess(q_guess)
     T0 = terms(q0, np.zeros(m))
-    if not all(np.all(np.isfinite(a.data if hasattr(a, "data") else a)) for a in (T0.f, T0.f_q, T0.phi, T0.phi_q)):
+    if not all(np.all(np.isfinite(a)) for a in (T0.f, T0.f_q.data, T0.phi, T0.phi_q.data)):
         raise ConvergenceError(f"static equilibrium of {mech.name!r}: the model evaluates to non-finite values "
                                "at the initial guess")
     # force and length scales of the tolerances (relative to the problem's own units)
@@ -336,18 +335,17 @@ def static_equilibrium(
     qscale = np.linalg.norm(q0, np.inf) or 1.0
 
     # a constraint residual in its own units, divided by its gradient, is a distance
-    grad = np.asarray(abs(T0.phi_q).max(axis=1).todense() if hasattr(T0.phi_q, "todense")
-                      else np.abs(T0.phi_q).max(axis=1) if m else np.zeros(0)).ravel()
+    grad = abs(T0.phi_q).max(axis=1).toarray().ravel() if m else np.zeros(0)
     cscale = qscale * np.where(grad > 0, grad, 1.0)
 
-    def within(G, factor):
-        return (np.linalg.norm(G[:n], np.inf) <= factor * fscale
-                and (not m or np.all(np.abs(G[n:]) <= factor * cscale)))
+    def within(res, factor):
+        return (np.linalg.norm(res[:n], np.inf) <= factor * fscale
+                and (not m or np.all(np.abs(res[n:]) <= factor * cscale)))
 
     lam0 = min_norm_multipliers(T0.phi_q, T0.f, rank_tol)
     weights = np.concatenate([np.full(n, 1.0 / fscale), 1.0 / cscale])
-    x, iterations = _newton(residual, np.concatenate([q0, lam0]), lambda x, G: within(G, tol),
-                            lambda x, G: within(G, math.sqrt(tol)), max_iter, rank_tol,
+    x, iterations = _newton(residual, np.concatenate([q0, lam0]), lambda x, res: within(res, tol),
+                            lambda x, res: within(res, math.sqrt(tol)), max_iter, rank_tol,
                             f"static equilibrium of {mech.name!r}", n, weights)
     q = x[:n]
     T = terms(q, np.zeros(m))
@@ -365,9 +363,9 @@ def static_equilibrium(
 def penalty_equilibrium(
     mech: Mechanism,
     op: OperatingPoint,
-    xi: np.ndarray,
-    omega: np.ndarray,
     *,
+    alpha: float | np.ndarray,
+    omega: float | np.ndarray,
     tol: float = 1e-11,
     max_iter: int = 50,
     rank_tol: float = 1e-8,
@@ -380,8 +378,11 @@ def penalty_equilibrium(
 
     Parameters
     ----------
-    xi, omega : ndarray (m,)
-        Diagonals of Ξ and Ω (Ξ = αI, Ω = ω²I in the paper).
+    alpha : float or ndarray (m,)
+        Penalty factor(s): Ξ = diag(α) (Eq. 11; the paper's Ξ = αI).
+    omega : float or ndarray (m,)
+        Natural frequency (frequencies) of the constraint stabilisation [rad/s]:
+        Ω = diag(ω²).
     tol, max_iter, rank_tol : see :func:`static_equilibrium`.
     """
     start = time.perf_counter()
@@ -393,23 +394,25 @@ def penalty_equilibrium(
     n = mech.n
     zero = np.zeros(n)
     try:
-        xi = np.broadcast_to(np.asarray(xi, dtype=float), (mech.m,))
-        omega = np.broadcast_to(np.asarray(omega, dtype=float), (mech.m,))
-    except ValueError:
-        raise OperatingPointError(f"xi and omega: expected {mech.m} values (one per constraint)") from None
-    k = xi * omega
+        Xi = np.broadcast_to(np.asarray(alpha, dtype=float), (mech.m,))
+        Omega = np.broadcast_to(np.asarray(omega, dtype=float), (mech.m,)) ** 2
+    except (TypeError, ValueError):
+        raise OperatingPointError(f"alpha and omega: expected numbers or {mech.m} values (one per constraint)") \
+            from None
+    if not (np.all(np.isfinite(Xi)) and np.all(Xi > 0) and np.all(np.isfinite(Omega)) and np.all(Omega > 0)):
+        raise OperatingPointError("alpha and omega: expected finite positive values")
+    k = Xi * Omega
 
     def terms(q):
         return penalty_first_order_terms(mech, q, zero, op.u, op.t, k)
 
     def residual(q):
         T, lam = terms(q)
-        G = T.f - T.phi_q.T @ lam
-        return G, T.f_q - T.H - T.phi_q.T @ scale_rows(k, T.phi_q)
+        return T.f - T.phi_q.T @ lam, T.f_q - T.H - gram(T.phi_q, k)
 
     fscale = np.linalg.norm(terms(np.array(op.q))[0].f, np.inf) or 1.0
-    q, iterations = _newton(residual, np.array(op.q), lambda q, G: np.linalg.norm(G, np.inf) <= tol * fscale,
-                            lambda q, G: np.linalg.norm(G, np.inf) <= math.sqrt(tol) * fscale,
+    q, iterations = _newton(residual, np.array(op.q), lambda q, res: np.linalg.norm(res, np.inf) <= tol * fscale,
+                            lambda q, res: np.linalg.norm(res, np.inf) <= math.sqrt(tol) * fscale,
                             max_iter, rank_tol, f"penalty equilibrium of {mech.name!r}", n, np.full(n, 1.0 / fscale))
     T, lam = terms(q)
     return _at_rest(mech, "penalty", q, op.u, op.t, lam, T, iterations, start, tol, max_iter, rank_tol)
@@ -469,7 +472,7 @@ def operating_point(
             f"expected ≤ {tol:g}"
         )
     T = first_order_terms(mech, q, qd, uu, t, np.zeros(m))
-    Aug = block([[T.M, T.phi_q.T], [T.phi_q, None]], use_dense(n))
+    Aug = block([[T.M, T.phi_q.T], [T.phi_q, None]])
     sol = solve_or_lstsq(Aug, np.concatenate([T.f, gamma]), rank_tol)
     qdd, lam = sol[:n], sol[n:]
     residuals = {

@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from .equilibrium import operating_point, penalty_equilibrium, static_equilibrium
-from .linearize import METHODS, UCSOptions, linearize
+from .equilibrium import operating_point, static_equilibrium
+from .linearize import METHODS, linearize
 
 __all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "PAPER_SINGULAR", "PAPER_TABLE3", "PAPER_TABLE4", "PAPER_TABLE5",
            "reproduce", "format_report", "time_linearize"]
@@ -50,7 +50,12 @@ PAPER_TABLE5 = {10: (7.6e-11, 1.4e-4, 6.7e-11, 3.6e-5), 25: (4.0e-9, 1.4e-4, 3.9
 #: Section 5.2: penalty parameters of the pendulum runs.
 PENDULUM_UCS = {"alpha": 1e7, "xi": 1.0, "omega": 10.0}
 
-_MCS = {"independent": ("phi",)}  # the paper's choice of independent coordinate
+#: The methods without a penalty error (UCS is within 1e-6 of them, not to the printed digits).
+EXACT_METHODS = ("mcs", "rcs")
+#: The paper's options per method for the four-bar: MCS with phi as the independent coordinate.
+FOURBAR_OPTIONS = {"mcs": {"independent": ("phi",)}, "rcs": {}, "ucs": {}}
+#: And for the flexible pendulum (Section 5.2).
+PENDULUM_OPTIONS = {"mcs": {}, "rcs": {}, "ucs": PENDULUM_UCS}
 
 
 def _agrees(ours: float, printed: float, decimals: int = 4) -> bool:
@@ -60,13 +65,11 @@ def _agrees(ours: float, printed: float, decimals: int = 4) -> bool:
 def time_linearize(mech, op, method: str, repeats: int, eigs="all", **options) -> float:
     """Median wall time [s] of ``linearize`` (terms + eigen-solution), equilibrium excluded.
 
-    For UCS the penalty equilibrium is computed once beforehand, as the
-    paper's times exclude the equilibrium computation.
+    The point each method linearizes about is computed once beforehand (for
+    UCS its penalty equilibrium), as the paper's times exclude the
+    equilibrium computation.
     """
-    if method == "ucs":
-        opts = UCSOptions(**options)
-        xi, _, omega = opts.diagonals(mech.m)
-        op = penalty_equilibrium(mech, op, xi, omega)
+    op = linearize(mech, op, method, eigs=None, **options).operating_point
     samples = []
     for _ in range(repeats + 1):  # the first call builds and caches the CasADi functions
         t0 = time.perf_counter()
@@ -82,23 +85,23 @@ def _first(lin) -> complex:
 
 def reproduce(repeats: int = 21) -> dict:
     """Recompute Tables 1 and 2 and the singular case; returns a JSON-ready dict."""
-    from models import fourbar
+    from .models import fourbar
 
     table1, table2 = [], []
     for N, (n, phi0, s1, paper_ms) in PAPER_TABLE1.items():
         mech = fourbar.build(N=N)
         op = static_equilibrium(mech)
-        lins = {meth: linearize(mech, op, meth, **(_MCS if meth == "mcs" else {})) for meth in METHODS}
+        lins = {meth: linearize(mech, op, meth, **FOURBAR_OPTIONS[meth]) for meth in METHODS}
         s = {meth: _first(lin) for meth, lin in lins.items()}
         ours_phi = float(op.q[mech.index("phi")])
         row = {
             "N": N, "n": mech.n, "paper_n": n,
             "phi0": ours_phi, "paper_phi0": phi0, "phi0_agrees": _agrees(ours_phi, phi0),
             "s1": {meth: [v.real, v.imag] for meth, v in s.items()}, "paper_s1": s1,
-            "s1_agrees": all(_agrees(v.imag, s1) for meth, v in s.items() if meth != "ucs"),
+            "s1_agrees": all(_agrees(s[meth].imag, s1) for meth in EXACT_METHODS),
             "ucs_error": abs(s["ucs"] - s["mcs"]),
             "mcs_rcs_relative": abs(s["rcs"] - s["mcs"]) / abs(s["mcs"]),
-            "ms": {meth: 1e3 * time_linearize(mech, op, meth, repeats, **(_MCS if meth == "mcs" else {}))
+            "ms": {meth: 1e3 * time_linearize(mech, op, meth, repeats, **FOURBAR_OPTIONS[meth])
                    for meth in METHODS},
             "paper_ms": dict(zip(METHODS, paper_ms)),
         }
@@ -115,7 +118,7 @@ def reproduce(repeats: int = 21) -> dict:
     for N, (re, im) in PAPER_TABLE2.items():
         mech = fourbar.build(N=N, c=1.0)
         op = static_equilibrium(mech)
-        s = {meth: _first(linearize(mech, op, meth, **(_MCS if meth == "mcs" else {}))) for meth in METHODS}
+        s = {meth: _first(linearize(mech, op, meth, **FOURBAR_OPTIONS[meth])) for meth in METHODS}
         table2.append({
             "N": N, "s1": {meth: [v.real, v.imag] for meth, v in s.items()}, "paper_s1": [re, im],
             "agrees": all(_agrees(v.real, re) and _agrees(v.imag, im) for v in s.values()),
@@ -126,7 +129,7 @@ def reproduce(repeats: int = 21) -> dict:
     singular = {"phi0": float(op.q[mech.index("phi")]), "constraint_rank": op.constraint_rank, "m": mech.m,
                 "paper": list(PAPER_SINGULAR), "methods": {}}
     for meth in METHODS:
-        lin = linearize(mech, op, meth, **(_MCS if meth == "mcs" else {}))
+        lin = linearize(mech, op, meth, **FOURBAR_OPTIONS[meth])
         pos = sorted(v.imag for v in lin.eigenvalues() if v.imag > 0)
         singular["methods"][meth] = {
             "dof": lin.dof, "states": list(lin.states), "imag": pos, "notes": list(lin.notes),
@@ -142,14 +145,14 @@ def _upper(s, count=4):
 
 def pendulum(repeats: int = 5) -> dict:
     """Tables 3, 4 and 5: the flexible double pendulum, four lowest modes (``eigs=4``)."""
-    from models import flexible_pendulum
+    from .models import flexible_pendulum
 
     rows = []
     table3 = None
     for n_p in PAPER_TABLE4:
         mech = flexible_pendulum.build(n_p=n_p)
         op = static_equilibrium(mech)
-        opts = {"mcs": {}, "rcs": {}, "ucs": PENDULUM_UCS}
+        opts = PENDULUM_OPTIONS
         s = {meth: _upper(linearize(mech, op, meth, eigs=4, **opts[meth]).eigenvalues()) for meth in METHODS}
         if n_p == 50:
             table3 = {"s": [v.imag for v in s["mcs"]], "paper": list(PAPER_TABLE3),

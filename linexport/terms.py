@@ -3,8 +3,9 @@ r"""Exact derivative terms of the equations of motion, as cached CasADi function
 This module is the one contract between a :class:`~linexport.Mechanism` and
 the three linearizers: each function below is built once per mechanism graph
 (shared by every parameter value), evaluates all the terms a method needs in
-a single call, and returns them as ``scipy.sparse`` matrices whose pattern
-comes from CasADi's sparsity.  All derivatives are CasADi's algorithmic
+a single call, and returns its matrices as ``scipy.sparse.csc_array`` whose
+pattern comes from CasADi's sparsity (always that one type, see
+:mod:`linexport.matrices`) and its vectors as 1-D arrays.  All derivatives are CasADi's algorithmic
 differentiation; no finite differences are used anywhere in linexport.
 
 Notation follows the paper (Gonzalez et al. 2017): :math:`\mathbf f_{\mathbf q}
@@ -26,7 +27,6 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from .matrices import use_dense
 from .model import Mechanism
 
 __all__ = [
@@ -38,6 +38,7 @@ __all__ = [
     "output_terms",
     "penalty_first_order_terms",
     "constraint_rates",
+    "penalty_casadi_function",
     "penalty_function",
     "projected_function",
 ]
@@ -48,7 +49,7 @@ class Evaluator:
 
     Uses CasADi's zero-copy ``Function.buffer`` interface (about 10× less
     call overhead than ``Function.__call__`` with ``DM`` conversion).  Column
-    outputs named in ``vectors`` come back as 1-D arrays; matrix outputs as dense arrays or as
+    outputs named in ``vectors`` come back as 1-D arrays, matrix outputs as
     ``csc_array`` with CasADi's sparsity pattern.  Results are fresh arrays,
     never views of the buffers.  Not thread-safe (one buffer per function).
     """
@@ -68,25 +69,19 @@ class Evaluator:
             self._buffer.set_res(j, memoryview(r))
             self._res.append(r)
             colind, row = spj.get_ccs()
-            row, colind = np.array(row, dtype=np.int64), np.array(colind, dtype=np.int64)
-            cols = np.repeat(np.arange(spj.size2()), np.diff(colind))
-            is_vector = fun.name_out(j) in vectors
-            self._patterns.append((spj.shape, row, colind, row * spj.size2() + cols, is_vector))
+            row, colind = np.array(row, dtype=np.int32), np.array(colind, dtype=np.int32)
+            self._patterns.append((spj.shape, row, colind, fun.name_out(j) in vectors))
 
-    def __call__(self, *args, dense: bool = True) -> list:
+    def __call__(self, *args) -> list:
         for buf, a in zip(self._args, args):
             buf[:] = np.ravel(a)
         self._eval()
         out = []
-        for r, (shape, row, colind, flat, is_vector) in zip(self._res, self._patterns):
+        for r, (shape, row, colind, is_vector) in zip(self._res, self._patterns):
             if is_vector:
                 v = np.zeros(shape[0])
                 v[row] = r
                 out.append(v)
-            elif dense:
-                D = np.zeros(shape[0] * shape[1])
-                D[flat] = r
-                out.append(D.reshape(shape))
             else:
                 out.append(sp.csc_array((r.copy(), row, colind), shape=shape))
         return out
@@ -185,8 +180,7 @@ def _symbols(graph):
 class FirstOrderTerms:
     """The terms shared by every method at a given state (Eqs. 16–18).
 
-    Matrices are dense ``ndarray`` when ``matrices.use_dense(n)``, else
-    ``scipy.sparse.csc_array`` with CasADi's sparsity pattern.
+    Matrices are ``scipy.sparse.csc_array`` with CasADi's sparsity pattern.
 
     Attributes
     ----------
@@ -204,14 +198,14 @@ class FirstOrderTerms:
         ∂(Φ_qᵀλ)/∂q at the λ that was passed.
     """
 
-    M: np.ndarray | sp.csc_array
+    M: sp.csc_array
     f: np.ndarray
-    f_q: np.ndarray | sp.csc_array
-    f_qd: np.ndarray | sp.csc_array
-    f_u: np.ndarray | sp.csc_array
+    f_q: sp.csc_array
+    f_qd: sp.csc_array
+    f_u: sp.csc_array
     phi: np.ndarray
-    phi_q: np.ndarray | sp.csc_array
-    H: np.ndarray | sp.csc_array
+    phi_q: sp.csc_array
+    H: sp.csc_array
 
 
 def _build_first_order(graph) -> ca.Function:
@@ -237,8 +231,7 @@ def first_order_terms(mech: Mechanism, q, qd, u, t, lam) -> FirstOrderTerms:
     operating point except ∂(M q̈)/∂q (see :func:`mass_acceleration_jacobian`).
     """
     fun = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
-    out = fun(q, qd, u, mech.parameter_values, t, lam, dense=use_dense(mech.n))
-    return FirstOrderTerms(*out)
+    return FirstOrderTerms(*fun(q, qd, u, mech.parameter_values, t, lam))
 
 
 def _build_penalty_first_order(graph) -> ca.Function:
@@ -260,7 +253,7 @@ def penalty_first_order_terms(mech: Mechanism, q, qd, u, t, k) -> tuple[FirstOrd
     need one call for Φ and a second for H(λ).
     """
     fun = _cached(mech, ("penalty_first_order",), _build_penalty_first_order, ("f", "Phi", "lam"))
-    *out, lam = fun(q, qd, u, mech.parameter_values, t, k, dense=use_dense(mech.n))
+    *out, lam = fun(q, qd, u, mech.parameter_values, t, k)
     return FirstOrderTerms(*out), lam
 
 
@@ -274,9 +267,9 @@ def _build_outputs(graph) -> ca.Function:
 
 
 def output_terms(mech: Mechanism, q, qd, u, t, lam) -> tuple:
-    """y = h(q, q̇, u, λ) and its exact Jacobians (∂h/∂q, ∂h/∂q̇, ∂h/∂u, ∂h/∂λ), dense (outputs are few)."""
+    """y = h(q, q̇, u, λ) and its exact Jacobians (∂h/∂q, ∂h/∂q̇, ∂h/∂u, ∂h/∂λ), sparse."""
     fun = _cached(mech, ("outputs",), _build_outputs, ("y",))
-    return tuple(fun(q, qd, u, mech.parameter_values, t, lam, dense=True))
+    return tuple(fun(q, qd, u, mech.parameter_values, t, lam))
 
 
 def _build_mass_acceleration(graph) -> ca.Function:
@@ -289,7 +282,7 @@ def _build_mass_acceleration(graph) -> ca.Function:
 def mass_acceleration_jacobian(mech: Mechanism, q, qdd) -> sp.csc_array:
     """∂(M(q) q̈)/∂q at fixed q̈ — the term of Eqs. 5, 10 and 15 that vanishes when q̈ = 0."""
     fun = _cached(mech, ("mass_acceleration",), _build_mass_acceleration)
-    return fun(q, qdd, mech.parameter_values, dense=use_dense(mech.n))[0]
+    return fun(q, qdd, mech.parameter_values)[0]
 
 
 def _time_derivative(expr, q, qd, t, qdd=None, vel=None):
@@ -318,32 +311,43 @@ def constraint_rates(mech: Mechanism, q, qd, t) -> tuple[np.ndarray, np.ndarray,
 def _build_penalty(graph) -> ca.Function:
     r"""H3 of Eq. 12 and its exact Jacobians (Eqs. 13–15).
 
-    Ξ, Θ, Ω are diagonal (m×m), given by their diagonals ``xi, theta, omega``.
+    Ξ, Θ, Ω are diagonal (m×m), given by their diagonals ``Xi, Theta, Omega``
+    (Ξ = αI, Θ = 2ξωI, Ω = ω²I in the paper).
     """
     q, qd, u, p, t, _ = _symbols(graph)
     m = graph.phi.numel()
     S = graph.sym
     qdd = S.sym("qdd", q.numel())
-    xi, theta, omega = S.sym("xi", m), S.sym("theta", m), S.sym("omega", m)
+    Xi, Theta, Omega = S.sym("Xi", m), S.sym("Theta", m), S.sym("Omega", m)
     M, f, phi = graph.M, graph.f, graph.phi
     phi_q = jacobian(phi, q)
     phi_dot = _time_derivative(phi, q, qd, t)  # Φ_q q̇ + Φ_t
     phi_ddot = _time_derivative(phi_dot, q, qd, t, qdd=qdd, vel=qd)  # Φ_q q̈ + Φ̇_q q̇ + Φ̇_t
-    lam = xi * (phi_ddot + theta * phi_dot + omega * phi)  # Eq. 11
+    lam = Xi * (phi_ddot + Theta * phi_dot + Omega * phi)  # Eq. 11
     H3 = ca.mtimes(M, qdd) + ca.mtimes(phi_q.T, lam) - f  # Eq. 12
     outs = [H3, jacobian(H3, q), jacobian(H3, qd), jacobian(H3, qdd), -jacobian(H3, u), lam]
     return ca.Function(
         "penalty_terms",
-        [q, qd, qdd, u, p, t, xi, theta, omega],
+        [q, qd, qdd, u, p, t, Xi, Theta, Omega],
         outs,
-        ["q", "qd", "qdd", "u", "p", "t", "xi", "theta", "omega"],
+        ["q", "qd", "qdd", "u", "p", "t", "Xi", "Theta", "Omega"],
         ["H3", "K_p", "C_p", "M_p", "F_p", "lam"],
     )
 
 
 def penalty_function(mech: Mechanism) -> Evaluator:
-    """The cached function of the general penalty linearization (Eq. 15)."""
+    """The cached function of the general penalty linearization (Eq. 15), evaluated numerically.
+
+    Inputs (q, q̇, q̈, u, p, t, Ξ, Θ, Ω) with Ξ, Θ, Ω given by their
+    diagonals; outputs H3 and K_p, C_p, M_p, F_p and λ (Eq. 11).
+    """
     return _cached(mech, ("penalty",), _build_penalty, ("H3", "lam"))
+
+
+def penalty_casadi_function(mech: Mechanism) -> ca.Function:
+    """The symbolic CasADi Function behind :func:`penalty_function`, for composing new graphs
+    (e.g. the penalty ODE of :func:`linexport.linearize.ucs.penalty_ode`)."""
+    return penalty_function(mech).fun
 
 
 def _build_projected(rows: tuple[int, ...], dependent: tuple[int, ...], independent: tuple[int, ...]):

@@ -11,7 +11,7 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-from linexport.errors import ModelError, ParameterError
+from ..errors import ModelError, ParameterError
 
 __all__ = ["available", "get", "build", "guess"]
 
@@ -27,7 +27,7 @@ def get(name: str) -> ModuleType:
     """The module of a gallery model, or :class:`ModelError` listing the known ones."""
     if name not in _MODULES:
         raise ModelError(f"unknown model {name!r}; expected one of {', '.join(_MODULES)}")
-    return importlib.import_module(f"models.{name}")
+    return importlib.import_module(f"{__name__}.{name}")
 
 
 def build(name: str, **values):

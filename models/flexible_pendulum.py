@@ -52,8 +52,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from linexport import Parameter, mechanism
-from linexport.errors import ParameterError
+from .. import Parameter, mechanism
+from ..errors import ParameterError
 
 NAME = "flexible_pendulum"
 DESCRIPTION = "flexible double pendulum, floating frame of reference beam elements (paper Section 4.2)"

@@ -47,8 +47,8 @@ import math
 import casadi as ca
 import numpy as np
 
-from linexport import Parameter, mechanism
-from linexport.errors import ParameterError
+from .. import Parameter, mechanism
+from ..errors import ParameterError
 
 NAME = "fourbar"
 DESCRIPTION = "N-loop four-bar linkage with diagonal springs (paper Section 4.1)"

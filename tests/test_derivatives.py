@@ -12,7 +12,7 @@ from linexport import terms
 from linexport.linearize.partition import partition
 from linexport.matrices import to_dense
 from mechanisms import swinging_bar, swinging_bar_state
-from models import fourbar
+from linexport.models import fourbar
 
 H = 1e-6
 
@@ -135,11 +135,11 @@ def test_projected_terms_fourbar_closed_form():
     H1, K, C, M, F, R, qd, qdd = fun(q, *args)
     assert H1.item() == pytest.approx(closed(phi0, phid, phidd), rel=1e-12)
     h = 1e-6
-    assert K.item() == pytest.approx((closed(phi0 + h, phid, phidd) - closed(phi0 - h, phid, phidd)) / (2 * h),
+    assert K.toarray().item() == pytest.approx((closed(phi0 + h, phid, phidd) - closed(phi0 - h, phid, phidd)) / (2 * h),
                                      rel=1e-7)
-    assert C.item() == pytest.approx((closed(phi0, phid + h, phidd) - closed(phi0, phid - h, phidd)) / (2 * h),
+    assert C.toarray().item() == pytest.approx((closed(phi0, phid + h, phidd) - closed(phi0, phid - h, phidd)) / (2 * h),
                                      rel=1e-7)
-    assert M.item() == pytest.approx(I, rel=1e-12)
+    assert M.toarray().item() == pytest.approx(I, rel=1e-12)
 
 
 def test_projected_terms_rheonomic():
@@ -175,7 +175,7 @@ def test_split_jacobian_equals_casadi_jacobian(n_p):
     """terms.jacobian (dense rows reverse, dense columns forward, rest coloured) is CasADi's Jacobian."""
     import casadi as ca
 
-    from models import flexible_pendulum
+    from linexport.models import flexible_pendulum
 
     mech = flexible_pendulum.build(n_p=n_p)
     g = mech.graph

@@ -6,7 +6,7 @@ import pytest
 
 import linexport as lx
 from mechanisms import swinging_bar, swinging_bar_state
-from models import fourbar
+from linexport.models import fourbar
 
 
 def test_reports_residual_rank_iterations():
@@ -53,7 +53,7 @@ def test_penalty_equilibrium_violation_scales_with_alpha():
     viol = []
     for alpha in (1e5, 1e6):
         k = alpha * 100.0 * np.ones(mech.m)
-        pen = lx.penalty_equilibrium(mech, op, alpha * np.ones(mech.m), 100.0 * np.ones(mech.m))
+        pen = lx.penalty_equilibrium(mech, op, alpha=alpha * np.ones(mech.m), omega=10.0)
         T = lx.terms.first_order_terms(mech, pen.q, np.zeros(mech.n), pen.u, 0.0, np.zeros(mech.m))
         # rounding floor of f - Phi_q^T (alpha omega^2 Phi): eps * alpha omega^2 * |Phi_q| |q| ~ 1e-7
         assert pen.kind == "penalty" and pen.residuals["force"] < 1e-6

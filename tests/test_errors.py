@@ -4,8 +4,8 @@ import casadi as ca
 import pytest
 
 import linexport as lx
-import models
-from models import fourbar
+from linexport import models
+from linexport.models import fourbar
 
 
 @pytest.mark.parametrize(

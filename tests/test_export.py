@@ -8,7 +8,7 @@ import scipy.io
 
 import linexport as lx
 from linexport.cli import main
-from models import fourbar
+from linexport.models import fourbar
 
 
 @pytest.fixture(scope="module")

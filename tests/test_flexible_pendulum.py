@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import linexport as lx
-from models import flexible_pendulum
+from linexport.models import flexible_pendulum
 
 TABLE3 = (1.3357, 3.5244, 9.4175, 22.4054)  # Table 3: first four eigenvalues, n_p = 50 (imaginary parts)
 TABLE5_UCS = (1.4e-4, 3.6e-5)  # Table 5, n_p = 50, UCS with alpha = 1e7, xi = 1, omega = 10: max |dRe|, max |dIm|
@@ -116,9 +116,9 @@ def test_shift_selects_modes_near_sigma(p50):
 
 
 def test_sparse_path_agrees():
-    """Above DENSE_MAX coordinates every matrix is sparse; n_p = 80 converges to Table 3 as well."""
-    mech = flexible_pendulum.build(n_p=80)
-    assert mech.n > lx.matrices.DENSE_MAX
+    """Above DENSE_MAX rows the Newton systems are solved by SuperLU; n_p = 140 converges to Table 3 as well."""
+    mech = flexible_pendulum.build(n_p=140)
+    assert not lx.matrices.use_dense(mech.n + mech.m)
     op = lx.static_equilibrium(mech)
     for method in ("mcs", "rcs"):
         lin = lx.linearize(mech, op, method, eigs=4)

@@ -13,7 +13,7 @@ import linexport as lx
 from linexport.cli import main
 from linexport.export import export_fmu
 from linexport.export.fmu import sanitize_identifier
-from models import fourbar
+from linexport.models import fourbar
 
 
 @pytest.fixture(scope="module")
@@ -123,10 +123,8 @@ def test_nonlinear_fmu_matches_solve_ivp(nonlinear):
     """The FMU integrates the same penalty ODE as an independent scipy integration, to tolerance."""
     from scipy.integrate import solve_ivp
 
-    from linexport.export.fmu import penalty_acceleration
-
     mech, lin, nl, _, v = nonlinear
-    acc, _ = penalty_acceleration(mech)
+    acc = lx.penalty_ode(mech)
     q0 = np.array(lin.operating_point.q)
     qd0 = 0.05 * v
 
@@ -152,7 +150,7 @@ def test_cli_nonlinear_fmu(tmp_path):
 
 def test_mx_models_are_refused(tmp_path):
     from linexport.export import export_nonlinear_fmu
-    from models import flexible_pendulum
+    from linexport.models import flexible_pendulum
 
     with pytest.raises(lx.ExportError, match="casadi.SX"):
         export_nonlinear_fmu(flexible_pendulum.build(n_p=2), tmp_path / "p.fmu")

@@ -13,7 +13,7 @@ import pytest
 from scipy.optimize import brentq
 
 import linexport as lx
-from models import fourbar
+from linexport.models import fourbar
 
 METHODS = ("mcs", "rcs", "ucs")
 MCS_PHI = {"independent": ("phi",)}  # the paper's independent coordinate
@@ -162,9 +162,10 @@ def test_singular_rcs_ucs(singular, method):
 def test_singular_mcs_reselects(singular):
     """Section 5.1: MCS with phi alone fails at phi = 0; linexport re-selects two independent velocities."""
     mech, op = singular
-    lin = lx.linearize(mech, op, "mcs", **MCS_PHI)
+    with pytest.warns(lx.FallbackWarning, match="re-selected"):
+        lin = lx.linearize(mech, op, "mcs", **MCS_PHI)
     assert lin.dof == 2 and len(lin.states) == 2 and "phi" in lin.states
-    assert any("re-selected" in note for note in lin.notes)
+    assert [n.kind for n in lin.notes] == ["reselected-coordinates", "singular-configuration"]
     s = lin.eigenvalues()
     assert np.all(np.abs(s.real) < 1e-9)
     pos = sorted(s.imag[s.imag > 0])

@@ -5,7 +5,7 @@ import pytest
 
 import linexport as lx
 from mechanisms import swinging_bar, swinging_bar_state
-from models import fourbar
+from linexport.models import fourbar
 
 
 def rel(a, b):
@@ -32,31 +32,23 @@ def test_static_formula_equals_general_formula(fb):
     """At rest, Eq. 16 (K_r = R^T (H - f_q) R) and the full Eq. 5 (AD of H1) give the same matrices."""
     mech, op = fb
     static = lx.linearize(mech, op, "mcs", independent=("phi",))
-    moving = lx.operating_point(mech, op.q)  # the same state, taken through the general path
-    object.__setattr__(moving, "static", False)
-    general = lx.linearize(mech, moving, "mcs", independent=("phi",))
+    general = lx.linearize(mech, op, "mcs", independent=("phi",), formulas="general")
+    assert "projected" in {key[0] for key in mech.graph.functions}  # the general function was built
     for a, b in ((static.K, general.K), (static.C, general.C), (static.M, general.M), (static.F, general.F)):
         np.testing.assert_allclose(a.toarray(), b.toarray(), rtol=1e-9, atol=1e-9)
 
 
 def test_rcs_general_formula_at_rest_equals_eq17(fb):
     mech, op = fb
-    moving = lx.operating_point(mech, op.q)
-    object.__setattr__(moving, "static", False)
     a = lx.linearize(mech, op, "rcs", eigs=None)
-    b = lx.linearize(mech, moving, "rcs", eigs=None)
+    b = lx.linearize(mech, op, "rcs", eigs=None, formulas="general")
     np.testing.assert_allclose(a.K.toarray(), b.K.toarray(), atol=1e-8)
 
 
 def test_ucs_general_formula_at_rest_equals_eq18(fb):
     mech, op = fb
     a = lx.linearize(mech, op, "ucs", eigs=None)
-    pen = a.operating_point
-    object.__setattr__(pen, "static", False)  # same point through Eq. 15
-    try:
-        b = lx.linearize(mech, pen, "ucs", eigs=None)
-    finally:
-        object.__setattr__(pen, "static", True)
+    b = lx.linearize(mech, a.operating_point, "ucs", eigs=None, formulas="general")  # same point, Eq. 15
     for x, y in ((a.K, b.K), (a.C, b.C), (a.M, b.M)):
         np.testing.assert_allclose(x.toarray(), y.toarray(), rtol=1e-9, atol=1e-6 * abs(x).max())
 
@@ -107,7 +99,7 @@ def test_result_is_frozen_and_complete(fb):
         lin.method = "mcs"
     assert lin.options["alpha"] == 1e6 and lin.options["xi"] == 1.0 and lin.options["omega"] == 10.0
     assert lin.operating_point.kind == "penalty"
-    assert set(lin.times) >= {"terms", "eigen", "equilibrium"}
+    assert set(lin.times) >= {"terms", "eigen", "penalty_equilibrium"}
     assert lin.parameters["N"] == mech.structure["N"]
 
 
@@ -158,7 +150,7 @@ def test_moving_point_is_flagged():
     mech = swinging_bar()
     q, qd, t = swinging_bar_state()
     lin = lx.linearize(mech, lx.operating_point(mech, q, qd, t=t), "rcs")
-    assert any("frozen-time" in note for note in lin.notes)
+    assert "moving-point" in [n.kind for n in lin.notes]
 
 
 def test_massless_independent_coordinate_is_an_error():
@@ -169,11 +161,13 @@ def test_massless_independent_coordinate_is_an_error():
     mech = lx.mechanism("massless", q=q, qd=qd, M=ca.diag(ca.vertcat(1.0, 0.0)), f=-q, phi=ca.SX(0, 1),
                         coordinates=["a", "b"], q_guess=[0.1, 0.1])
     op = lx.static_equilibrium(mech)
-    with pytest.raises(lx.ConvergenceError, match="M_r is singular"):
+    with pytest.raises(lx.ConvergenceError, match="mass matrix is singular"):
         lx.linearize(mech, op, "mcs")
 
 
 def test_over_stiff_penalty_is_flagged():
     mech = fourbar.build(N=2, l=1e3, l0=1414.2135623730951, k=25e-3)
-    lin = lx.linearize(mech, lx.static_equilibrium(mech), "ucs", alpha=1e6)
-    assert any("penalty mass" in note for note in lin.notes)
+    op = lx.static_equilibrium(mech)
+    with pytest.warns(lx.AccuracyWarning, match="penalty mass"):
+        lin = lx.linearize(mech, op, "ucs", alpha=1e6)
+    assert "penalty-mass" in [n.kind for n in lin.notes]

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import linexport as lx
-from models import flexible_pendulum, fourbar
+from linexport.models import flexible_pendulum, fourbar
 
 
 def freq(sys, w):
@@ -28,7 +28,8 @@ def test_named_statespace(fb):
     assert sys.output_labels == ["phi", "xBN", "yBN"]
     assert lins["ucs"].to_statespace().nstates == 2 * mech.n
     assert lins["rcs"].to_statespace().nstates == 2 * (mech.n - mech.m)
-    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(sys.A)), np.sort_complex(lins["mcs"].eigenvalues()),
+    s = np.linalg.eigvals(sys.A)
+    np.testing.assert_allclose(s[np.argsort(s.imag)], lins["mcs"].eigenvalues()[np.argsort(lins["mcs"].eigenvalues().imag)],
                                rtol=1e-12)
 
 
@@ -71,8 +72,8 @@ def test_output_selection_and_errors(fb):
     assert lins["mcs"].to_statespace(outputs=["yBN"]).output_labels == ["yBN"]
     with pytest.raises(lx.MethodError, match="unknown output 'zz'"):
         lins["mcs"].to_statespace(outputs=["zz"])
-    with pytest.raises(lx.MethodError, match="is an ODE"):
-        lins["mcs"].to_descriptor()
+    with pytest.raises(lx.MethodError, match="reduction: expected 'auto' or one of direct"):
+        lins["mcs"].to_statespace(reduction="qz")
 
 
 def test_output_jacobian_finite_differences():
@@ -81,6 +82,7 @@ def test_output_jacobian_finite_differences():
     q = fourbar.configuration(2, 1.9)
     lam = np.linspace(-1.0, 1.0, mech.m)
     y, yq, yqd, yu, ylam = lx.terms.output_terms(mech, q, np.zeros(mech.n), np.zeros(1), 0.0, lam)
+    yq, ylam = yq.toarray(), ylam.toarray()
     h = 1e-6
     for j in range(mech.n):
         e = np.zeros(mech.n)
@@ -102,7 +104,7 @@ def test_reaction_force_output_rcs_only():
     # an instantaneous torque changes the reaction at once: the feedthrough is d lambda / d u at fixed state
     Fd = [-2.0 * lx.operating_point(mech, op.q, u=[u]).lam[0] for u in (eps, -eps)]
     assert sys.D[0, 0] == pytest.approx((Fd[0] - Fd[1]) / (2 * eps), rel=1e-6)
-    with pytest.raises(lx.MethodError, match="only the RCS"):
+    with pytest.raises(lx.MethodError, match="only a method with multiplier states"):
         lx.linearize(mech, op, "mcs").to_statespace(outputs=["F_rod0"])
     assert "F_rod0" not in lx.linearize(mech, op, "ucs").to_statespace().output_labels
 

@@ -32,6 +32,7 @@ import scipy.io
 
 from ..errors import ExportError, LinexportError
 from ..systems import DescriptorSystem, descriptor
+from ..version import __version__
 
 __all__ = ["FORMAT", "export", "load", "metadata"]
 
@@ -47,8 +48,6 @@ def metadata(system) -> dict:
 
 
 def _fields(system) -> dict:
-    from .. import __version__
-
     meta = metadata(system)
     if isinstance(system, DescriptorSystem):
         mats = {"E": system.E, "A": system.A, "B": system.B, "C": system.C, "D": system.D}

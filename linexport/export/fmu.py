@@ -40,7 +40,7 @@ import numpy as np
 
 from ..errors import ExportError
 
-__all__ = ["export_fmu", "export_nonlinear_fmu", "penalty_acceleration", "sanitize_identifier"]
+__all__ = ["export_fmu", "export_nonlinear_fmu", "sanitize_identifier"]
 
 _IDENT = re.compile(r"[^A-Za-z0-9_]")
 
@@ -206,31 +206,6 @@ def _build(ident, equations, snames, x_start, description, annotation, path) -> 
     return path
 
 
-def penalty_acceleration(mech, options=None):
-    r"""The penalty ODE of Eq. 12 solved for q̈, as a CasADi Function acc(q, q̇, u, p, t).
-
-    H3 is linear in q̈: H3 = M_p q̈ + H3(q̈ = 0), so q̈ = −M_p⁻¹ H3(q, q̇, 0, u, t)
-    with M_p = M + Φ_qᵀΞΦ_q.  Built from the same exact expressions as the UCS
-    linearizer, so the FMU's dynamics linearize to exactly UCS's matrices.
-    """
-    import casadi as ca
-
-    from ..linearize import UCSOptions
-    from ..terms import _build_penalty
-
-    opts = options if isinstance(options, UCSOptions) else UCSOptions(**(options or {}))
-    g = mech.graph
-    if g.sym is not ca.SX:
-        raise ExportError("nonlinear FMU export supports mechanisms built on casadi.SX symbols; "
-                          f"{mech.name!r} uses MX (export its linearization instead)")
-    xi, theta, omega = opts.diagonals(mech.m)
-    pen = _build_penalty(g)
-    q, qd, u, p, t = g.q, g.qd, g.u, g.p, g.t
-    out = pen(q, qd, ca.SX.zeros(mech.n), u, p, t, xi, theta, omega)
-    H3_0, M_p = out[0], out[3]
-    return ca.Function("acc", [q, qd, u, p, t], [-ca.solve(M_p, H3_0)], ["q", "qd", "u", "p", "t"], ["qdd"]), opts
-
-
 def export_nonlinear_fmu(mech, path, *, op=None, overwrite: bool = False, name: str | None = None,
                          **penalty) -> pathlib.Path:
     r"""The nonlinear mechanism as an FMI 3.0 model-exchange FMU: the penalty (UCS) ODE of Eq. 12.
@@ -251,16 +226,21 @@ def export_nonlinear_fmu(mech, path, *, op=None, overwrite: bool = False, name: 
     import casadi as ca
 
     from ..equilibrium import penalty_equilibrium, static_equilibrium
+    from ..errors import LinexportError
+    from ..linearize import get_method, penalty_ode
 
     path = _check_target(path, overwrite)
     g = mech.graph
     if ca.depends_on(ca.vertcat(g.f, g.phi, g.h), g.t):
         raise ExportError(f"nonlinear FMU export: {mech.name!r} depends on time explicitly, which is not supported")
-    acc, opts = penalty_acceleration(mech, penalty)
+    opts = get_method("ucs").options(**penalty)
+    try:
+        acc = penalty_ode(mech, opts)
+    except LinexportError as exc:
+        raise ExportError(f"nonlinear FMU export: {exc}") from None
     if op is None:
         op = static_equilibrium(mech)
-    xi, _, omega = opts.diagonals(mech.m)
-    op_p = op if op.kind == "penalty" else penalty_equilibrium(mech, op, xi, omega)
+    op_p = op if op.kind == "penalty" else penalty_equilibrium(mech, op, alpha=opts.alpha, omega=opts.omega)
     ident = sanitize_identifier(name or mech.name)
     qn = [sanitize_identifier(c, "coordinate name") for c in mech.coordinates]
     snames = qn + [f"{c}_dot" for c in qn]

@@ -30,23 +30,23 @@ H1(q, ż, z̈), with R from coordinate partitioning, see
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from ..equilibrium import OperatingPoint
-from ..errors import MethodError
-from ..model import Mechanism
-from .partition import check_rank_tol, independent_rows, partition
-from ..matrices import to_dense, use_dense
+from ..errors import FallbackWarning, MethodError, note
+from ..matrices import congruence, partition_basis, solve, to_csc, to_dense
 from ..terms import first_order_terms, projected_function
+from .method import Method, MethodOptions, MethodTerms, register_method
+from .partition import independent_rows, partition
 
-__all__ = ["MCSOptions", "linearize_mcs"]
+__all__ = ["MCS", "MCSOptions"]
 
 
 @dataclass(frozen=True)
-class MCSOptions:
+class MCSOptions(MethodOptions):
     """Options of the MCS (velocity projection) method.
 
     Parameters
@@ -61,7 +61,8 @@ class MCSOptions:
     on_singular : {"reselect", "raise"}
         At a singular configuration, or when the given independent
         coordinates are not valid, choose them anew (the degrees of freedom
-        grow, and a note says so) or raise SingularConfigurationError.
+        grow; a :class:`~linexport.FallbackWarning` and a note say so) or raise
+        SingularConfigurationError.
     rank_tol : float
         Relative tolerance of the rank decisions on Φ_q.
     """
@@ -69,10 +70,9 @@ class MCSOptions:
     independent: tuple[str, ...] | None = None
     basis: str = "partition"
     on_singular: str = "reselect"
-    rank_tol: float = 1e-8
 
     def __post_init__(self):
-        check_rank_tol(self.rank_tol)
+        super().__post_init__()
         if self.basis not in ("partition", "nullspace"):
             raise MethodError(f"MCS basis: expected 'partition' or 'nullspace', received {self.basis!r}")
         if self.on_singular not in ("reselect", "raise"):
@@ -85,64 +85,66 @@ class MCSOptions:
                 ind = tuple(ind)
             else:
                 raise MethodError(f"MCS independent: expected coordinate names, received {self.independent!r}")
-            object.__setattr__(self, "independent", ind)
+            object.__setattr__(self, "independent", ind)  # normalising its own field while being built
 
 
-def linearize_mcs(mech: Mechanism, op: OperatingPoint, opts: MCSOptions):
-    """Return (M_r, C_r, K_r, F_r, R, state names, rank, notes, residuals).
+class MCS(Method):
+    """Minimal coordinates by velocity projection: M_r δz̈ + C_r δż + K_r δz = F_r δu (Eq. 6)."""
 
-    Matrices are dense for small mechanisms and sparse for large ones
-    (:func:`linexport.matrices.use_dense`).
-    """
-    dense = use_dense(mech.n)
-    T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
-    G = to_dense(T.phi_q)
-    n, m = mech.n, mech.m
-    notes = []
-    if opts.basis == "nullspace":
-        if not op.static:
-            raise MethodError("MCS basis='nullspace' defines quasi-velocities and is offered at static operating "
-                              "points only; use basis='partition' at a moving operating point")
-        rows = independent_rows(G, opts.rank_tol)
-        R = sla.null_space(G[list(rows)]) if rows else np.eye(n)
-        names = tuple(f"z{i}" for i in range(R.shape[1]))
-    else:
-        part = partition(G, mech.coordinates, opts.independent, opts.on_singular, opts.rank_tol)
-        rows = part.rows
-        names = tuple(mech.coordinates[i] for i in part.independent)
-        if part.reselected:
-            notes.append(f"independent velocities re-selected at this configuration: {', '.join(names)} "
-                         f"(constraint rank {len(rows)} of {m}, {n - len(rows)} degrees of freedom)")
-    r = len(rows)
-    if n - r < 1:
-        raise MethodError(f"model {mech.name!r} has no degrees of freedom here (n = {n}, constraint rank {r})")
-    if r < m:
-        notes.append(f"singular configuration: Φ_q has rank {r} < m = {m}; "
-                     f"degrees of freedom {n - r} instead of {n - m}")
-    if opts.basis == "partition" and not op.static:
-        fun = projected_function(mech, part.rows, part.dependent, part.independent)
-        idx = list(part.independent)
-        H1, K, C, M, F, R, qd, _ = fun(op.q, op.qd[idx], op.qdd[idx], op.u, mech.parameter_values, op.t,
-                                       dense=dense)
-        residuals = {"H1": float(np.linalg.norm(H1, np.inf)),
-                     "velocity_reconstruction": float(np.linalg.norm(qd - op.qd, np.inf))}
-    else:
-        if opts.basis == "partition":
-            dep, ind = list(part.dependent), list(part.independent)
-            Gr = G[list(rows)]
-            Rd = -sla.solve(Gr[:, dep], Gr[:, ind]) if dep else np.zeros((0, len(ind)))
-            if dense:
-                R = np.zeros((n, len(ind)))
-                R[ind, :] = np.eye(len(ind))
-                R[dep, :] = Rd
-            else:  # identity rows for z, the (dense, r × (n−r)) solved block for d
-                P = sp.csc_array((np.ones(n), (np.array(ind + dep), np.arange(n))), shape=(n, n))
-                R = sp.csc_array(P @ sp.vstack([sp.identity(len(ind), format="csc"), sp.csc_array(Rd)]))
-        RT = R.T
-        K = RT @ (T.H - T.f_q) @ R
-        C = -(RT @ T.f_qd @ R)
-        M = RT @ T.M @ R
-        F = RT @ T.f_u
-        residuals = {}
-    residuals["projection"] = float(np.abs(to_dense(G[list(rows)] @ R)).max()) if r else 0.0
-    return M, C, K, F, R, names, r, tuple(notes), residuals
+    name = "mcs"
+    title = "minimal coordinates, velocity projection (Section 3.1)"
+    Options = MCSOptions
+
+    def terms(self, mech, op, opts, general):
+        T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
+        G = to_dense(T.phi_q)
+        n, m = mech.n, mech.m
+        notes = []
+        if opts.basis == "nullspace":
+            if general:
+                raise MethodError("MCS basis='nullspace' defines quasi-velocities and is offered at static "
+                                  "operating points only; use basis='partition' at a moving operating point")
+            rows = independent_rows(G, opts.rank_tol)
+            R = sp.csc_array(sla.null_space(G[list(rows)]) if rows else np.eye(n))
+            names = tuple(f"z{i}" for i in range(R.shape[1]))
+        else:
+            part = partition(G, mech.coordinates, opts.independent, opts.on_singular, opts.rank_tol)
+            rows = part.rows
+            names = tuple(mech.coordinates[i] for i in part.independent)
+            if part.reselected:
+                notes.append(note("reselected-coordinates",
+                                  f"independent velocities re-selected at this configuration: {', '.join(names)} "
+                                  f"(constraint rank {len(rows)} of {m}, {n - len(rows)} degrees of freedom)",
+                                  FallbackWarning, stacklevel=4))
+        r = len(rows)
+        if n - r < 1:
+            raise MethodError(f"model {mech.name!r} has no degrees of freedom here (n = {n}, constraint rank {r})")
+        if r < m:
+            notes.append(note("singular-configuration", f"singular configuration: Φ_q has rank {r} < m = {m}; "
+                                                        f"degrees of freedom {n - r} instead of {n - m}"))
+        if opts.basis == "partition" and general:
+            fun = projected_function(mech, part.rows, part.dependent, part.independent)
+            idx = list(part.independent)
+            H1, K, C, M, F, R, qd, _ = fun(op.q, op.qd[idx], op.qdd[idx], op.u, mech.parameter_values, op.t)
+            residuals = {"H1": float(np.linalg.norm(H1, np.inf)),
+                         "velocity_reconstruction": float(np.linalg.norm(qd - op.qd, np.inf))}
+        else:
+            if opts.basis == "partition":
+                dep, ind = list(part.dependent), list(part.independent)
+                Gr = G[list(rows)]
+                Rd = -solve(Gr[:, dep], Gr[:, ind]) if dep else np.zeros((0, len(ind)))
+                R = partition_basis(n, ind, dep, Rd)
+            K = congruence(R, T.H - T.f_q)
+            C = -congruence(R, T.f_qd)
+            M = congruence(R, T.M)
+            F = congruence(R, sp.identity(n, format="csc"), T.f_u)
+            residuals = {}
+        Phi_r = T.phi_q[list(rows)] if r < m else T.phi_q
+        residuals["projection"] = float(np.abs(G[list(rows)] @ to_dense(R)).max()) if r else 0.0
+        return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
+                           R=to_csc(R), Phi_q=to_csc(Phi_r), constraint_rows=tuple(rows),
+                           constraint_rank=r, states=names, operating_point=op,
+                           residuals=MappingProxyType(residuals), notes=tuple(notes))
+
+
+register_method(MCS())

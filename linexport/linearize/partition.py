@@ -16,15 +16,7 @@ import scipy.linalg as sla
 
 from ..errors import MethodError, SingularConfigurationError
 
-__all__ = ["Partition", "check_rank_tol", "independent_rows", "partition"]
-
-
-def check_rank_tol(rank_tol) -> None:
-    """Raise MethodError unless 0 < rank_tol < 1."""
-    from numbers import Real
-
-    if isinstance(rank_tol, bool) or not isinstance(rank_tol, Real) or not (0 < rank_tol < 1):
-        raise MethodError(f"rank_tol: expected a number in (0, 1), received {rank_tol!r}")
+__all__ = ["Partition", "independent_rows", "partition"]
 
 
 @dataclass(frozen=True)

@@ -13,23 +13,35 @@ at a static point the first term vanishes (Eq. 17) and is not evaluated.
 At a singular configuration the m − r redundant rows of Φ_q are removed from
 the pencil (the linearized constraint is unchanged), which keeps the pencil
 regular with 2(n − r) finite and 3r infinite eigenvalues.
+
+As a state-space model the descriptor is reduced exactly to its finite part,
+by ordered QZ (:meth:`linexport.DescriptorSystem.to_statespace`) or by the
+null-space realization below; ``reduction="auto"`` tries QZ first and falls
+back, with a :class:`~linexport.FallbackWarning`, when LAPACK cannot reorder.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
-from ..equilibrium import OperatingPoint
-from ..model import Mechanism
-from .partition import check_rank_tol, independent_rows
-from ..matrices import to_dense
-from ..terms import first_order_terms, mass_acceleration_jacobian
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
 
-__all__ = ["RCSOptions", "linearize_rcs"]
+from ..eigen import Classifier
+from ..errors import ConvergenceError, FallbackWarning, MethodError, note
+from ..matrices import first_order_pencil, to_csc, to_dense
+from ..terms import first_order_terms, mass_acceleration_jacobian
+from ..systems.statespace import Realization
+from .method import Method, MethodOptions, MethodTerms, register_method
+from .partition import independent_rows
+
+__all__ = ["RCS", "RCSOptions"]
 
 
 @dataclass(frozen=True)
-class RCSOptions:
+class RCSOptions(MethodOptions):
     """Options of the RCS (descriptor) method.
 
     Parameters
@@ -38,22 +50,85 @@ class RCSOptions:
         Relative tolerance for the rank of Φ_q (redundant rows removed).
     """
 
-    rank_tol: float = 1e-8
 
-    def __post_init__(self):
-        check_rank_tol(self.rank_tol)
+class RCS(Method):
+    """Redundant coordinates with Lagrange multipliers: the descriptor of Eq. 9."""
+
+    name = "rcs"
+    title = "redundant coordinates and multipliers, descriptor + QZ (Section 3.2)"
+    Options = RCSOptions
+    multipliers = True
+    reductions = ("qz", "nullspace")
+
+    def terms(self, mech, op, opts, general):
+        T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
+        K = T.H - T.f_q
+        if general:
+            K = K + mass_acceleration_jacobian(mech, op.q, op.qdd)
+        rows = independent_rows(to_dense(T.phi_q), opts.rank_tol)
+        notes = ()
+        if len(rows) < mech.m:
+            notes = (note("singular-configuration",
+                          f"singular configuration: Φ_q has rank {len(rows)} < m = {mech.m}; "
+                          f"{mech.m - len(rows)} redundant constraint rows removed from the pencil"),)
+        return MethodTerms(M=T.M, C=to_csc(-T.f_qd), K=to_csc(K), F=T.f_u,
+                           R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(T.phi_q[list(rows)]),
+                           constraint_rows=tuple(rows), constraint_rank=len(rows), states=mech.coordinates,
+                           operating_point=op, notes=notes)
+
+    def pencil(self, terms):
+        """The descriptor of Eq. 9: E = diag(I, M, 0), A = [[0, I, 0], [−K, −C, −Φ_qᵀ], [−Φ_q, 0, 0]]."""
+        return first_order_pencil(terms.M, terms.C, terms.K, terms.F, terms.Phi_q)
+
+    def state_names(self, terms):
+        return (*super().state_names(terms), *(f"lambda{i}" for i in terms.constraint_rows))
+
+    def output_map(self, terms, Cq, Cqd, Clam):
+        return np.hstack([to_dense(Cq), to_dense(Cqd), to_dense(Clam)[:, list(terms.constraint_rows)]])
+
+    def classifier(self, terms, dof):
+        return Classifier.infinite(2 * dof, 3 * terms.constraint_rank)
+
+    def realize(self, lin, idx, reduction):
+        if reduction == "nullspace":
+            return _nullspace(lin, idx)
+        try:
+            sys = lin.to_descriptor([lin.outputs[i] for i in idx]).to_statespace()
+        except ConvergenceError as exc:
+            if reduction == "qz":
+                raise
+            if any(lin.outputs[i] in lin.lambda_outputs for i in idx):
+                raise ConvergenceError(f"{exc}; the null-space realization has no multipliers, so the "
+                                       "reaction-force outputs cannot be reduced") from None
+            msg = (f"to_statespace: the ordered QZ reduction failed ({exc}); the exact null-space realization "
+                   "was used instead (reduction='nullspace'; pass reduction='qz' to make this an error)")
+            fallback = note("reduction-fallback", msg, FallbackWarning, stacklevel=4)
+            return dataclasses.replace(_nullspace(lin, idx), notes=(fallback,))
+        return Realization(sys.A, sys.B, sys.C, sys.D, tuple(sys.state_labels), "qz")
 
 
-def linearize_rcs(mech: Mechanism, op: OperatingPoint, opts: RCSOptions):
-    """Return (M_q, C_q, K_q, F, G, rank, notes, residuals, retained constraint rows)."""
-    T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
-    K = T.H - T.f_q
-    if not op.static:
-        K = K + mass_acceleration_jacobian(mech, op.q, op.qdd)
-    rows = independent_rows(to_dense(T.phi_q), opts.rank_tol)
-    notes = ()
-    if len(rows) < mech.m:
-        notes = (f"singular configuration: Φ_q has rank {len(rows)} < m = {mech.m}; "
-                 f"{mech.m - len(rows)} redundant constraint rows removed from the pencil",)
-    G = T.phi_q[list(rows)]
-    return T.M, -T.f_qd, K, T.f_u, G, len(rows), notes, {}, tuple(rows)
+def _nullspace(lin, idx) -> Realization:
+    """The finite part of Eq. 9 restricted to δq = N ξ, N an orthonormal basis of null(Φ_q) (Section 3.1's R).
+
+    In mass-normalised coordinates η = Lᵀξ (N ᵀMN = L Lᵀ) the state matrix holds L⁻¹(NᵀKN)L⁻ᵀ rather
+    than the ill-conditioned M⁻¹K.
+    """
+    if any(lin.outputs[i] in lin.lambda_outputs for i in idx):
+        raise MethodError("reduction='nullspace' has no multiplier states: reaction-force outputs need "
+                          "reduction='qz'")
+    Nb = sla.null_space(to_dense(lin.Phi_q)) if lin.Phi_q.shape[0] else np.eye(lin.n)
+    k = Nb.shape[1]
+    M, C, K = (Nb.T @ to_dense(x) @ Nb for x in (lin.M, lin.C, lin.K))
+    F = Nb.T @ to_dense(lin.F)
+    try:
+        L = np.linalg.cholesky(0.5 * (M + M.T))
+    except np.linalg.LinAlgError:
+        raise MethodError("to_statespace: the reduced mass matrix is not positive definite") from None
+    Li = sla.solve_triangular(L, np.eye(k), lower=True)
+    A = np.block([[np.zeros((k, k)), np.eye(k)], [-Li @ K @ Li.T, -Li @ C @ Li.T]])
+    B = np.vstack([np.zeros((k, F.shape[1])), Li @ F])
+    Cx = np.hstack([to_dense(lin.Cq)[idx] @ Nb @ Li.T, to_dense(lin.Cqd)[idx] @ Nb @ Li.T])
+    return Realization(A, B, Cx, to_dense(lin.Du)[idx], tuple(f"x{i}" for i in range(2 * k)), "nullspace")
+
+
+register_method(RCS())

@@ -1,30 +1,33 @@
-r"""The one result type of the three linearizers.
+r"""The one result type of every linearization method.
 
-A :class:`Linearization` carries the second-order matrices of the method,
+A :class:`Linearization` carries the method's terms (:class:`MethodTerms`:
+the second-order matrices
 
 .. math:: \mathbf M\,\delta\ddot{\mathbf x} + \mathbf C\,\delta\dot{\mathbf x}
           + \mathbf K\,\delta\mathbf x = \mathbf F\,\delta\mathbf u,
 
-with x = z (MCS, Eq. 6, M = M_r …), x = q (RCS, Eqs. 8–10, M = M_q …, plus
-the constraint rows G = Φ_q and the multipliers δλ) or x = q (UCS, Eq. 14,
-M = M_p …), together with the operating point, the method's options,
-residuals, timings and, if requested, the spectrum.
+with x = z for MCS (Eq. 6), x = q for RCS (Eqs. 8–10, plus the multipliers
+δλ) and UCS (Eq. 14)), the exact output Jacobians, the operating point, the
+method's options, residuals, timings, notes and, if requested, the spectrum.
+It is built once, complete, by :func:`linexport.linearize`; everything
+method-specific is asked of the method object (:mod:`.method`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
 import scipy.sparse as sp
 
+from ..eigen import Spectrum
 from ..equilibrium import OperatingPoint
-from ..errors import ConvergenceError, MethodError
-from ..matrices import block
-from ..spectrum import Spectrum
+from ..errors import MethodError, Note
+from ..matrices import to_dense
+from .method import Method, MethodTerms, get_method
 
-__all__ = ["Linearization", "first_order_pencil"]
+__all__ = ["Linearization"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -33,239 +36,122 @@ class Linearization:
 
     Attributes
     ----------
-    method : {"mcs", "rcs", "ucs"}
+    method : str
+        The registered name of the method (``"mcs"``, ``"rcs"``, ``"ucs"``, or a user's).
     model : str
         Name of the mechanism.
     parameters : Mapping[str, float]
         Structural options and parameter values used.
     coordinates : tuple of str
         Names of the n generalized coordinates q.
-    states : tuple of str
-        Names of the second-order variables x: the independent coordinates
-        (MCS), or q (RCS, UCS).
-    operating_point : OperatingPoint
-        The point linearized about (for UCS at a static point: the penalty
-        equilibrium).
     options : Mapping
         The method's options as used.
-    M, C, K, F : scipy.sparse.csc_array
-        Second-order matrices: (M_r, C_r, K_r, F_r), (M_q, C_q, K_q, ∂f/∂u)
-        or (M_p, C_p, K_p, F_p).
-    G : scipy.sparse.csc_array or None
-        RCS: the retained (linearly independent) rows of Φ_q, r × n; UCS: Φ_q
-        at the penalty equilibrium (used to tell spurious modes apart).
-    R : scipy.sparse.csc_array or None
-        MCS: the velocity transformation q̇ = R ż at the operating point.
+    terms : MethodTerms
+        What the method computed (matrices, R, Φ_q rows, rank, operating point).
     n, m : int
         Coordinates and constraint equations of the mechanism.
-    constraint_rank : int
-        Rank r of Φ_q at the operating point.
     dof : int
         Degrees of freedom n − r; more than n − m at a singular configuration.
     spectrum : Spectrum or None
         Physical and spurious eigenvalues (None if not requested).
     residuals : Mapping[str, float]
-        Residuals of the operating point and of the method (e.g. ‖Φ_q R‖).
+        Residuals of the operating point (``operating_point_*``) and of the method.
     times : Mapping[str, float]
         Seconds per stage: ``terms`` (derivative evaluation and assembly),
-        ``eigen`` (eigen-solution and classification), and for UCS at a static
-        point ``equilibrium`` (the penalty equilibrium).
-    notes : tuple of str
-        Things the user should know (e.g. independent velocities re-selected).
+        ``eigen`` (eigen-solution and classification) and the method's own
+        (UCS at a static point: ``penalty_equilibrium``).
+    notes : tuple of Note
+        Things the user should know (``kind`` and ``message``).
     inputs, outputs : tuple of str
-        Names of the inputs u and of the outputs y = h(q, q̇, u).
+        Names of the inputs u and of the outputs y = h(q, q̇, u, λ).
     y0 : ndarray
         Outputs at the operating point.
-    Cq, Cqd, Du, Clam : ndarray
+    Cq, Cqd, Du, Clam : scipy.sparse.csc_array
         Exact output Jacobians ∂h/∂q, ∂h/∂q̇ (ny × n), ∂h/∂u and ∂h/∂λ.
     lambda_outputs : tuple of str
-        Outputs that depend on the multipliers (reaction forces): RCS only.
-    constraint_rows : tuple of int
-        RCS: the constraint rows kept in the pencil (their multipliers are δλ).
+        Outputs that depend on the multipliers (reaction forces): only methods
+        with multiplier states (RCS) give them.
     """
 
     method: str
     model: str
     parameters: Mapping[str, float]
     coordinates: tuple[str, ...]
-    states: tuple[str, ...]
-    operating_point: OperatingPoint
     options: Mapping[str, object]
-    M: sp.csc_array
-    C: sp.csc_array
-    K: sp.csc_array
-    F: sp.csc_array
-    G: sp.csc_array | None
-    R: sp.csc_array | None
+    terms: MethodTerms
     n: int
     m: int
-    constraint_rank: int
     dof: int
     spectrum: Spectrum | None
     residuals: Mapping[str, float]
     times: Mapping[str, float]
-    notes: tuple[str, ...] = field(default=())
-    inputs: tuple[str, ...] = ()
-    outputs: tuple[str, ...] = ()
-    y0: np.ndarray | None = None
-    Cq: np.ndarray | None = None
-    Cqd: np.ndarray | None = None
-    Du: np.ndarray | None = None
-    Clam: np.ndarray | None = None
-    lambda_outputs: tuple[str, ...] = ()
-    constraint_rows: tuple[int, ...] = ()
+    notes: tuple[Note, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    y0: np.ndarray
+    Cq: sp.csc_array
+    Cqd: sp.csc_array
+    Du: sp.csc_array
+    Clam: sp.csc_array
+    lambda_outputs: tuple[str, ...]
 
-    def _output_names(self, outputs):
-        if outputs is None:  # every output this method can give (reaction forces need RCS)
-            return [i for i, name in enumerate(self.outputs)
-                    if self.method == "rcs" or name not in self.lambda_outputs]
-        idx = []
-        for name in ([outputs] if isinstance(outputs, str) else outputs):
-            if name not in self.outputs:
-                raise MethodError(f"unknown output {name!r}; expected some of {', '.join(self.outputs) or '(none)'}")
-            idx.append(self.outputs.index(name))
-        return idx
+    # -- the method's terms, by name ------------------------------------------------------------
+    @property
+    def M(self) -> sp.csc_array:
+        """Mass matrix of the second-order form (M_r, M_q or M_p)."""
+        return self.terms.M
 
-    def state_names(self) -> tuple[str, ...]:
-        """Names of the first-order states: x and ẋ (plus the multipliers for RCS)."""
-        names = (*self.states, *(f"{s}_dot" for s in self.states))
-        if self.method == "rcs":
-            names += tuple(f"lambda{i}" for i in range(self.G.shape[0]))
-        return names
+    @property
+    def C(self) -> sp.csc_array:
+        """Damping matrix (C_r, C_q or C_p)."""
+        return self.terms.C
 
-    def to_descriptor(self, outputs=None):
-        """The RCS descriptor system (Eq. 9) with outputs, as a :class:`~linexport.DescriptorSystem`."""
-        from ..systems import descriptor
+    @property
+    def K(self) -> sp.csc_array:
+        """Stiffness matrix (K_r, K_q or K_p)."""
+        return self.terms.K
 
-        if self.method != "rcs":
-            raise MethodError(f"to_descriptor: the {self.method.upper()} linearization is an ODE; use to_statespace()")
-        idx = self._output_names(outputs)
-        E, A, B = self.pencil()
-        if E.shape[0] > 6000:
-            raise MethodError(f"to_descriptor: a dense descriptor of {E.shape[0]} states is too large; use "
-                              "pencil() for the sparse matrices or to_statespace(modes=k) for a modal model")
-        C = self._state_output_matrix(idx)
-        return descriptor(E.toarray(), A.toarray(), B.toarray(), C, self.Du[idx], states=self.state_names(),
-                          inputs=self.inputs, outputs=[self.outputs[i] for i in idx], n_finite=2 * self.dof,
-                          metadata=self._metadata(idx))
+    @property
+    def F(self) -> sp.csc_array:
+        """Input matrix (F_r, ∂f/∂u or F_p)."""
+        return self.terms.F
 
-    def _metadata(self, idx=None) -> dict:
-        op = self.operating_point
-        idx = list(range(len(self.outputs))) if idx is None else list(idx)
-        return {"model": self.model, "method": self.method, "parameters": dict(self.parameters),
-                "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.options.items()},
-                "coordinates": list(self.coordinates), "q0": op.q, "qd0": op.qd, "u0": op.u, "lambda0": op.lam,
-                "y0": self.y0[idx]}
+    @property
+    def R(self) -> sp.csc_array:
+        """δq = R δx: MCS's velocity transformation q̇ = R ż, the identity for RCS and UCS."""
+        return self.terms.R
 
-    def _state_output_matrix(self, idx) -> np.ndarray:
-        wants = [self.outputs[i] for i in idx if self.outputs[i] in self.lambda_outputs]
-        if wants and self.method != "rcs":
-            raise MethodError(f"output(s) {', '.join(wants)} depend on the Lagrange multipliers; only the RCS "
-                              f"method has them as states, not {self.method.upper()}")
-        Cq, Cqd = self.Cq[idx], self.Cqd[idx]
-        if self.method == "mcs":
-            R = self.R.toarray()
-            return np.hstack([Cq @ R, Cqd @ R])
-        if self.method == "rcs":
-            return np.hstack([Cq, Cqd, self.Clam[idx][:, list(self.constraint_rows)]])
-        return np.hstack([Cq, Cqd])
+    @property
+    def Phi_q(self) -> sp.csc_array:
+        """The linearly independent rows of Φ_q at the operating point (all rows for UCS)."""
+        return self.terms.Phi_q
 
-    def modal_statespace(self, modes: int, outputs=None, *, sigma: complex = 0.0, dt: float | None = None,
-                         static_correction: bool = True):
-        """A reduced-order StateSpace from the ``modes`` modes nearest ``sigma`` (sparse eigen-solver).
+    @property
+    def constraint_rows(self) -> tuple[int, ...]:
+        """Which rows of Φ the rows of :attr:`Phi_q` are."""
+        return self.terms.constraint_rows
 
-        Each mode contributes two real states (a conjugate pair) or one (a
-        real eigenvalue), named ``mode{i}_re``, ``mode{i}_im`` / ``mode{i}``;
-        see :mod:`linexport.systems.modal`.  Spurious eigenvalues (RCS
-        infinite, UCS penalty) are never kept.
-        """
-        import control as ct
+    @property
+    def constraint_rank(self) -> int:
+        """Rank r of Φ_q at the operating point."""
+        return self.terms.constraint_rank
 
-        from ..systems.descriptor import finish_statespace
-        from ..systems.modal import modal_realization
+    @property
+    def states(self) -> tuple[str, ...]:
+        """Names of the second-order variables x (MCS: the independent coordinates)."""
+        return self.terms.states
 
-        idx = self._output_names(outputs)
-        if not isinstance(modes, (int, np.integer)) or isinstance(modes, bool) or modes > 2 * self.dof:
-            raise MethodError(f"modes: {modes!r} requested, the linearization has at most {2 * self.dof} modes "
-                              f"({self.dof} degrees of freedom)")
-        E, A, B = self.pencil()
-        Ar, Br, Cr, Dr, s = modal_realization(
-            E, A, B, self._state_output_matrix(idx), self.Du[idx], modes, sigma=sigma,
-            n=self.n if self.method == "ucs" else None, phi_q=self.G if self.method == "ucs" else None,
-            static_correction=static_correction)
-        names = []
-        for i, v in enumerate(s):  # one value per block, in block order
-            names += [f"mode{i}"] if abs(v.imag) <= 1e-9 * max(abs(v), 1.0) else [f"mode{i}_re", f"mode{i}_im"]
-        sys = ct.ss(Ar, Br, Cr, Dr, states=names, inputs=list(self.inputs), outputs=[self.outputs[j] for j in idx])
-        return finish_statespace(sys, dt, {**self._metadata(idx), "modes": int(modes)})
+    @property
+    def operating_point(self) -> OperatingPoint:
+        """The point linearized about (UCS at a static point: the penalty equilibrium)."""
+        return self.terms.operating_point
 
-    def _nullspace_statespace(self, outputs, dt, why: str):
-        import control as ct
-        import scipy.linalg as sla
+    @property
+    def method_object(self) -> Method:
+        """The registered :class:`Method` that made this result."""
+        return get_method(self.method)
 
-        from ..systems.descriptor import finish_statespace
-
-        idx = self._output_names(outputs)
-        Nb = sla.null_space(self.G.toarray())
-        k = Nb.shape[1]
-        M, C, K = (Nb.T @ x.toarray() @ Nb for x in (self.M, self.C, self.K))
-        F = Nb.T @ self.F.toarray()
-        # mass-normalised coordinates η = Lᵀξ (M = L Lᵀ): A holds L⁻¹KL⁻ᵀ, not the ill-conditioned M⁻¹K
-        try:
-            L = np.linalg.cholesky(0.5 * (M + M.T))
-        except np.linalg.LinAlgError:
-            raise MethodError("to_statespace: the reduced mass matrix is not positive definite") from None
-        Li = sla.solve_triangular(L, np.eye(k), lower=True)
-        A = np.block([[np.zeros((k, k)), np.eye(k)], [-Li @ K @ Li.T, -Li @ C @ Li.T]])
-        B = np.vstack([np.zeros((k, F.shape[1])), Li @ F])
-        Cx = np.hstack([self.Cq[idx] @ Nb @ Li.T, self.Cqd[idx] @ Nb @ Li.T])
-        sys = ct.ss(A, B, Cx, self.Du[idx], states=[f"x{i}" for i in range(2 * k)], inputs=list(self.inputs),
-                    outputs=[self.outputs[i] for i in idx])
-        return finish_statespace(sys, dt, {**self._metadata(idx), "reduction": f"null-space (ordered QZ: {why})"})
-
-    def to_statespace(self, outputs=None, dt: float | None = None, modes: int | None = None,
-                      sigma: complex = 0.0):
-        r"""A python-control ``StateSpace`` with named states, inputs and outputs.
-
-        MCS: x = [δz; δż] (2(n − r) states), UCS: x = [δq; δq̇] (2n),
-        RCS: the exact finite part of the descriptor by ordered QZ
-        (:meth:`DescriptorSystem.to_statespace`).  Outputs are deviations
-        δy = y − y0 (``y0`` is kept in the attribute).  With ``dt`` the
-        zero-order-hold discretisation; with ``modes`` the modal reduced-order
-        model of :meth:`modal_statespace`.  The operating point, method,
-        options and model travel in the attribute ``linexport_metadata`` (and
-        into :func:`linexport.export`).
-        """
-        import control as ct
-
-        from ..systems.descriptor import finish_statespace
-
-        if modes is not None:
-            return self.modal_statespace(modes, outputs, sigma=sigma, dt=dt)
-        if self.method == "rcs":
-            try:
-                return self.to_descriptor(outputs).to_statespace(dt)
-            except ConvergenceError as exc:
-                if any(self.outputs[i] in self.lambda_outputs for i in self._output_names(outputs)):
-                    raise
-                # the reordering of an ill-conditioned pencil failed; the finite part of Eq. 9 is then
-                # obtained exactly by restricting it to δq = N ξ, N a basis of null(G) (Section 3.1's R)
-                return self._nullspace_statespace(outputs, dt, str(exc))
-        idx = self._output_names(outputs)
-        k = self.M.shape[0]
-        if 2 * k > 6000:
-            raise MethodError(f"to_statespace: {2 * k} states are too many for a dense StateSpace; "
-                              "reduce the model first")
-        M, C, K, F = (x.toarray() for x in (self.M, self.C, self.K, self.F))
-        try:
-            MK, MC, MF = np.linalg.solve(M, K), np.linalg.solve(M, C), np.linalg.solve(M, F)
-        except np.linalg.LinAlgError:
-            raise MethodError(f"to_statespace: the {self.method.upper()} mass matrix is singular") from None
-        A = np.block([[np.zeros((k, k)), np.eye(k)], [-MK, -MC]])
-        B = np.vstack([np.zeros((k, F.shape[1])), MF])
-        sys = ct.ss(A, B, self._state_output_matrix(idx), self.Du[idx], states=list(self.state_names()),
-                    inputs=list(self.inputs), outputs=[self.outputs[i] for i in idx])
-        return finish_statespace(sys, dt, self._metadata(idx))
+    # -- first-order forms ---------------------------------------------------------------------
     def eigenvalues(self) -> np.ndarray:
         """The physical eigenvalues (sorted by modulus); spurious ones are in ``spectrum.spurious``."""
         if self.spectrum is None:
@@ -273,26 +159,135 @@ class Linearization:
         return self.spectrum.physical
 
     def pencil(self) -> tuple[sp.csc_array, sp.csc_array, sp.csc_array]:
-        r"""First-order form (E, A, B) with E ẋ = A x + B u, as sparse matrices.
+        """First-order form (E, A, B) with E ẋ = A x + B u, as sparse matrices (the method's, see its docs).
 
-        RCS: the descriptor of Eq. 9 with y = [δq; δq̇; δλ] (rows of
-        redundant constraints removed).  MCS and UCS:
-        E = diag(I, M), A = [[0, I], [−K, −C]], B = [0; F].
+        MCS and UCS: E = diag(I, M), A = [[0, I], [−K, −C]], B = [0; F]; RCS:
+        the descriptor of Eq. 9 with x = [δq; δq̇; δλ] (redundant rows removed).
         """
-        return first_order_pencil(self.M, self.C, self.K, self.F, self.G if self.method == "rcs" else None, False)
+        return self.method_object.pencil(self.terms)
 
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the first-order states of :meth:`pencil`."""
+        return self.method_object.state_names(self.terms)
 
-def first_order_pencil(M, C, K, F, G, dense: bool):
-    """(E, A, B) of Eq. 9 (if G, the retained Φ_q rows, is given) or of a second-order ODE."""
-    k = M.shape[0]
-    I = np.eye(k) if dense else sp.identity(k, format="csc")
-    Z = np.zeros((k, k)) if dense else sp.csc_array((k, k))
-    if G is not None:
-        E = block([[I, None, None], [None, M, None], [None, None, Z[: G.shape[0], : G.shape[0]]]], dense)
-        A = block([[Z, I, None], [-K, -C, -G.T], [-G, None, Z[: G.shape[0], : G.shape[0]]]], dense)
-        B = block([[Z[:, : F.shape[1]]], [F], [Z[: G.shape[0], : F.shape[1]]]], dense)
-    else:
-        E = block([[I, None], [None, M]], dense)
-        A = block([[Z, I], [-K, -C]], dense)
-        B = block([[Z[:, : F.shape[1]]], [F]], dense)
-    return E, A, B
+    def output_indices(self, outputs=None) -> list[int]:
+        """Indices of the named outputs (default: every output this method can give)."""
+        if outputs is None:
+            if self.method_object.multipliers:
+                return list(range(len(self.outputs)))
+            return [i for i, name in enumerate(self.outputs) if name not in self.lambda_outputs]
+        if isinstance(outputs, str):
+            outputs = [outputs]
+        if not isinstance(outputs, (list, tuple)):
+            raise MethodError(f"outputs: expected a list of output names, received {outputs!r}")
+        idx = []
+        for name in outputs:
+            if name not in self.outputs:
+                raise MethodError(f"unknown output {name!r}; expected some of {', '.join(self.outputs) or '(none)'}")
+            idx.append(self.outputs.index(name))
+        wants = [self.outputs[i] for i in idx if self.outputs[i] in self.lambda_outputs]
+        if wants and not self.method_object.multipliers:
+            raise MethodError(f"output(s) {', '.join(wants)} depend on the Lagrange multipliers; only a method "
+                              f"with multiplier states (RCS) has them, not {self.method.upper()}")
+        return idx
+
+    def output_map(self, idx: list[int]) -> np.ndarray:
+        """The output matrix C of the first-order states for the outputs ``idx`` (δy = C δx + D δu)."""
+        full = self.method_object.output_map(self.terms, self.Cq, self.Cqd, self.Clam)
+        return np.asarray(full)[list(idx)]
+
+    def metadata(self, idx=None) -> dict:
+        """Model, method, options, parameters and operating point, as carried into exports."""
+        op = self.operating_point
+        idx = list(range(len(self.outputs))) if idx is None else list(idx)
+        return {"model": self.model, "method": self.method, "parameters": dict(self.parameters),
+                "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.options.items()},
+                "coordinates": list(self.coordinates), "q0": op.q, "qd0": op.qd, "u0": op.u, "lambda0": op.lam,
+                "y0": self.y0[idx], "notes": [n.as_dict() for n in self.notes]}
+
+    def to_descriptor(self, outputs=None):
+        """The first-order pencil with outputs as a :class:`~linexport.DescriptorSystem` (E may be singular)."""
+        from ..systems import descriptor
+
+        idx = self.output_indices(outputs)
+        E, A, B = self.pencil()
+        if E.shape[0] > 6000:
+            raise MethodError(f"to_descriptor: a dense descriptor of {E.shape[0]} states is too large; use "
+                              "pencil() for the sparse matrices or to_statespace(modes=k) for a modal model")
+        cls = self.method_object.classifier(self.terms, self.dof)
+        return descriptor(E.toarray(), A.toarray(), B.toarray(), self.output_map(idx), to_dense(self.Du)[idx],
+                          states=self.state_names(), inputs=self.inputs, outputs=[self.outputs[i] for i in idx],
+                          n_finite=cls.n_physical if cls.kind == "infinite" else None, metadata=self.metadata(idx))
+
+    def to_statespace(self, outputs=None, dt: float | None = None, modes: int | None = None,
+                      sigma: complex = 0.0, reduction: str = "auto"):
+        r"""A python-control ``StateSpace`` with named states, inputs and outputs.
+
+        Parameters
+        ----------
+        outputs : list of str, optional
+            Output names (default: every output the method can give).
+        dt : float, optional
+            Zero-order-hold discretisation with this sample time.
+        modes : int, optional
+            A modal reduced-order model of the ``modes`` modes nearest ``sigma``
+            (:meth:`modal_statespace`).
+        sigma : complex
+            Shift for ``modes``.
+        reduction : str
+            How the full model is realised: ``"auto"`` (the method's default,
+            with its documented fallback), or one of the method's
+            ``reductions``: MCS, UCS ``"direct"`` (x = [δx; δẋ], E⁻¹A formed);
+            RCS ``"qz"`` (exact finite part by ordered QZ,
+            :meth:`DescriptorSystem.to_statespace`) or ``"nullspace"`` (exact,
+            mass-normalised coordinates on null(Φ_q)).  ``"auto"`` for RCS tries
+            QZ and, if LAPACK cannot reorder, uses the null space with a
+            :class:`~linexport.FallbackWarning` and a note.
+
+        Outputs are deviations δy = y − y0.  The operating point, method,
+        options, the reduction used and the notes travel in the attribute
+        ``linexport_metadata`` (and into :func:`linexport.export`).
+        """
+        from ..systems.statespace import finish_statespace, named_statespace
+
+        if modes is not None:
+            if reduction != "auto":
+                raise MethodError("reduction applies to the full model; a modal model (modes=k) has its own")
+            return self.modal_statespace(modes, outputs, sigma=sigma, dt=dt)
+        meth = self.method_object
+        if reduction != "auto" and reduction not in meth.reductions:
+            raise MethodError(f"reduction: expected 'auto' or one of {', '.join(meth.reductions)} for "
+                              f"{self.method.upper()}, received {reduction!r}")
+        idx = self.output_indices(outputs)
+        real = meth.realize(self, idx, reduction)
+        sys = named_statespace(real.A, real.B, real.C, real.D, real.states, self.inputs,
+                               [self.outputs[i] for i in idx])
+        meta = self.metadata(idx)
+        meta.update(reduction=real.reduction, notes=meta["notes"] + [n.as_dict() for n in real.notes])
+        return finish_statespace(sys, dt, meta)
+
+    def modal_statespace(self, modes: int, outputs=None, *, sigma: complex = 0.0, dt: float | None = None,
+                         static_correction: bool = True, solver: str = "auto"):
+        """A reduced-order StateSpace from the ``modes`` modes nearest ``sigma``.
+
+        Each mode contributes two real states (a conjugate pair) or one (a
+        real eigenvalue), named ``mode{i}_re``, ``mode{i}_im`` / ``mode{i}``;
+        see :mod:`linexport.systems.modal`.  Spurious eigenvalues (RCS
+        infinite, UCS penalty) are never kept.  ``solver`` as in
+        :func:`linexport.eigen.eigenpairs`.
+        """
+        from ..systems.modal import modal_realization
+        from ..systems.statespace import finish_statespace, named_statespace
+
+        idx = self.output_indices(outputs)
+        if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)) or not 1 <= modes <= 2 * self.dof:
+            raise MethodError(f"modes: expected a number of modes from 1 to {2 * self.dof} (the linearization has "
+                              f"{self.dof} degrees of freedom; a mode is a conjugate pair or one real eigenvalue), "
+                              f"received {modes!r}")
+        E, A, B = self.pencil()
+        cls = self.method_object.classifier(self.terms, self.dof)
+        real = modal_realization(E, A, B, self.output_map(idx), to_dense(self.Du)[idx], int(modes), cls,
+                                 sigma=sigma, static_correction=static_correction, solver=solver)
+        sys = named_statespace(real.A, real.B, real.C, real.D, real.states, self.inputs,
+                               [self.outputs[j] for j in idx])
+        return finish_statespace(sys, dt, {**self.metadata(idx), "modes": int(modes), "reduction": "modal"})

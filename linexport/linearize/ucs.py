@@ -1,9 +1,11 @@
 r"""UCS: the penalty formulation (paper Section 3.3).
 
 The multipliers are replaced by λ = Ξ(Φ̈ + ΘΦ̇ + ΩΦ) (Eq. 11), with m×m
-diagonal Ξ = αI, Θ = 2ξωI, Ω = ω²I (Section 5; Eq. 11's text says n×n, but
-they multiply m-vectors), giving n ODEs (Eq. 12) and their linearization
-M_p δq̈ + C_p δq̇ + K_p δq = F_p δu (Eq. 14).  At a static point (Eq. 18):
+diagonal Ξ = αI (the penalty factor α), Θ = 2ξωI and Ω = ω²I (ξ the damping
+ratio and ω the natural frequency of the constraint stabilisation, Section 5;
+Eq. 11's text says n×n, but they multiply m-vectors), giving n ODEs (Eq. 12)
+and their linearization M_p δq̈ + C_p δq̇ + K_p δq = F_p δu (Eq. 14).  At a
+static point (Eq. 18):
 
 .. math::
     \mathbf K_p = \mathbf H(\boldsymbol\Xi\boldsymbol\Omega\boldsymbol\Phi)
@@ -19,34 +21,49 @@ moving point the general Eq. 15 is obtained by differentiating H3 exactly.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from numbers import Real
+from types import MappingProxyType
+from typing import NamedTuple
 
+import casadi as ca
 import numpy as np
+import scipy.sparse as sp
 
-from ..equilibrium import OperatingPoint, penalty_equilibrium
-from ..errors import MethodError
+from ..eigen import Classifier
+from ..equilibrium import penalty_equilibrium
+from ..errors import AccuracyWarning, MethodError, ModelError, note
+from ..matrices import gram, to_csc
 from ..model import Mechanism
-from ..matrices import scale_rows, use_dense
-from ..terms import first_order_terms, penalty_first_order_terms, penalty_function
-from .partition import check_rank_tol
+from ..terms import first_order_terms, penalty_casadi_function, penalty_first_order_terms, penalty_function
+from .method import Method, MethodOptions, MethodTerms, check_number, register_method
 
-__all__ = ["UCSOptions", "linearize_ucs"]
+__all__ = ["PenaltyMatrices", "UCS", "UCSOptions", "penalty_ode"]
+
+#: Above this ratio of the penalty mass Φ_qᵀΞΦ_q to M, double precision leaves few digits (a note and warning).
+PENALTY_MASS_RATIO_MAX = 1e12
+
+
+class PenaltyMatrices(NamedTuple):
+    """Diagonals of Ξ = αI, Θ = 2ξωI and Ω = ω²I (Eq. 11), each of length m."""
+
+    Xi: np.ndarray
+    Theta: np.ndarray
+    Omega: np.ndarray
 
 
 @dataclass(frozen=True)
-class UCSOptions:
+class UCSOptions(MethodOptions):
     """Options of the UCS (penalty) method.
 
     Parameters
     ----------
     alpha : float
-        Penalty factor, Ξ = αI.
+        Penalty factor α, Ξ = αI (in the units of the constraints: force per
+        constraint unit per acceleration).
     xi : float
-        Damping ratio of the constraint stabilisation, Θ = 2ξωI.
+        Damping ratio ξ of the constraint stabilisation, Θ = 2ξωI.
     omega : float
-        Natural frequency of the constraint stabilisation [rad/s], Ω = ω²I.
+        Natural frequency ω of the constraint stabilisation [rad/s], Ω = ω²I.
     penalty_equilibrium : bool
         At a static operating point, first move to the penalty formulation's
         own equilibrium (as the paper does).  If false, linearize at the
@@ -60,46 +77,85 @@ class UCSOptions:
     xi: float = 1.0
     omega: float = 10.0
     penalty_equilibrium: bool = True
-    rank_tol: float = 1e-8
 
     def __post_init__(self):
-        check_rank_tol(self.rank_tol)
+        super().__post_init__()
         # beyond these bounds the penalty terms leave double precision's useful range
         for name, lo, hi, open_lo in (("alpha", 0.0, 1e15, True), ("omega", 0.0, 1e8, True), ("xi", 0.0, 1e6, False)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) \
-                    or v > hi or v < lo or (open_lo and v == lo):
-                raise MethodError(f"UCS {name}: expected a number in {'(' if open_lo else '['}{lo:g}, {hi:g}], "
-                                  f"received {v!r}")
-            object.__setattr__(self, name, float(v))
+            object.__setattr__(self, name, check_number("UCS", name, getattr(self, name), lo, hi, open_lo))
         if not isinstance(self.penalty_equilibrium, bool):
             raise MethodError(f"UCS penalty_equilibrium: expected True or False, received {self.penalty_equilibrium!r}")
 
-    def diagonals(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Diagonals of Ξ, Θ and Ω."""
+    def matrices(self, m: int) -> PenaltyMatrices:
+        """The diagonals of Ξ, Θ and Ω for m constraints."""
         one = np.ones(m)
-        return self.alpha * one, 2 * self.xi * self.omega * one, self.omega**2 * one
+        return PenaltyMatrices(self.alpha * one, 2 * self.xi * self.omega * one, self.omega**2 * one)
 
 
-def linearize_ucs(mech: Mechanism, op: OperatingPoint, opts: UCSOptions):
-    """Return (M_p, C_p, K_p, F_p, operating point used, Φ_q there, residuals)."""
-    Xi, Theta, Omega = opts.diagonals(mech.m)
-    if op.static and opts.penalty_equilibrium and op.kind != "penalty":
-        op = penalty_equilibrium(mech, op, Xi, Omega, rank_tol=opts.rank_tol)
-    if op.static:
-        T, lam = penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, Xi * Omega)
-        G = T.phi_q
-        penalty_mass = G.T @ scale_rows(Xi, G)
-        K = T.H + G.T @ scale_rows(Xi * Omega, G) - T.f_q
-        C = G.T @ scale_rows(Xi * Theta, G) - T.f_qd
-        M = T.M + penalty_mass
-        F = T.f_u
-        residuals = {"penalty_force": float(np.linalg.norm(T.f - G.T @ lam, np.inf)),
-                     "penalty_mass_ratio": float(abs(penalty_mass).max() / max(abs(T.M).max(), 1e-300))}
-    else:
-        out = penalty_function(mech)(op.q, op.qd, op.qdd, op.u, mech.parameter_values, op.t, Xi, Theta, Omega,
-                                     dense=use_dense(mech.n))
-        H3, K, C, M, F, _ = out
-        G = first_order_terms(mech, op.q, op.qd, op.u, op.t, np.zeros(mech.m)).phi_q
-        residuals = {"H3": float(np.linalg.norm(H3, np.inf))}
-    return M, C, K, F, op, G, residuals
+class UCS(Method):
+    """The penalty formulation: n ODEs M_p δq̈ + C_p δq̇ + K_p δq = F_p δu (Eq. 14), 2m spurious eigenvalues."""
+
+    name = "ucs"
+    title = "unconstrained coordinates, penalty (Section 3.3)"
+    Options = UCSOptions
+
+    def terms(self, mech, op, opts, general):
+        pm = opts.matrices(mech.m)
+        times = {}
+        if not general and opts.penalty_equilibrium and op.kind != "penalty":
+            op = penalty_equilibrium(mech, op, alpha=opts.alpha, omega=opts.omega, rank_tol=opts.rank_tol)
+            times["penalty_equilibrium"] = op.seconds
+        notes = []
+        if not general:
+            T, lam = penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, pm.Xi * pm.Omega)
+            G = T.phi_q
+            penalty_mass = gram(G, pm.Xi)
+            K = T.H + gram(G, pm.Xi * pm.Omega) - T.f_q
+            C = gram(G, pm.Xi * pm.Theta) - T.f_qd
+            M = T.M + penalty_mass
+            F = T.f_u
+            ratio = float(abs(penalty_mass).max() / max(abs(T.M).max(), 1e-300)) if mech.m else 0.0
+            residuals = {"penalty_force": float(np.linalg.norm(T.f - G.T @ lam, np.inf)),
+                         "penalty_mass_ratio": ratio}
+            if ratio > PENALTY_MASS_RATIO_MAX:
+                notes.append(note("penalty-mass", f"the penalty mass Φ_qᵀΞΦ_q exceeds M by {ratio:.1e}: double "
+                                  "precision leaves few correct digits in the UCS eigenvalues; lower alpha (it has "
+                                  "the units of the constraints)", AccuracyWarning, stacklevel=4))
+        else:
+            H3, K, C, M, F, _ = penalty_function(mech)(op.q, op.qd, op.qdd, op.u, mech.parameter_values, op.t, *pm)
+            G = first_order_terms(mech, op.q, op.qd, op.u, op.t, np.zeros(mech.m)).phi_q
+            residuals = {"H3": float(np.linalg.norm(H3, np.inf))}
+        return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
+                           R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(G),
+                           constraint_rows=tuple(range(mech.m)), constraint_rank=op.constraint_rank,
+                           states=mech.coordinates, operating_point=op, residuals=MappingProxyType(residuals),
+                           notes=tuple(notes), times=MappingProxyType(times))
+
+    def classifier(self, terms, dof):
+        return Classifier.velocity_constraint(2 * dof, terms.Phi_q, terms.M.shape[0])
+
+
+def penalty_ode(mech: Mechanism, options: UCSOptions | None = None) -> ca.Function:
+    r"""The penalty ODE of Eq. 12 solved for q̈, as a CasADi Function ``qdd(q, qd, u, p, t)``.
+
+    H3 is linear in q̈: H3 = M_p q̈ + H3(q̈ = 0), so q̈ = −M_p⁻¹ H3(q, q̇, 0, u, t)
+    with M_p = M + Φ_qᵀΞΦ_q.  Built from the same exact expressions as the UCS
+    linearizer, so that its Jacobians are exactly UCS's matrices.  Used by the
+    nonlinear FMU exporter; SX mechanisms only (CasADi cannot generate C code
+    for the MX graphs' sparse solves in this form).
+    """
+    opts = options if options is not None else UCSOptions()
+    if not isinstance(opts, UCSOptions):
+        raise MethodError(f"penalty_ode: expected UCSOptions, received {type(opts).__name__}")
+    g = mech.graph
+    if g.sym is not ca.SX:
+        raise ModelError(f"penalty_ode: {mech.name!r} is built on casadi.MX symbols; the penalty ODE is "
+                         "formed symbolically for casadi.SX mechanisms only")
+    pm = opts.matrices(mech.m)
+    out = penalty_casadi_function(mech)(g.q, g.qd, ca.SX.zeros(mech.n), g.u, g.p, g.t, *pm)
+    H3_0, M_p = out[0], out[3]
+    return ca.Function("qdd", [g.q, g.qd, g.u, g.p, g.t], [-ca.solve(M_p, H3_0)], ["q", "qd", "u", "p", "t"],
+                       ["qdd"])
+
+
+register_method(UCS())

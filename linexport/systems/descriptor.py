@@ -29,10 +29,12 @@ from typing import Mapping
 import numpy as np
 import scipy.linalg as sla
 
+from ..eigen import Classifier, eigenpairs, equilibrate_pencil, finite_mask
 from ..errors import ConvergenceError, MethodError
-from ..matrices import _equilibration, to_dense
+from ..matrices import to_dense
+from .statespace import finish_statespace, named_statespace
 
-__all__ = ["DescriptorSystem", "descriptor", "finish_statespace"]
+__all__ = ["DescriptorSystem", "descriptor"]
 
 
 def _frozen(x):
@@ -69,28 +71,13 @@ class DescriptorSystem:
     n_finite: int | None = None
     metadata: Mapping[str, object] = field(default_factory=dict)
 
-    def _finite_mask(self, alpha, beta) -> np.ndarray:
-        chord = np.abs(beta) / np.maximum(np.hypot(np.abs(alpha), np.abs(beta)), np.finfo(float).tiny)
-        if self.n_finite is not None:
-            mask = np.zeros(alpha.size, bool)
-            mask[np.argsort(-chord, kind="stable")[: self.n_finite]] = True
-            return mask
-        # without a known count: the largest gap (≥ 1e6) in the chordal values of the equilibrated pencil
-        order = np.sort(chord)[::-1]
-        ratios = order[:-1] / np.maximum(order[1:], np.finfo(float).tiny)
-        mask = np.ones(alpha.size, bool)
-        if ratios.size and ratios.max() >= 1e6:
-            mask = chord >= order[int(np.argmax(ratios))]
-        return mask
+    def classifier(self) -> Classifier:
+        """The eigen engine's classifier of this pencil: finite eigenvalues physical (count ``n_finite``)."""
+        return Classifier.infinite(self.n_finite)
 
     def finite_eigenvalues(self) -> np.ndarray:
         """The finite generalized eigenvalues of (A, E), sorted by modulus."""
-        r, c = _equilibration(np.abs(self.A) + np.abs(self.E))
-        alpha, beta = sla.eig(r[:, None] * self.A * c[None, :], r[:, None] * self.E * c[None, :], right=False,
-                              homogeneous_eigvals=True)
-        mask = self._finite_mask(alpha, beta)
-        s = alpha[mask] / beta[mask]
-        return s[np.lexsort((s.imag, np.round(np.abs(s), 12)))]
+        return eigenpairs(self.A, self.E, self.classifier()).physical
 
     def frequency_response(self, omega) -> np.ndarray:
         """G(jω) = C (jωE − A)⁻¹ B + D, shape (len(omega), outputs, inputs)."""
@@ -110,25 +97,21 @@ class DescriptorSystem:
         With ``dt`` the zero-order-hold discretisation (python-control ``sample``).
         The descriptor's metadata travel in the attribute ``linexport_metadata``.
         """
-        import control as ct
-
         if modes is not None:
             from .modal import modal_realization
 
-            Ar, Br, Cr, Dr, _ = modal_realization(self.E, self.A, self.B, self.C, self.D, modes, sigma=sigma)
-            sys = ct.ss(Ar, Br, Cr, Dr, states=[f"x{i}" for i in range(Ar.shape[0])], inputs=list(self.inputs),
-                        outputs=list(self.outputs))
-            return finish_statespace(sys, dt, {**self.metadata, "modes": int(modes)})
+            real = modal_realization(self.E, self.A, self.B, self.C, self.D, modes, self.classifier(), sigma=sigma)
+            sys = named_statespace(real.A, real.B, real.C, real.D, real.states, self.inputs, self.outputs)
+            return finish_statespace(sys, dt, {**self.metadata, "modes": int(modes), "reduction": "modal"})
         # Ruiz equilibration (D1 A D2, D1 E D2, D1 B, C D2) leaves the transfer function unchanged
-        r, c = _equilibration(np.abs(self.A) + np.abs(self.E))
-        A, E = r[:, None] * self.A * c[None, :], r[:, None] * self.E * c[None, :]
+        As, Es, r, c = equilibrate_pencil(self.A, self.E)
+        A, E = As.toarray(), Es.toarray()
         Bs, Cs = r[:, None] * self.B, self.C * c[None, :]
-        # the finite eigenvalues (largest chordal |β|/hypot(α, β)) first; ordqz hands the callable all
-        # eigenvalues of its unordered QZ at once, so that one decomposition serves both
+        # the finite eigenvalues first; ordqz hands the callable all eigenvalues of its unordered QZ at once
         count = {}
 
         def finite(a, b):
-            mask = self._finite_mask(a, b)
+            mask = finite_mask(a, b, self.n_finite)
             count["nf"] = int(mask.sum())
             return mask
 
@@ -167,19 +150,8 @@ class DescriptorSystem:
             B1, C1, D = Bq, Cz, self.D
         A_ss = np.linalg.solve(E11, A11)
         B_ss = np.linalg.solve(E11, B1)
-        sys = ct.ss(A_ss, B_ss, C1, D, states=[f"x{i}" for i in range(nf)], inputs=list(self.inputs),
-                    outputs=list(self.outputs))
-        return finish_statespace(sys, dt, self.metadata)
-
-
-def finish_statespace(sys, dt, meta):
-    """Discretise (zero-order hold) if ``dt`` is given and attach linexport's metadata."""
-    if dt is not None:
-        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not np.isfinite(dt) or dt <= 0:
-            raise MethodError(f"dt: expected a positive sample time, received {dt!r}")
-        sys = sys.sample(float(dt), method="zoh", copy_names=True)
-    sys.linexport_metadata = {**dict(meta), "dt": 0.0 if dt is None else float(dt)}
-    return sys
+        sys = named_statespace(A_ss, B_ss, C1, D, [f"x{i}" for i in range(nf)], self.inputs, self.outputs)
+        return finish_statespace(sys, dt, {**self.metadata, "reduction": "qz"})
 
 
 def descriptor(E, A, B, C, D=None, *, states=None, inputs=None, outputs=None, n_finite=None,

@@ -1,0 +1,469 @@
+r"""The eigen engine: every generalized eigenproblem of linexport is solved here.
+
+A linearization hands its first-order pencil :math:`(\mathbf A, \mathbf E)`,
+:math:`\mathbf E\dot{\mathbf x} = \mathbf A\mathbf x`, and a
+:class:`Classifier` saying how its spurious eigenvalues are told apart to
+:func:`eigenpairs`; the spectrum of a :class:`~linexport.Linearization`, the
+reduction of a descriptor system and the modal reduced-order models all use
+it.  No inverse of E is ever formed (E is singular for RCS, Eq. 9).
+
+Steps, in order:
+
+1. **Equilibration** (:func:`equilibrate_pencil`): power-of-two row and column
+   scalings D₁(A, E)D₂ (Ruiz), which leave the eigenvalues unchanged and
+   keep the low (bending, pendulum) eigenvalues accurate beside the high
+   (axial) ones — without it a dense QZ of the flexible pendulum's RCS pencil
+   misses its fourth eigenvalue by 6e-6.
+2. **Solver** (``solver="auto"``):
+
+   * ``"qz"``: LAPACK's QZ (ggev) of the whole pencil, with right and/or
+     left eigenvectors when needed; for the whole spectrum (``k=None``), for
+     pencils too small for ARPACK, and for k modes with left vectors up to
+     :data:`DENSE_PAIRS_MAX` rows (one QZ gives both sides at once);
+   * ``"shift-invert"``: ARPACK (implicitly restarted Arnoldi,
+     scipy.sparse.linalg.eigs) on (A − σE)⁻¹E with a SuperLU factorisation of
+     A − σE, for k modes nearest σ; infinite eigenvalues map to 0 and cannot
+     enter; left eigenvectors from the transposed pencil.
+
+3. **Classification** (:class:`Classifier`):
+
+   * ``"none"`` (MCS, Eq. 6): every eigenvalue is physical (and must be finite);
+   * ``"infinite"`` (RCS, Eqs. 8–9, and descriptor systems): the finite
+     eigenvalues are the ``n_physical`` pairs (α, β) of largest chordal
+     value |β|/hypot(α, β) — or, if the count is unknown, those above the
+     largest gap of at least :data:`CHORDAL_GAP`;
+   * ``"velocity-constraint"`` (UCS, Eq. 14, Section 3.3): an eigenvector
+     [δq; δq̇] of a physical eigenvalue nearly satisfies Φ_q δq̇ = 0, so the
+     measure ‖Φ_q δq‖ / (‖Φ_q‖₁ ‖δq‖) is computed for each; of the whole
+     spectrum the ``n_physical`` least violating are kept, of a partial one
+     those below the largest jump (≥ :data:`VIOLATION_GAP`) of the sorted
+     measures, or below :data:`VIOLATION_TOL` without such a jump.
+
+   ``separation`` reports how clearly the two sets were told apart: the ratio
+   of the criterion between the best spurious and the worst physical
+   eigenvalue (``inf`` when nothing was set apart).
+4. **Selection and sorting**: ``k`` modes (a conjugate pair or one real
+   eigenvalue each, real when |Im s| ≤ :data:`REAL_TOL`·max(|s|, 1)) nearest
+   σ (:func:`nearest_modes`); values sorted by modulus, then imaginary part
+   (:func:`sort_order`), so conjugates are adjacent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from threadpoolctl import ThreadpoolController
+
+from .errors import ConvergenceError, MethodError
+from .matrices import equilibrate, to_csc, to_dense
+
+__all__ = [
+    "CHORDAL_GAP",
+    "DENSE_EIG_MAX",
+    "DENSE_PAIRS_MAX",
+    "REAL_TOL",
+    "VIOLATION_GAP",
+    "VIOLATION_TOL",
+    "Classifier",
+    "Spectrum",
+    "eigenpairs",
+    "equilibrate_pencil",
+    "finite_mask",
+    "nearest_modes",
+    "sort_order",
+]
+
+#: Largest pencil whose whole spectrum is computed by dense QZ.
+DENSE_EIG_MAX = 6000
+#: Largest pencil for which k modes with left eigenvectors come from dense QZ (``solver="auto"``).
+DENSE_PAIRS_MAX = 2000
+#: Without a known count, finite and infinite chordal values must be this far apart.
+CHORDAL_GAP = 1e6
+#: A jump of the sorted velocity-constraint measures by this factor separates physical from spurious.
+VIOLATION_GAP = 100.0
+#: Without such a jump, a measure below this value is physical.
+VIOLATION_TOL = 1e-3
+#: |Im s| ≤ REAL_TOL · max(|s|, 1): a real eigenvalue (a mode of its own).
+REAL_TOL = 1e-9
+
+# Handles to the loaded BLAS libraries.  Dense QZ runs with one BLAS thread:
+# measured with ``linexport bench`` on this 2-core machine, a second thread never
+# made it faster (ratios 0.96-1.04 for pencils of 14 to 1200) and, with the other
+# core busy, made a pencil of 86 three times slower (32 ms against 10 ms).
+_BLAS = ThreadpoolController()
+
+_SOLVERS = ("auto", "qz", "shift-invert")
+
+
+@dataclass(frozen=True)
+class Classifier:
+    """How the spurious eigenvalues of a pencil are told apart (see the module text).
+
+    Create with :meth:`none`, :meth:`infinite` or :meth:`velocity_constraint`.
+
+    Attributes
+    ----------
+    kind : {"none", "infinite", "velocity-constraint"}
+    n_physical : int or None
+        Number of physical (finite) eigenvalues, 2·dof, when known.
+    n_infinite : int
+        Number of infinite eigenvalues reported (RCS: 3r); never computed as numbers.
+    phi_q : scipy.sparse.csc_array or None
+        Constraint Jacobian for the velocity-constraint test.
+    n : int or None
+        Rows of δq at the top of the state vector (velocity-constraint test).
+    """
+
+    kind: str
+    n_physical: int | None = None
+    n_infinite: int = 0
+    phi_q: sp.csc_array | None = None
+    n: int | None = None
+
+    @classmethod
+    def none(cls, n_physical: int | None = None) -> "Classifier":
+        """Every eigenvalue is physical (an ODE with a regular mass matrix)."""
+        return cls("none", n_physical)
+
+    @classmethod
+    def infinite(cls, n_physical: int | None, n_infinite: int = 0) -> "Classifier":
+        """The physical eigenvalues are the finite ones (a descriptor pencil)."""
+        return cls("infinite", n_physical, int(n_infinite))
+
+    @classmethod
+    def velocity_constraint(cls, n_physical: int, phi_q, n: int) -> "Classifier":
+        """Physical eigenvectors satisfy Φ_q δq ≈ 0 (penalty formulations, Section 3.3)."""
+        return cls("velocity-constraint", n_physical, 0, to_csc(phi_q), int(n))
+
+    @property
+    def criterion(self) -> str:
+        """Name of the criterion as reported in results."""
+        return {"none": "none", "infinite": "chordal", "velocity-constraint": "velocity-constraint"}[self.kind]
+
+
+@dataclass(frozen=True, eq=False)
+class Spectrum:
+    """Physical and spurious eigenvalues of a pencil, with eigenvectors if asked for.
+
+    Attributes
+    ----------
+    physical : ndarray of complex
+        Physical eigenvalues, sorted by modulus then imaginary part: all of
+        them, or the ``k`` modes nearest ``sigma``.
+    spurious : ndarray of complex
+        Finite spurious eigenvalues that were computed (UCS: near the
+        stabilisation poles; none for MCS and RCS).
+    infinite : int
+        Number of infinite spurious eigenvalues of the pencil (RCS: 3r); never
+        returned as numbers.
+    criterion : str
+        ``"none"``, ``"chordal"``, ``"velocity-constraint"``, or
+        ``"shift-invert"`` (finite eigenvalues of a descriptor pencil by
+        shift-invert: the infinite ones are not computed).
+    separation : float
+        Ratio of the criterion between the best spurious and the worst
+        physical eigenvalue (larger is clearer; ``inf`` when nothing was set apart).
+    measure : ndarray
+        The criterion's value for each physical eigenvalue, same order.
+    solver : {"qz", "shift-invert"}
+        The solver used.
+    k, sigma
+        Modes requested and shift (None, None for the whole spectrum).
+    right, left : ndarray or None
+        Right (A v = s E v) and left (wᴴA = s wᴴE) eigenvectors of the
+        physical eigenvalues, columns in the same order, in the pencil's own
+        (unscaled) coordinates; None unless asked for.
+    """
+
+    physical: np.ndarray
+    spurious: np.ndarray
+    infinite: int
+    criterion: str
+    separation: float
+    measure: np.ndarray
+    solver: str
+    k: int | None = None
+    sigma: complex | None = None
+    right: np.ndarray | None = None
+    left: np.ndarray | None = None
+
+
+def sort_order(s: np.ndarray) -> np.ndarray:
+    """Indices sorting ``s`` by modulus (to 12 digits), then imaginary part (conjugate pairs adjacent)."""
+    s = np.asarray(s, dtype=complex)
+    return np.lexsort((s.imag, np.round(np.abs(s), 12)))
+
+
+def _is_real(s) -> np.ndarray:
+    s = np.asarray(s, dtype=complex)
+    return np.abs(s.imag) <= REAL_TOL * np.maximum(np.abs(s), 1.0)
+
+
+def equilibrate_pencil(A, E, dense: bool = False):
+    """The equilibrated pencil (D₁AD₂, D₁ED₂) and the scalings (r, c) = (diag D₁, diag D₂).
+
+    Sparse (CSC) matrices, or dense arrays with ``dense``.  Right eigenvectors
+    of the original pencil are ``c * y``, left ones ``r * z`` for those (y, z)
+    of the scaled one.
+    """
+    if dense:
+        A, E = to_dense(A).astype(float), to_dense(E).astype(float)
+        r, c = equilibrate(np.abs(A) + np.abs(E))
+        return r[:, None] * A * c[None, :], r[:, None] * E * c[None, :], r, c
+    A, E = to_csc(A), to_csc(E)
+    r, c = equilibrate(abs(A) + abs(E))
+    Dr, Dc = sp.diags_array(r), sp.diags_array(c)
+    return sp.csc_array(Dr @ A @ Dc), sp.csc_array(Dr @ E @ Dc), r, c
+
+
+def chordal(alpha, beta) -> np.ndarray:
+    """|β| / hypot(α, β): 1 for s = 0, 0 for an infinite eigenvalue."""
+    return np.abs(beta) / np.maximum(np.hypot(np.abs(alpha), np.abs(beta)), np.finfo(float).tiny)
+
+
+def finite_mask(alpha, beta, n_finite: int | None = None) -> np.ndarray:
+    """Which QZ pairs (α, β) are finite: the ``n_finite`` of largest chordal value, or (count unknown)
+    those above the largest gap of at least :data:`CHORDAL_GAP` (all of them without such a gap)."""
+    chord = chordal(alpha, beta)
+    mask = np.zeros(chord.size, bool)
+    if n_finite is not None:
+        mask[np.argsort(-chord, kind="stable")[:n_finite]] = True
+        return mask
+    order = np.sort(chord)[::-1]
+    ratios = order[:-1] / np.maximum(order[1:], np.finfo(float).tiny)
+    if ratios.size and ratios.max() >= CHORDAL_GAP:
+        return chord >= order[int(np.argmax(ratios))]
+    return ~mask
+
+
+def nearest_modes(s: np.ndarray, k: int, sigma: complex = 0.0) -> np.ndarray | None:
+    """Indices of the ``k`` modes (conjugate pair or real eigenvalue) nearest ``sigma``, or None if fewer.
+
+    A pair's distance is that of its nearer member, so both members are taken together.
+    """
+    s = np.asarray(s, dtype=complex)
+    dist = np.minimum(np.abs(s - sigma), np.abs(np.conj(s) - sigma))
+    order = np.lexsort((s.imag, np.round(dist, 12)))
+    real = _is_real(s)
+    picked, modes, i = [], 0, 0
+    while modes < k and i < order.size:
+        j = order[i]
+        if real[j]:
+            picked.append(j)
+            i += 1
+        else:
+            if i + 1 >= order.size:
+                return None
+            picked += [j, order[i + 1]]
+            i += 2
+        modes += 1
+    return np.array(picked, dtype=int) if modes == k else None
+
+
+def count_modes(s: np.ndarray) -> int:
+    """Number of modes among eigenvalues ``s``: real ones count one each, conjugate pairs one per pair."""
+    real = _is_real(s)
+    return int(real.sum() + (~real).sum() // 2)
+
+
+def _velocity_violation(phi_q, dq: np.ndarray) -> np.ndarray:
+    """‖Φ_q δq‖ / (‖Φ_q‖₁ ‖δq‖) per eigenvector column (the velocity-level measure of Section 3.3)."""
+    scale = spla.norm(phi_q, 1)
+    num = np.linalg.norm(phi_q @ dq, axis=0)
+    tiny = np.finfo(float).tiny
+    return num / (max(scale, tiny) * np.maximum(np.linalg.norm(dq, axis=0), tiny))
+
+
+def _violation_count(measure: np.ndarray) -> int:
+    """How many eigenpairs of a partial spectrum are physical (see the module text)."""
+    v = np.sort(np.maximum(measure, np.finfo(float).tiny))
+    if v.size > 1:
+        ratios = v[1:] / v[:-1]
+        j = int(np.argmax(ratios))
+        if ratios[j] >= VIOLATION_GAP:
+            return j + 1
+    return int(np.sum(v < VIOLATION_TOL))
+
+
+def _qz(A, E, right: bool, left: bool):
+    if A.shape[0] > DENSE_EIG_MAX:
+        raise MethodError(f"a dense QZ of a pencil of size {A.shape[0]} exceeds the limit {DENSE_EIG_MAX}; "
+                          "ask for the k lowest modes instead (eigs=k)")
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(E))):
+        raise ConvergenceError("the linearized matrices contain non-finite entries; check the operating point")
+    try:
+        with _BLAS.limit(limits=1, user_api="blas"):
+            out = sla.eig(A, E, left=left, right=right, homogeneous_eigvals=True, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ConvergenceError(f"the QZ eigen-solution failed ({exc})") from None
+    if not (left or right):
+        return out[0], out[1], None, None
+    (alpha, beta), *vecs = out
+    W = vecs[0] if left else None
+    V = vecs[-1] if right else None
+    return alpha, beta, V, W
+
+
+def _factor(A, E, sigma: complex):
+    shifted = sp.csc_array(A - sigma * E) if sigma != 0 else sp.csc_array(A)
+    try:
+        return spla.splu(shifted), shifted
+    except RuntimeError as exc:
+        raise ConvergenceError(f"A - sigma E is singular at sigma = {sigma} ({exc}); "
+                               "choose another shift (sigma=...)") from None
+
+
+def _arnoldi(A, E, nev: int, sigma: complex):
+    """nev eigenpairs of (A, E) nearest sigma by ARPACK on (A − σE)⁻¹E; non-finite ones dropped."""
+    lu, shifted = _factor(A, E, sigma)
+    dtype = complex if np.iscomplexobj(shifted.data) else float
+    N = A.shape[0]
+    op = spla.LinearOperator(A.shape, matvec=lambda x: lu.solve(np.asarray(E @ x, dtype=dtype)), dtype=dtype)
+    v0 = np.ones(N, dtype=dtype) / np.sqrt(N)  # a fixed start: the same eigenpairs on every run
+    try:
+        nu, V = spla.eigs(op, k=nev, which="LM", tol=0, v0=v0, ncv=min(N, max(2 * nev + 1, 30)))
+    except spla.ArpackNoConvergence as exc:
+        raise ConvergenceError(f"ARPACK did not converge for {nev} eigenpairs near {sigma} ({exc})") from None
+    keep = np.abs(nu) > 1e3 * np.finfo(float).eps * np.max(np.abs(nu))  # ν = 0: infinite eigenvalues
+    s, V = sigma + 1.0 / nu[keep], V[:, keep]
+    if np.iscomplexobj(sigma) and np.imag(sigma) != 0:  # a real pencil: complete the conjugates
+        pair = ~_is_real(s)
+        missing = [j for j in np.flatnonzero(pair)
+                   if np.min(np.abs(s - np.conj(s[j]))) > 1e-6 * max(abs(s[j]), 1.0)]
+        if missing:
+            s = np.concatenate([s, np.conj(s[missing])])
+            V = np.concatenate([V, np.conj(V[:, missing])], axis=1)
+    return s, V
+
+
+def _left_by_arnoldi(As, Es, s, nev, sigma):
+    """Left eigenvectors of (As, Es) for the eigenvalues s, from the transposed pencil."""
+    sl, W = _arnoldi(sp.csc_array(As.T), sp.csc_array(Es.T), nev, np.conj(sigma))
+    out = np.empty((As.shape[0], s.size), dtype=complex)
+    for j, v in enumerate(s):
+        # Aᵀ w̄ = s Eᵀ w̄: the transposed pencil has the same eigenvalues; its eigenvector is w̄
+        i = int(np.argmin(np.abs(sl - v)))
+        if abs(sl[i] - v) > 1e-6 * max(abs(v), 1.0):
+            raise ConvergenceError(f"no left eigenvector found for s = {v:.6g}")
+        out[:, j] = np.conj(W[:, i])
+    return out
+
+
+def _classify(s, chord, V, cls: Classifier, c, partial: bool):
+    """(physical indices, finite spurious indices, separation, measure per eigenvalue) of computed eigenvalues.
+
+    ``chord`` is None for a shift-invert solution (infinite eigenvalues were not computed).
+    """
+    if cls.kind == "velocity-constraint":
+        measure = _velocity_violation(cls.phi_q, (c[:, None] * V)[: cls.n])
+        count = _violation_count(measure) if partial or cls.n_physical is None else cls.n_physical
+        order = np.argsort(measure, kind="stable")
+        keep, drop = order[:count], order[count:]
+        worst = measure[keep].max() if keep.size else 0.0
+        sep = float(measure[drop].min() / worst) if drop.size and worst > 0 else np.inf
+        return keep, drop, sep, measure
+    if cls.kind == "infinite" and chord is not None:
+        count = cls.n_physical
+        if count is None:
+            count = int(finite_mask(np.sqrt(np.maximum(1.0 - chord**2, 0.0)), chord).sum())
+        order = np.argsort(-chord, kind="stable")
+        keep, drop = order[:count], order[count:]
+        sep = float(chord[keep].min() / chord[drop].max()) if drop.size and chord[drop].max() > 0 else np.inf
+        return keep, np.zeros(0, int), sep, chord
+    return np.arange(s.size), np.zeros(0, int), np.inf, np.zeros(s.size)
+
+
+def _spectrum(s, keep, drop, sep, measure, cls, solver, k, sigma, V, W, r, c, right, left):
+    """The Spectrum of the physical eigenvalues ``s[keep]`` (k modes nearest sigma if k), sorted."""
+    phys = keep
+    if not np.all(np.isfinite(s[phys])):
+        raise ConvergenceError("infinite or undefined eigenvalues among the physical ones: the mass matrix is "
+                               "singular (a coordinate without inertia?) or the model is badly scaled")
+    if k is not None:
+        idx = nearest_modes(s[phys], k, sigma)
+        if idx is None:
+            raise MethodError(f"eigs: {k} modes requested, the pencil has {count_modes(s[phys])}")
+        phys = phys[idx]
+    phys = phys[sort_order(s[phys])]
+    spurious = s[drop][sort_order(s[drop])]
+    criterion = "shift-invert" if cls.kind == "infinite" and solver == "shift-invert" else cls.criterion
+    return Spectrum(s[phys], spurious, cls.n_infinite, criterion, sep, measure[phys], solver, k,
+                    None if k is None else sigma,
+                    c[:, None] * V[:, phys] if right else None, r[:, None] * W[:, phys] if left else None)
+
+
+def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: complex = 0.0, *,
+               right: bool = False, left: bool = False, solver: str = "auto") -> Spectrum:
+    """Physical eigenvalues (and eigenvectors if asked) of the pencil (A, E), spurious ones set apart.
+
+    Parameters
+    ----------
+    A, E : matrices (dense or sparse)
+        The pencil E ẋ = A x.
+    classifier : Classifier
+        How spurious eigenvalues are told apart.
+    k : int, optional
+        Number of modes nearest ``sigma``; None for the whole spectrum.
+    sigma : complex
+        Shift (default 0: the modes of smallest |s|).
+    right, left : bool
+        Return right and/or left eigenvectors of the physical eigenvalues.
+    solver : {"auto", "qz", "shift-invert"}
+        See the module text for the automatic choice.
+
+    Returns
+    -------
+    Spectrum
+
+    Raises
+    ------
+    MethodError
+        For a bad ``k``, ``sigma`` or ``solver``, or more modes than the pencil has.
+    ConvergenceError
+        If the eigen-solver fails, or a physical eigenvalue is infinite (a
+        singular mass matrix where the method expects a regular one).
+    """
+    if solver not in _SOLVERS:
+        raise MethodError(f"solver: expected one of {', '.join(_SOLVERS)}, received {solver!r}")
+    try:
+        sigma = complex(sigma)
+    except (TypeError, ValueError):
+        raise MethodError(f"sigma: expected a number, received {sigma!r}") from None
+    if not np.isfinite(sigma):
+        raise MethodError(f"sigma: expected a finite number, received {sigma!r}")
+    if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1):
+        raise MethodError(f"eigs: expected a positive number of modes, received {k!r}")
+    N = A.shape[0]
+    cls = classifier
+    extra = 2 * cls.phi_q.shape[0] + 4 if cls.kind == "velocity-constraint" else 2
+    nev = None if k is None else 2 * k + extra
+    if solver == "auto":
+        solver = "qz" if (k is None or nev >= N - 2 or (left and N <= DENSE_PAIRS_MAX)) else "shift-invert"
+    if solver == "shift-invert" and k is None:
+        raise MethodError("solver='shift-invert' computes k modes: pass eigs=k")
+    As, Es, r, c = equilibrate_pencil(A, E, dense=solver == "qz")
+    if solver == "qz":
+        alpha, beta, V, W = _qz(As, Es, right=right or cls.kind == "velocity-constraint", left=left)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = alpha / beta
+        keep, drop, sep, measure = _classify(s, chordal(alpha, beta), V, cls, c, partial=False)
+        return _spectrum(s, keep, drop, sep, measure, cls, "qz", k, sigma, V, W, r, c, right, left)
+    # shift-invert: grow the number of eigenpairs until k physical modes are among them
+    while nev < N - 2:
+        s, V = _arnoldi(As, Es, nev, sigma)
+        keep, drop, sep, measure = _classify(s, None, V, cls, c, partial=True)
+        if nearest_modes(s[keep], k, sigma) is not None:
+            spec = _spectrum(s, keep, drop, sep, measure, cls, "shift-invert", k, sigma, V, None, r, c, right,
+                             False)
+            if not left:
+                return spec
+            W = _left_by_arnoldi(As, Es, spec.physical, nev, sigma)
+            return dataclasses.replace(spec, left=r[:, None] * W)
+        nev = 2 * nev
+    # ARPACK needs nev < N - 2: the whole spectrum is cheaper
+    return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")
