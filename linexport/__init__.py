@@ -39,6 +39,7 @@ from .linearize import (
     methods,
     penalty_ode,
     register_method,
+    unregister_method,
 )
 from .model import Mechanism, Parameter, mechanism
 from .systems import DescriptorSystem, Realization, descriptor
@@ -88,4 +89,5 @@ __all__ = [
     "penalty_ode",
     "register_method",
     "static_equilibrium",
+    "unregister_method",
 ]

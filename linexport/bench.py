@@ -122,7 +122,7 @@ def bench(repeats: int = 21, pendulum_sizes=PENDULUM_SIZES) -> dict:
             raise RuntimeError(f"pendulum benchmark n_p={n_p} failed: {proc.stderr.strip().splitlines()[-1:]}")
         pend.append(json.loads(proc.stdout))
     return {"machine": machine(), "repeats": repeats, "fourbar": rows, "pendulum": pend,
-            "blas_threads": _blas_threads_dense()}
+            "blas_threads": _blas_threads_dense(repeats=max(1, min(5, repeats)))}
 
 
 def format_bench(res: dict) -> str:

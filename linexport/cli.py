@@ -120,10 +120,10 @@ def _linearize(args) -> dict:
     return doc
 
 
-def _export(args) -> str:
+def _export(args) -> tuple[str, list]:
     import pathlib
 
-    from .export import export
+    from .export import export, metadata
 
     params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
     mech = gallery.build(args.model, **params)
@@ -138,7 +138,7 @@ def _export(args) -> str:
 
         return str(export_nonlinear_fmu(mech, path, op=op, overwrite=args.overwrite,
                                         **_method_options("ucs", {k: v for k, v in given.items()
-                                                                  if k in ("alpha", "xi", "omega")})))
+                                                                  if k in ("alpha", "xi", "omega")}))), []
     lin = linearize(mech, op, args.method, eigs=None, **_method_options(args.method, given))
     unknown = sorted(set(given) - {f.name for f in fields(get_method(args.method).Options)})
     if unknown:
@@ -152,13 +152,14 @@ def _export(args) -> str:
         system = lin.to_descriptor(outputs)
     else:
         system = lin.to_statespace(outputs, dt=args.dt, modes=args.modes, sigma=args.sigma)
+    notes = list(metadata(system).get("notes", []))
     if path.suffix.lower() == ".fmu":
         from .export import export_fmu
 
-        return str(export_fmu(system, path, overwrite=args.overwrite, absolute=args.absolute))
+        return str(export_fmu(system, path, overwrite=args.overwrite, absolute=args.absolute)), notes
     if args.absolute:
         raise MethodError("--absolute applies to FMU export only")
-    return str(export(system, path, overwrite=args.overwrite))
+    return str(export(system, path, overwrite=args.overwrite)), notes
 
 
 def _print_linearize(doc: dict) -> None:
@@ -247,7 +248,10 @@ def _run(args) -> int:
             doc = _linearize(args)
             print(json.dumps(doc, indent=1)) if args.json else _print_linearize(doc)
         elif args.command == "export":
-            print(_export(args))
+            written, notes = _export(args)
+            for item in notes:
+                print(f"linexport: note: {item['message']}", file=sys.stderr)
+            print(written)
         elif args.command == "reproduce":
             from .reproduce import format_report, reproduce
 

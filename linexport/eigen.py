@@ -51,6 +51,7 @@ Steps, in order:
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,7 +60,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from threadpoolctl import ThreadpoolController
 
-from .errors import ConvergenceError, MethodError
+from .errors import ConvergenceError, FallbackWarning, MethodError
 from .matrices import equilibrate, to_csc, to_dense
 
 __all__ = [
@@ -194,9 +195,10 @@ class Spectrum:
 
 
 def sort_order(s: np.ndarray) -> np.ndarray:
-    """Indices sorting ``s`` by modulus (to 12 digits), then imaginary part (conjugate pairs adjacent)."""
+    """Indices sorting ``s`` by modulus (to 12 digits), then |imaginary part|, then imaginary part, so that
+    conjugate pairs are adjacent (negative imaginary part first) even beside a real eigenvalue of equal modulus."""
     s = np.asarray(s, dtype=complex)
-    return np.lexsort((s.imag, np.round(np.abs(s), 12)))
+    return np.lexsort((s.imag, np.round(np.abs(s.imag), 12), np.round(np.abs(s), 12)))
 
 
 def _is_real(s) -> np.ndarray:
@@ -228,39 +230,45 @@ def chordal(alpha, beta) -> np.ndarray:
 
 def finite_mask(alpha, beta, n_finite: int | None = None) -> np.ndarray:
     """Which QZ pairs (α, β) are finite: the ``n_finite`` of largest chordal value, or (count unknown)
-    those above the largest gap of at least :data:`CHORDAL_GAP` (all of them without such a gap)."""
+    those above the first gap, from the top, of at least :data:`CHORDAL_GAP` (all without such a gap)."""
     chord = chordal(alpha, beta)
     mask = np.zeros(chord.size, bool)
     if n_finite is not None:
         mask[np.argsort(-chord, kind="stable")[:n_finite]] = True
         return mask
     order = np.sort(chord)[::-1]
-    ratios = order[:-1] / np.maximum(order[1:], np.finfo(float).tiny)
-    if ratios.size and ratios.max() >= CHORDAL_GAP:
-        return chord >= order[int(np.argmax(ratios))]
+    gaps = np.flatnonzero(order[:-1] >= CHORDAL_GAP * order[1:])
+    if gaps.size:
+        return chord >= order[gaps[0]]
     return ~mask
 
 
 def nearest_modes(s: np.ndarray, k: int, sigma: complex = 0.0) -> np.ndarray | None:
     """Indices of the ``k`` modes (conjugate pair or real eigenvalue) nearest ``sigma``, or None if fewer.
 
-    A pair's distance is that of its nearer member, so both members are taken together.
+    A pair's distance is that of its nearer member, and both members are taken together (the
+    partner is the nearest unused eigenvalue to the conjugate, within 1e-6 relative).
     """
     s = np.asarray(s, dtype=complex)
     dist = np.minimum(np.abs(s - sigma), np.abs(np.conj(s) - sigma))
     order = np.lexsort((s.imag, np.round(dist, 12)))
     real = _is_real(s)
-    picked, modes, i = [], 0, 0
-    while modes < k and i < order.size:
-        j = order[i]
-        if real[j]:
-            picked.append(j)
-            i += 1
-        else:
-            if i + 1 >= order.size:
-                return None
-            picked += [j, order[i + 1]]
-            i += 2
+    used = np.zeros(s.size, bool)
+    picked, modes = [], 0
+    for j in order:
+        if modes == k:
+            break
+        if used[j]:
+            continue
+        used[j] = True
+        picked.append(j)
+        if not real[j]:
+            gap = np.where(used | real, np.inf, np.abs(s - np.conj(s[j])))
+            p = int(np.argmin(gap)) if gap.size else -1
+            if p < 0 or gap[p] > 1e-6 * max(abs(s[j]), 1.0):
+                return None  # the conjugate was not computed
+            used[p] = True
+            picked.append(p)
         modes += 1
     return np.array(picked, dtype=int) if modes == k else None
 
@@ -442,6 +450,7 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
     cls = classifier
     extra = 2 * cls.phi_q.shape[0] + 4 if cls.kind == "velocity-constraint" else 2
     nev = None if k is None else 2 * k + extra
+    requested = solver
     if solver == "auto":
         solver = "qz" if (k is None or nev >= N - 2 or (left and N <= DENSE_PAIRS_MAX)) else "shift-invert"
     if solver == "shift-invert" and k is None:
@@ -466,4 +475,8 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
             return dataclasses.replace(spec, left=r[:, None] * W)
         nev = 2 * nev
     # ARPACK needs nev < N - 2: the whole spectrum is cheaper
+    if requested == "shift-invert":
+        warnings.warn(f"solver='shift-invert': {k} modes need more eigenpairs than ARPACK can give for a pencil "
+                      f"of size {N}; dense QZ was used (the result's solver says 'qz')", FallbackWarning,
+                      stacklevel=2)
     return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")

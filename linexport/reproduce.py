@@ -132,7 +132,7 @@ def reproduce(repeats: int = 21) -> dict:
         lin = linearize(mech, op, meth, **FOURBAR_OPTIONS[meth])
         pos = sorted(v.imag for v in lin.eigenvalues() if v.imag > 0)
         singular["methods"][meth] = {
-            "dof": lin.dof, "states": list(lin.states), "imag": pos, "notes": list(lin.notes),
+            "dof": lin.dof, "states": list(lin.states), "imag": pos, "notes": [n.as_dict() for n in lin.notes],
             "agrees": len(pos) == 2 and all(_agrees(a, b) for a, b in zip(pos, PAPER_SINGULAR)),
         }
     return {"table1": table1, "table2": table2, "singular": singular, **pendulum(max(3, repeats // 4))}
@@ -197,7 +197,7 @@ def format_report(res: dict) -> str:
         out.append(f"   {meth.upper()}: {vals}  (dof {r['dof']}, states {', '.join(r['states'])})"
                    + ("" if r["agrees"] else "  !"))
         for note in r["notes"]:
-            out.append(f"        note: {note}")
+            out.append(f"        note: {note['message']}")
     t3 = res["table3"]
     out += ["", "Table 3 - flexible double pendulum, n_p = 50: first four eigenvalues (MCS)",
             "   paper: " + "  ".join(f"+-{v:.4f}i" for v in t3["paper"]),

@@ -2,17 +2,15 @@
 
 Reference values are transcribed from the paper; each test cites its table.
 An independent closed form (energy of the parallelogram linkage, derived in
-``closed_form`` below, not from linexport) confirms the geometry and shows
+``tests/closed_forms.py``, not from linexport) confirms the geometry and shows
 that Table 1's phi0 at N = 15 is a misprint.
 """
 
-import math
-
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 import linexport as lx
+from closed_forms import fourbar as closed_form
 from linexport.models import fourbar
 
 METHODS = ("mcs", "rcs", "ucs")
@@ -27,28 +25,6 @@ TABLE2 = {1: -0.2424 + 2.1340j, 5: -0.2350 + 1.5276j, 10: -0.2325 + 1.4162j,
 # Section 5.1: the two double eigenvalues of the singular configuration
 SINGULAR = (3.4310, 4.4294)
 UCS_ERROR = 3e-6  # Section 5.1: "the error ... introduced by the penalty formulation remained below 3e-6 rad/s"
-
-
-def closed_form(N, g=9.81, m=1.0, l=1.0, k=25.0, l0=math.sqrt(2.0), c=0.0):
-    """phi0 and s1 from the potential energy of the parallelogram linkage.
-
-    Every crank is at angle phi; N+1 cranks (centre at height l sin(phi)/2,
-    inertia m l^2/3 about A_i) and N couplers (height l sin(phi), translating
-    with speed l phi'), N springs of length L = l sqrt(2 + 2 cos(phi)).
-    """
-    I = m * l**2 * ((N + 1) / 3 + N)
-
-    def dV(phi):
-        L = l * math.sqrt(2 + 2 * math.cos(phi))
-        dL = -l * math.sin(phi) / math.sqrt(2 + 2 * math.cos(phi))
-        return g * m * l * (3 * N + 1) / 2 * math.cos(phi) + N * k * (L - l0) * dL
-
-    phi0 = brentq(dV, 1.6, 3.0, xtol=1e-14)
-    h = 1e-5
-    stiffness = (dV(phi0 + h) - dV(phi0 - h)) / (2 * h)
-    dL = -l * math.sin(phi0) / math.sqrt(2 + 2 * math.cos(phi0))
-    damping = N * c * dL**2
-    return phi0, np.roots([I, damping, stiffness])
 
 
 def rounds_to(value, printed, decimals=4):
@@ -82,10 +58,8 @@ def test_table1(case, method):
     n, phi0, s1 = TABLE1[N]
     assert mech.n == n and mech.m == 2 * N + 2
     phi = op.q[mech.index("phi")]
-    if N == 15:  # the misprint: closed form and linexport agree on 1.8296
-        assert rounds_to(phi, 1.8296) and not rounds_to(phi, phi0)
-    else:
-        assert rounds_to(phi, phi0)
+    assert abs(phi - closed_form(N)[0]) < 1e-10
+    assert rounds_to(phi, phi0) == (N != 15)  # N = 15: the misprint (closed form and linexport: 1.8296)
     lin = lx.linearize(mech, op, method, **(MCS_PHI if method == "mcs" else {}))
     assert lin.dof == 1 and lin.eigenvalues().size == 2
     s = upper(lin)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import linexport as lx
+from closed_forms import fourbar as closed_form
 from mechanisms import swinging_bar, swinging_bar_state
 from linexport.models import fourbar
 
@@ -134,10 +135,11 @@ def test_bad_scaling(scale):
     by l with k ~ 1/l leaves phi0 and scales s1 by 1/sqrt(l) (dimensional analysis, Table 1 N = 5)."""
     mech = fourbar.build(N=5, **scale)
     op = lx.static_equilibrium(mech)
-    assert op.q[mech.index("phi")] == pytest.approx(1.8922036544, abs=1e-9)
+    phi0, roots = closed_form(5)  # unit scales
+    assert op.q[mech.index("phi")] == pytest.approx(phi0, abs=1e-9)
     for method in ("mcs", "rcs"):
         s = lx.linearize(mech, op, method).eigenvalues()
-        assert np.max(s.imag) * np.sqrt(scale.get("l", 1.0)) == pytest.approx(1.5455220303, rel=1e-9)
+        assert np.max(s.imag) * np.sqrt(scale.get("l", 1.0)) == pytest.approx(np.max(roots.imag), rel=1e-9)
 
 
 def test_time_dependent_constraints_have_no_static_equilibrium():

@@ -160,15 +160,46 @@ def test_descriptor_modal_rom_and_errors():
         lin.to_statespace(modes=10_000)
 
 
-def test_rcs_statespace_on_the_papers_pendulum():
-    """n_p = 50 (the paper's case): the RCS reduction exists and has the MCS eigenvalues."""
+@pytest.fixture(scope="module")
+def pendulum50():
     mech = flexible_pendulum.build(n_p=50)
     op = lx.static_equilibrium(mech)
-    sys = lx.linearize(mech, op, "rcs", eigs=None).to_statespace(outputs=["th1"])
-    assert sys.nstates == 2 * (mech.n - mech.m)
+    return mech, lx.linearize(mech, op, "rcs", eigs=None), lx.linearize(mech, op, "mcs", eigs=4)
+
+
+@pytest.mark.parametrize("reduction", ["qz", "nullspace"])
+def test_rcs_reductions_on_the_papers_pendulum(pendulum50, reduction):
+    """n_p = 50 (the paper's case): each exact reduction of the RCS descriptor has the MCS eigenvalues
+    (Table 3's four lowest modes) and the descriptor's own frequency response."""
+    mech, lin, mcs = pendulum50
+    sys = lin.to_statespace(outputs=["th1"], reduction=reduction)
+    assert sys.linexport_metadata["reduction"] == reduction and sys.nstates == 2 * (mech.n - mech.m)
     s = np.linalg.eigvals(sys.A)
-    low = np.sort(np.abs(s.imag[s.imag > 0]))[:2]
-    np.testing.assert_allclose(low, [1.33573126, 3.52442542], rtol=1e-6)
+    low = np.sort(s.imag[s.imag > 0])[:4]
+    np.testing.assert_allclose(low, np.sort(mcs.eigenvalues().imag[mcs.eigenvalues().imag > 0]), rtol=1e-7)
+    w = np.logspace(-1, 1, 15)
+    ref = lin.to_descriptor(["th1"]).frequency_response(w)[:, 0, 0]
+    assert np.max(np.abs(freq(sys, w) - ref)) <= 1e-6 * np.max(np.abs(ref))
+
+
+def test_rcs_reduction_falls_back_visibly(pendulum50, monkeypatch):
+    """When LAPACK cannot reorder the QZ form, 'auto' uses the null space and says so; 'qz' raises."""
+    import scipy.linalg
+
+    mech, lin, _ = pendulum50
+
+    def failing(*args, **kwargs):
+        raise ValueError("Reordering of (A, B) failed")
+
+    monkeypatch.setattr(scipy.linalg, "ordqz", failing)
+    with pytest.warns(lx.FallbackWarning, match="null-space realization was used"):
+        sys = lin.to_statespace(outputs=["th1"])
+    meta = sys.linexport_metadata
+    assert meta["reduction"] == "nullspace" and [n["kind"] for n in meta["notes"]] == ["reduction-fallback"]
+    with pytest.raises(lx.ConvergenceError, match="ordered QZ reordering failed"):
+        lin.to_statespace(outputs=["th1"], reduction="qz")
+    with pytest.raises(lx.MethodError, match="reduction: expected 'auto' or one of qz, nullspace"):
+        lin.to_statespace(reduction="direct")
 
 
 def test_modal_rom_near_a_complex_shift():

@@ -10,6 +10,8 @@ Both formats hold the same fields (see the README for the full list):
 * ``q0, qd0, u0, lambda0, y0`` and ``coordinates``: the operating point;
 * ``model, method, options, parameters``: where the model came from (options and
   parameters as JSON text);
+* ``reduction``: how the state space was realised (``direct``, ``qz``, ``nullspace``, ``modal``);
+* ``notes``: the result's notes (JSON list of ``{"kind", "message"}``);
 * ``linexport_version`` and ``linexport_format`` (``"linexport-export/1"``), by which
   :func:`load` recognises its files.
 
@@ -68,6 +70,7 @@ def _fields(system) -> dict:
     out.update(states=list(names[0]), inputs=list(names[1]), outputs=list(names[2]), dt=dt, kind=kind,
                model=str(meta.get("model", "")), method=str(meta.get("method", "")),
                options=json.dumps(meta.get("options", {})), parameters=json.dumps(meta.get("parameters", {})),
+               notes=json.dumps(meta.get("notes", [])), reduction=str(meta.get("reduction", "")),
                coordinates=list(meta.get("coordinates", [])), linexport_version=__version__,
                linexport_format=FORMAT, n_finite=float(n_finite))
     for key in _META_ARRAYS:
@@ -176,6 +179,8 @@ def load(path):
         meta = {"model": _text(get["model"]), "method": _text(get["method"]),
                 "options": json.loads(_text(get["options"]) or "{}"),
                 "parameters": json.loads(_text(get["parameters"]) or "{}"),
+                "notes": json.loads(_text(get.get("notes", "")) or "[]"),
+                "reduction": _text(get.get("reduction", "")),
                 "coordinates": _name_list(get["coordinates"]) if np.asarray(get["coordinates"]).size else [],
                 "linexport_version": _text(get["linexport_version"])}
         for key in _META_ARRAYS:

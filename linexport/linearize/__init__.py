@@ -22,14 +22,14 @@ from ..errors import AccuracyWarning, MethodError, note
 from ..model import Mechanism
 from ..terms import output_terms
 from .mcs import MCS, MCSOptions
-from .method import Method, MethodOptions, MethodTerms, Realization, get_method, methods, register_method
+from .method import Method, MethodOptions, MethodTerms, get_method, methods, register_method, unregister_method
 from .rcs import RCS, RCSOptions
 from .result import Linearization
 from .ucs import UCS, PenaltyMatrices, UCSOptions, penalty_ode
 
 __all__ = ["METHODS", "Linearization", "MCS", "MCSOptions", "Method", "MethodOptions", "MethodTerms", "RCS",
-           "RCSOptions", "Realization", "UCS", "UCSOptions", "PenaltyMatrices", "get_method", "linearize",
-           "methods", "penalty_ode", "register_method", "SEPARATION_MIN"]
+           "RCSOptions", "UCS", "UCSOptions", "PenaltyMatrices", "get_method", "linearize",
+           "methods", "penalty_ode", "register_method", "unregister_method", "SEPARATION_MIN"]
 
 #: The paper's three methods (the registry may hold more: :func:`methods`).
 METHODS = ("mcs", "rcs", "ucs")

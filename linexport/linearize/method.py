@@ -39,7 +39,8 @@ from ..matrices import first_order_pencil, to_dense
 from ..model import Mechanism
 from ..systems.statespace import Realization
 
-__all__ = ["Method", "MethodOptions", "MethodTerms", "Realization", "get_method", "methods", "register_method"]
+__all__ = ["Method", "MethodOptions", "MethodTerms", "Realization", "get_method", "methods", "register_method",
+           "unregister_method"]
 
 
 @dataclass(frozen=True)
@@ -215,6 +216,15 @@ def register_method(method: Method, *, replace: bool = False) -> Method:
         raise MethodError(f"register_method: a method {name!r} is registered already; pass replace=True")
     _REGISTRY[name] = method
     return method
+
+
+def unregister_method(name: str) -> None:
+    """Remove a method from the registry (the paper's three cannot be removed)."""
+    if name in ("mcs", "rcs", "ucs"):
+        raise MethodError(f"unregister_method: {name!r} is one of the paper's methods and stays registered")
+    if name not in _REGISTRY:
+        raise MethodError(f"unregister_method: no method {name!r} is registered")
+    del _REGISTRY[name]
 
 
 def get_method(name) -> Method:

@@ -1,0 +1,43 @@
+"""Closed forms derived independently of linexport (by hand, from the mechanisms' energies).
+
+``fourbar``: the N-loop four-bar of the paper (Section 4.1) is a parallelogram linkage whose every crank
+is at the same angle phi, so its motion is one-dimensional with
+
+* kinetic energy  T = I phi'^2 / 2,  I = m l^2 ((N + 1)/3 + N)  (N + 1 cranks of inertia m l^2/3 about
+  their ground points, N couplers translating with speed l phi');
+* potential energy V(phi) = g m l (3N + 1)/2 sin(phi) + N k (L - l0)^2 / 2, with the spring length
+  L = l sqrt(2 + 2 cos phi) (the diagonal B_i A_{i-1});
+* damping along the springs: a Rayleigh function N c L'^2 phi'^2 / 2.
+
+Equilibrium: V'(phi0) = 0 on the leaning branch (phi in (pi/2, pi)); linearization:
+I s^2 + N c L'(phi0)^2 s + V''(phi0) = 0, with every derivative written out by hand below.
+"""
+
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+__all__ = ["fourbar"]
+
+
+def fourbar(N, g=9.81, m=1.0, l=1.0, k=25.0, l0=math.sqrt(2.0), c=0.0, bracket=(1.6, 3.0)):
+    """(phi0, the two roots s of the linearized equation) of the N-loop four-bar."""
+    I = m * l**2 * ((N + 1) / 3 + N)
+    w = g * m * l * (3 * N + 1) / 2
+
+    def lengths(phi):
+        root = math.sqrt(2 + 2 * math.cos(phi))
+        L = l * root
+        dL = -l * math.sin(phi) / root
+        ddL = -l * math.cos(phi) / root - l * math.sin(phi) ** 2 / root**3
+        return L, dL, ddL
+
+    def dV(phi):
+        L, dL, _ = lengths(phi)
+        return w * math.cos(phi) + N * k * (L - l0) * dL
+
+    phi0 = brentq(dV, *bracket, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+    L, dL, ddL = lengths(phi0)
+    stiffness = -w * math.sin(phi0) + N * k * (dL**2 + (L - l0) * ddL)
+    return phi0, np.roots([I, N * c * dL**2, stiffness])

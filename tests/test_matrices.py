@@ -1,0 +1,97 @@
+"""The matrix layer: one type out (csc_array), the dense and sparse branches agree, singular solves are visible."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+import linexport as lx
+from linexport import matrices as mx
+
+rng = np.random.default_rng(7)
+
+
+def random_csc(n, k=None, density=0.05):
+    return sp.random_array((n, k or n), density=density, format="csc", rng=rng)
+
+
+@pytest.mark.parametrize("n", [5, mx.DENSE_MAX + 50])
+def test_products_and_assembly_agree_with_dense_formulas(n):
+    A, R, G = random_csc(n), random_csc(n, 3, 0.5), random_csc(4, n, 0.3)
+    w = rng.random(4)
+    np.testing.assert_allclose(mx.congruence(R, A).toarray(), R.toarray().T @ A.toarray() @ R.toarray(), atol=1e-12)
+    np.testing.assert_allclose(mx.gram(G, w).toarray(), G.toarray().T @ np.diag(w) @ G.toarray(), atol=1e-12)
+    np.testing.assert_allclose(mx.scale_rows(w, G).toarray(), np.diag(w) @ G.toarray())
+    M, C, K, F = A, 2 * A, 3 * A, random_csc(n, 2, 0.5)
+    E, Ap, B = mx.first_order_pencil(M, C, K, F, G)
+    for out in (E, Ap, B):
+        assert isinstance(out, sp.csc_array)
+    Ad = Ap.toarray()
+    np.testing.assert_allclose(Ad[n:2 * n, :n], -K.toarray())
+    np.testing.assert_allclose(Ad[2 * n:, :n], -G.toarray())
+    np.testing.assert_allclose(E.toarray()[n:2 * n, n:2 * n], M.toarray())
+    np.testing.assert_allclose(B.toarray()[n:2 * n], F.toarray())
+    assert not E.toarray()[2 * n:].any()
+
+
+def test_type_conversions():
+    D = np.array([[0.0, 2.0], [3.0, 0.0], [0.0, 5.0]])
+    S = mx.to_csc(D)
+    assert isinstance(S, sp.csc_array) and S.nnz == 3
+    np.testing.assert_array_equal(mx.to_dense(S), D)
+    dup = sp.csc_array((np.array([1.0, 2.0]), np.array([0, 0]), np.array([0, 2])), shape=(1, 1))
+    assert mx.to_dense(dup)[0, 0] == 3.0  # duplicate entries are summed
+    R = mx.partition_basis(4, [1, 3], [0, 2], np.array([[1.0, 2.0], [3.0, 4.0]]))
+    np.testing.assert_array_equal(R.toarray(), [[1, 2], [1, 0], [3, 4], [0, 1]])
+
+
+def test_equilibration_is_exact_and_balances():
+    A = np.diag([1e8, 1.0, 1e-6]) + 1e-3
+    r, c = mx.equilibrate(A)
+    assert np.all(np.log2(r) == np.round(np.log2(r))) and np.all(np.log2(c) == np.round(np.log2(c)))
+    S = r[:, None] * A * c[None, :]
+    assert np.linalg.cond(S) < 1e-6 * np.linalg.cond(A)
+
+
+@pytest.mark.parametrize("n", [6, mx.DENSE_MAX + 10])
+def test_regular_solves(n):
+    A = random_csc(n) + 10 * sp.identity(n, format="csc")
+    b = rng.random(n)
+    x = mx.solve_or_lstsq(A, b)
+    np.testing.assert_allclose(A @ x, b, atol=1e-12)
+    X = mx.solve(A, np.eye(n)[:, :2])
+    np.testing.assert_allclose(A @ X, np.eye(n)[:, :2], atol=1e-12)
+
+
+def test_dense_singular_solve_is_minimum_norm():
+    A = np.array([[1.0, 1.0], [1.0, 1.0]])
+    x = mx.solve_or_lstsq(A, np.array([2.0, 2.0]))
+    np.testing.assert_allclose(x, [1.0, 1.0])  # the minimum-norm solution of x1 + x2 = 2
+    with pytest.raises(lx.ConvergenceError, match="singular system"):
+        mx.solve(A, np.ones(2))
+
+
+def test_sparse_singular_solve_falls_back_to_lsmr_visibly():
+    n = mx.DENSE_MAX + 10
+    d = np.ones(n)
+    d[-1] = 0.0
+    A = sp.diags_array(d, format="csc")
+    b = np.ones(n)
+    b[-1] = 0.0
+    with pytest.warns(lx.FallbackWarning, match="LSMR"):
+        x = mx.solve_or_lstsq(A, b)
+    np.testing.assert_allclose(x, b, atol=1e-10)
+    with pytest.raises(lx.ConvergenceError, match="singular system"):
+        mx.solve(A, b)
+
+
+def test_lsmr_exit_status_is_checked(monkeypatch):
+    n = mx.DENSE_MAX + 10
+    A = sp.diags_array(np.r_[np.ones(n - 1), 0.0], format="csc")
+
+    def stalled(*args, **kwargs):
+        return np.zeros(n), 7, 10, 1.0, 1.0, 1.0, 1.0, 1.0  # 7: iteration limit reached
+
+    monkeypatch.setattr(spla, "lsmr", stalled)
+    with pytest.raises(lx.ConvergenceError, match="LSMR stopped with code 7"):
+        mx.solve_or_lstsq(A, np.ones(n))

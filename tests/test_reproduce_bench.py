@@ -1,0 +1,79 @@
+"""The main job (`linexport reproduce`) and the benchmark report what the paper printed and what was measured.
+
+Reference values are the paper's (transcribed in linexport.reproduce from Tables 1-5 and Section 5.1) and the
+closed form of tests/closed_forms.py; the timings are only checked to be measured (positive), never bounded.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from closed_forms import fourbar as closed_form
+from linexport.bench import bench, format_bench
+from linexport.cli import main
+from linexport.reproduce import PAPER_TABLE1, format_report, reproduce
+
+
+@pytest.fixture(scope="module")
+def report():
+    return reproduce(repeats=1)
+
+
+def test_tables_1_and_2(report):
+    for row in report["table1"]:
+        N = row["N"]
+        assert row["n"] == row["paper_n"] == PAPER_TABLE1[N][0]
+        assert abs(row["phi0"] - closed_form(N)[0]) < 1e-10
+        assert row["phi0_agrees"] == (N != 15) and ("flag" in row) == (N == 15)  # the N = 15 misprint
+        assert row["s1_agrees"] and row["mcs_rcs_relative"] < 1e-12 and row["ucs_error"] < 3e-6  # Section 5.1
+        assert all(t > 0 for t in row["ms"].values())
+    assert all(row["agrees"] and row["ucs_error"] < 3e-6 for row in report["table2"])
+
+
+def test_singular_case(report):
+    sg = report["singular"]
+    assert abs(sg["phi0"]) < 1e-9 and sg["constraint_rank"] == sg["m"] - 1
+    for meth, r in sg["methods"].items():
+        assert r["agrees"] and r["dof"] == 2, meth
+    assert "reselected-coordinates" in [n["kind"] for n in sg["methods"]["mcs"]["notes"]]
+
+
+def test_tables_3_to_5(report):
+    assert report["table3"]["agrees"]
+    for row in report["table4_5"]:
+        rcs_re, rcs_im = row["error"]["rcs"]
+        ucs_re, ucs_im = row["error"]["ucs"]
+        assert rcs_re < 1e-6 and rcs_im < 1e-6  # RCS = MCS but for the conditioning floor (README)
+        pe = row["paper_error"]  # Table 5: the penalty error at alpha = 1e7, as printed to two digits
+        assert ucs_re == pytest.approx(pe["ucs_re"], rel=0.1) and ucs_im == pytest.approx(pe["ucs_im"], rel=0.1)
+
+
+def test_report_text(report):
+    text = format_report(report)
+    assert "Table 1" in text and "Tables 4 and 5" in text and "1.8296!" in text
+    # a row that disagrees with the paper ends in "  !" (Tables 2, 3 and the singular case): none does
+    assert not any(line.endswith("  !") for line in text.splitlines())
+
+
+def test_bench_small():
+    res = bench(repeats=1, pendulum_sizes=(10,))
+    assert [r["N"] for r in res["fourbar"]] == sorted(PAPER_TABLE1)
+    for r in res["fourbar"]:
+        assert r["error"]["rcs"] < 1e-12 and r["error"]["ucs"] < 3e-6
+        assert all(v > 0 for v in (*r["ms"].values(), *r["ms_1thread"].values()))
+    (p,) = res["pendulum"]
+    assert p["n"] == 72 and p["peak_rss_mb"] > 0
+    s1 = [m["s1"] for m in p["methods"].values()]
+    np.testing.assert_allclose(s1, 1.3357, atol=5e-5)  # Table 3's s1 (n_p = 10 is coarser than 50)
+    text = format_bench(res)
+    assert "machine:" in text and "flexible pendulum" in text
+
+
+def test_cli_reproduce_json(capsys, monkeypatch):
+    import linexport.reproduce as rp
+
+    monkeypatch.setattr(rp, "PAPER_TABLE4", {10: rp.PAPER_TABLE4[10]})  # one pendulum size keeps it short
+    assert main(["reproduce", "--json", "--repeats", "1"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert {"table1", "table2", "singular", "table3", "table4_5"} <= set(doc)
