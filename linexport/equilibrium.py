@@ -160,36 +160,64 @@ def _inputs(mech: Mechanism, u) -> np.ndarray:
     return out
 
 
+#: Residual components below this many ulps of |J|·|x| are rounding noise (the floor of the stopping test).
+FLOOR_ULPS = 8.0
+
+
+def rounding_floor(J, x: np.ndarray) -> np.ndarray:
+    """Componentwise rounding floor of a residual r(x) with Jacobian J: FLOOR_ULPS · eps · (|J| |x|).
+
+    A residual cannot be evaluated more accurately than the change a rounding
+    of x (eps·|x| per component) makes in it; for the penalty equilibrium this
+    is α ω² times the rounding of Φ, which grows with α.
+    """
+    return FLOOR_ULPS * np.finfo(float).eps * (abs(J) @ np.abs(x))
+
+
+class _NewtonFailure(Exception):
+    """Internal: Newton's method stopped; ``kind`` is "line-search", "stagnation" or "iterations"."""
+
+    def __init__(self, kind: str, message: str, x: np.ndarray):
+        super().__init__(message)
+        self.kind, self.x = kind, x
+
+
 def _newton(
     residual: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     x0: np.ndarray,
-    converged: Callable[[np.ndarray, np.ndarray], bool],
-    floor: Callable[[np.ndarray, np.ndarray], bool],
+    scale: np.ndarray,
+    tol: float,
     max_iter: int,
     rank_tol: float,
     what: str,
     nq: int,
-    weights: np.ndarray,
 ) -> tuple[np.ndarray, int]:
-    """Damped Newton with Armijo backtracking on ‖w ∘ r‖; minimum-norm steps where J is singular.
+    """Damped Newton with Armijo backtracking on ‖r / scale‖; minimum-norm steps where J is singular.
 
-    The weights make the merit function independent of units (forces beside
-    constraint residuals in metres): without them a mechanism with small
-    forces takes tiny steps.
-
-    Stops when ``converged`` holds.  If a full step no longer changes the
-    coordinates (every one of the first ``nq`` components below 1e3·eps of its
-    own size) the residual is at its rounding floor (e.g. α ω² times the
-    rounding of Φ): the point is accepted only if ``floor`` holds, otherwise
-    the iteration has stagnated and :class:`ConvergenceError` is raised.
+    Converged when every |r_i| ≤ tol · scale_i, ``scale`` being the
+    residual's own units (forces, constraint values), so that the test does not
+    depend on the units; the weights 1/scale make the merit function unit-free
+    too.  Where the residual cannot decrease any more — the line search fails,
+    or a full step no longer changes the coordinates (the first ``nq``
+    components below 1e3·eps of their size) — the point is accepted if every
+    |r_i| ≤ tol · scale_i + floor_i, floor being the rounding floor
+    (:func:`rounding_floor`): the equations cannot give more digits (a penalty
+    equilibrium at α = 1e12).  A stagnating step is also accepted within √tol
+    (slow convergence at a singular configuration).  Otherwise
+    :class:`_NewtonFailure` says how and where it stopped.
     """
     x = np.array(x0, dtype=float)
     res, J = residual(x)
     eps = np.finfo(float).eps
+    weights = 1.0 / scale
+
+    def excess(res, J, x, factor):  # > 1: not converged at this tolerance
+        return float(np.max(np.abs(res) / (factor * scale + rounding_floor(J, x)))) if res.size else 0.0
+
     for it in range(max_iter + 1):
         if not np.all(np.isfinite(res)):
             raise ConvergenceError(f"{what}: the residual became non-finite at iteration {it}")
-        if converged(x, res):
+        if np.all(np.abs(res) <= tol * scale):
             return x, it
         if it == max_iter:
             break
@@ -197,13 +225,11 @@ def _newton(
         if np.all(np.abs(step[:nq]) <= 1e3 * eps * (1.0 + np.abs(x[:nq]))):
             x_new = x + step
             res_new, J_new = residual(x_new)
-            # rounding floor of the residual: eps times the Jacobian's size times the coordinates'
-            J_inf = float(abs(J_new).sum(axis=1).max()) if J_new.size else 0.0
-            rounding = 1e3 * eps * J_inf * np.linalg.norm(x_new[:nq], np.inf)
-            if floor(x_new, res_new) or np.linalg.norm(res_new, np.inf) <= rounding:
-                return x_new, it + 1
-            raise ConvergenceError(f"{what}: stagnated at iteration {it} with residual "
-                                   f"{np.linalg.norm(res_new, np.inf):.3e}; the Newton step no longer changes q")
+            if excess(res_new, J_new, x_new, math.sqrt(tol)) <= 1.0:
+                return x_new, it + 1  # at the floor, or converging slowly at a singular point
+            raise _NewtonFailure("stagnation", f"{what}: stagnated at iteration {it}: the Newton step no longer "
+                                 f"changes q, residual {np.linalg.norm(res_new, np.inf):.3e} is "
+                                 f"{excess(res_new, J_new, x_new, tol):.3g} times the tolerance", x)
         norm0 = np.linalg.norm(weights * res)
         t_step = 1.0
         for _ in range(40):
@@ -213,14 +239,14 @@ def _newton(
                 break
             t_step *= 0.5
         else:
-            raise ConvergenceError(
-                f"{what}: line search failed at iteration {it} with residual {norm0:.3e}; "
-                "the equations may have no solution near the initial guess"
-            )
+            if excess(res, J, x, tol) <= 1.0:
+                return x, it  # at the rounding floor: no step can lower the residual further
+            raise _NewtonFailure("line-search", f"{what}: line search failed at iteration {it}: the residual "
+                                 f"{np.linalg.norm(res, np.inf):.3e} does not decrease along the Newton step and is "
+                                 f"{excess(res, J, x, tol):.3g} times the tolerance (its rounding floor included)", x)
         x, res, J = x_try, res_try, J_try
-    raise ConvergenceError(
-        f"{what}: no convergence in {max_iter} iterations, residual {np.linalg.norm(res, np.inf):.3e}"
-    )
+    raise _NewtonFailure("iterations", f"{what}: no convergence in {max_iter} iterations, residual "
+                         f"{np.linalg.norm(res, np.inf):.3e} ({excess(res, J, x, tol):.3g} times the tolerance)", x)
 
 
 def _check_settings(tol, max_iter, rank_tol) -> None:
@@ -338,15 +364,16 @@ def static_equilibrium(
     grad = abs(T0.phi_q).max(axis=1).toarray().ravel() if m else np.zeros(0)
     cscale = qscale * np.where(grad > 0, grad, 1.0)
 
-    def within(res, factor):
-        return (np.linalg.norm(res[:n], np.inf) <= factor * fscale
-                and (not m or np.all(np.abs(res[n:]) <= factor * cscale)))
-
     lam0 = min_norm_multipliers(T0.phi_q, T0.f, rank_tol)
-    weights = np.concatenate([np.full(n, 1.0 / fscale), 1.0 / cscale])
-    x, iterations = _newton(residual, np.concatenate([q0, lam0]), lambda x, res: within(res, tol),
-                            lambda x, res: within(res, math.sqrt(tol)), max_iter, rank_tol,
-                            f"static equilibrium of {mech.name!r}", n, weights)
+    what = f"static equilibrium of {mech.name!r}"
+    try:
+        x, iterations = _newton(residual, np.concatenate([q0, lam0]), np.concatenate([np.full(n, fscale), cscale]),
+                                tol, max_iter, rank_tol, what, n)
+    except _NewtonFailure as exc:
+        hint = {"line-search": "; the equations may have no solution near the initial guess (try another guess)",
+                "stagnation": "; the Newton matrix is singular there (a singular configuration?): try another guess",
+                "iterations": ""}[exc.kind]
+        raise ConvergenceError(str(exc) + hint) from None
     q = x[:n]
     T = terms(q, np.zeros(m))
     lam = min_norm_multipliers(T.phi_q, T.f, rank_tol)
@@ -383,7 +410,13 @@ def penalty_equilibrium(
     omega : float or ndarray (m,)
         Natural frequency (frequencies) of the constraint stabilisation [rad/s]:
         Ω = diag(ω²).
-    tol, max_iter, rank_tol : see :func:`static_equilibrium`.
+    tol, max_iter, rank_tol : see :func:`static_equilibrium`; the force residual is
+        judged against tol·‖f‖∞ plus its rounding floor (:func:`rounding_floor`),
+        which grows with αω².
+
+    If Newton's method from ``op`` fails, the equilibrium is continued from
+    stiffer penalties (:data:`CONTINUATION`); a failure names the cause (a
+    penalty too soft, or too stiff for double precision).
     """
     start = time.perf_counter()
     _check_mechanism(mech)
@@ -403,19 +436,51 @@ def penalty_equilibrium(
         raise OperatingPointError("alpha and omega: expected finite positive values")
     k = Xi * Omega
 
-    def terms(q):
-        return penalty_first_order_terms(mech, q, zero, op.u, op.t, k)
+    what = f"penalty equilibrium of {mech.name!r}"
+    fscale = np.linalg.norm(penalty_first_order_terms(mech, np.array(op.q), zero, op.u, op.t, k)[0].f, np.inf) or 1.0
 
-    def residual(q):
-        T, lam = terms(q)
-        return T.f - T.phi_q.T @ lam, T.f_q - T.H - gram(T.phi_q, k)
+    def solve(kk, q0):
+        def residual(q):
+            T, lam = penalty_first_order_terms(mech, q, zero, op.u, op.t, kk)
+            return T.f - T.phi_q.T @ lam, T.f_q - T.H - gram(T.phi_q, kk)
 
-    fscale = np.linalg.norm(terms(np.array(op.q))[0].f, np.inf) or 1.0
-    q, iterations = _newton(residual, np.array(op.q), lambda q, res: np.linalg.norm(res, np.inf) <= tol * fscale,
-                            lambda q, res: np.linalg.norm(res, np.inf) <= math.sqrt(tol) * fscale,
-                            max_iter, rank_tol, f"penalty equilibrium of {mech.name!r}", n, np.full(n, 1.0 / fscale))
-    T, lam = terms(q)
+        return _newton(residual, q0, np.full(n, fscale), tol, max_iter, rank_tol, what, n)
+
+    try:
+        q, iterations = solve(k, np.array(op.q))
+    except _NewtonFailure as first:
+        # continuation: from a stiffer penalty (closer to the constrained equilibrium) down to the one asked for
+        q, iterations = np.array(op.q), 0
+        try:
+            for factor in CONTINUATION:
+                qq, it = solve(k * factor, q)
+                q, iterations = qq, iterations + it
+        except _NewtonFailure:
+            raise ConvergenceError(_penalty_failure(mech, op, k, first, fscale)) from None
+    T, lam = penalty_first_order_terms(mech, q, zero, op.u, op.t, k)
     return _at_rest(mech, "penalty", q, op.u, op.t, lam, T, iterations, start, tol, max_iter, rank_tol)
+
+
+#: Penalty continuation: when Newton from the constrained equilibrium fails, solve at αω² times these
+#: factors in turn (a stiffer penalty stays nearer the constrained equilibrium).
+CONTINUATION = (1e6, 1e4, 1e2, 1.0)
+
+
+def _penalty_failure(mech, op, k, failure, fscale) -> str:
+    """A message naming the real cause of a failed penalty equilibrium: a penalty too soft or too stiff."""
+    T = first_order_terms(mech, np.array(op.q), np.zeros(mech.n), op.u, op.t, op.lam)
+    physical = float(abs(T.f_q - T.H).max()) or fscale
+    penalty = float(abs(gram(T.phi_q, k)).max())
+    ratio = penalty / physical
+    if ratio > 1e10:
+        cause = (f"the penalty stiffness (Φ_qᵀ α ω² Φ_q up to {penalty:.2e}) exceeds the mechanism's own "
+                 f"(up to {physical:.2e}) by {ratio:.1e}, so double precision cannot resolve the equilibrium: "
+                 "lower alpha or omega (alpha has the units of the constraints)")
+    else:
+        cause = (f"the penalty stiffness (up to {penalty:.2e}) is only {ratio:.2g} times the mechanism's own, "
+                 "so the constraints are violated far from the constrained equilibrium and no nearby penalty "
+                 "equilibrium was found, also by continuation from stiffer penalties: raise alpha or omega")
+    return f"{failure}; {cause}"
 
 
 def operating_point(

@@ -89,3 +89,78 @@ def test_operating_point_must_match_parameters():
     op = lx.static_equilibrium(mech)
     with pytest.raises(lx.OperatingPointError, match="other parameter values"):
         lx.linearize(mech.with_parameters(k=30.0), op, "rcs")
+
+
+# The penalty equilibrium over the issue's grid: alpha 1e2..1e12, xi 0.1..10, omega 1..1e3 (xi does not enter
+# the static equations, Eq. 12 at rest, but it is part of the options a user sets).  Each point converges, or
+# fails with the documented message naming the cause.
+ALPHAS, OMEGAS, XIS = (1e2, 1e4, 1e6, 1e7, 1e8, 1e10, 1e12), (1.0, 10.0, 1e3), (0.1, 1.0, 10.0)
+CAUSES = ("raise alpha or omega", "lower alpha or omega")
+
+
+def penalty_case(mech, op, alpha, xi, omega):
+    try:
+        lin = lx.linearize(mech, op, "ucs", eigs=None, alpha=alpha, xi=xi, omega=omega)
+    except lx.ConvergenceError as exc:
+        assert any(cause in str(exc) for cause in CAUSES), str(exc)
+        return None
+    pen = lin.operating_point
+    T = lx.terms.first_order_terms(mech, pen.q, np.zeros(mech.n), pen.u, 0.0, np.zeros(mech.m))
+    # at the penalty equilibrium f = Phi_q^T (alpha omega^2 Phi), to its tolerance plus the rounding floor
+    res = T.f - T.phi_q.T @ (alpha * omega**2 * T.phi)
+    J = T.f_q - T.H - alpha * omega**2 * (T.phi_q.T @ T.phi_q)
+    floor = lx.equilibrium.rounding_floor(J, pen.q)
+    assert np.all(np.abs(res) <= 1e-11 * np.abs(T.f).max() + 4 * floor + 1e-14)
+    return pen
+
+
+@pytest.fixture(scope="module")
+def gallery_points():
+    from linexport.models import flexible_pendulum
+
+    out = {}
+    for key, mech in (("fourbar", fourbar.build(N=1)), ("fourbar N=5", fourbar.build(N=5)),
+                      ("fourbar N=20 c=1", fourbar.build(N=20, c=1.0)), ("pendulum", flexible_pendulum.build(n_p=10))):
+        out[key] = (mech, lx.static_equilibrium(mech))
+    return out
+
+
+@pytest.mark.parametrize("alpha, xi, omega", [(1e2, 0.1, 1.0), (1e7, 1.0, 10.0), (1e7, 1.0, 20.0), (1e12, 10.0, 1e3),
+                                              (1e12, 0.1, 1.0), (1e2, 10.0, 1e3)])
+def test_penalty_equilibrium_grid_corners(gallery_points, alpha, xi, omega):
+    for key, (mech, op) in gallery_points.items():
+        penalty_case(mech, op, alpha, xi, omega)
+
+
+def test_readme_quick_start_penalty_converges(gallery_points):
+    """The README's Quick start (N = 5, alpha = 1e7) used to fail in the line search at the rounding floor."""
+    mech, op = gallery_points["fourbar N=5"]
+    pen = penalty_case(mech, op, 1e7, 1.0, 10.0)
+    assert pen is not None and pen.kind == "penalty"
+
+
+def test_soft_penalty_names_the_cause(gallery_points):
+    """alpha omega^2 = 100 on the N = 5 four-bar: the leaning branch of penalty equilibria ends in a fold near
+    alpha omega^2 = 140 (found by fine continuation), so no nearby equilibrium exists and the error says so."""
+    mech, op = gallery_points["fourbar N=5"]
+    with pytest.raises(lx.ConvergenceError, match="raise alpha or omega"):
+        lx.penalty_equilibrium(mech, op, alpha=100.0, omega=1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("alpha", ALPHAS)
+def test_penalty_equilibrium_full_grid(gallery_points, alpha):
+    from linexport.models import flexible_pendulum
+
+    points = dict(gallery_points)
+    for N in (10, 15):
+        m = fourbar.build(N=N)
+        points[f"fourbar N={N}"] = (m, lx.static_equilibrium(m))
+    m = flexible_pendulum.build(n_p=50)
+    points["pendulum n_p=50"] = (m, lx.static_equilibrium(m))
+    converged = 0
+    for key, (mech, op) in points.items():
+        for xi in XIS:
+            for omega in OMEGAS:
+                converged += penalty_case(mech, op, alpha, xi, omega) is not None
+    assert converged >= (len(points) * 9 if alpha >= 1e4 else 1)
