@@ -24,6 +24,8 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 from .equilibrium import static_equilibrium
 from .linearize import METHODS, linearize
+from .errors import ConvergenceError
+from .progress import progress_bar
 from .reproduce import FOURBAR_OPTIONS, PAPER_TABLE1, PENDULUM_OPTIONS, time_linearize
 
 __all__ = ["bench", "format_bench", "machine", "pendulum_case"]
@@ -91,12 +93,17 @@ def _blas_threads_dense(n_p: int = 25, repeats: int = 5) -> dict:
     return {"n_p": n_p, "pencil": 2 * mech.n + mech.m, "default_s": default, "one_thread_s": one}
 
 
-def bench(repeats: int = 21, pendulum_sizes=PENDULUM_SIZES) -> dict:
-    """Time and error of every method on the four-bar of Table 1, and the flexible pendulum's scaling."""
+def bench(repeats: int = 21, pendulum_sizes=PENDULUM_SIZES, show_progress: bool = False) -> dict:
+    """Time and error of every method on the four-bar of Table 1, and the flexible pendulum's scaling.
+
+    ``show_progress`` draws a progress bar on stderr (the command line does on a terminal).
+    """
     from .models import fourbar
 
+    bar = progress_bar(len(PAPER_TABLE1) + len(pendulum_sizes) + 1, "bench", show_progress)
     rows = []
     for N in PAPER_TABLE1:
+        bar.set_postfix_str(f"four-bar N = {N}")
         mech = fourbar.build(N=N)
         op = static_equilibrium(mech)
         ref = linearize(mech, op, "mcs", **FOURBAR_OPTIONS["mcs"]).eigenvalues()
@@ -114,15 +121,20 @@ def bench(repeats: int = 21, pendulum_sizes=PENDULUM_SIZES) -> dict:
         row["equilibrium_ms"] = 1e3 * op.seconds
         row["paper_ms"] = dict(zip(METHODS, PAPER_TABLE1[N][3]))
         rows.append(row)
+        bar.update()
     pend = []
     for n_p in pendulum_sizes:  # each size in a fresh process, for its peak memory
+        bar.set_postfix_str(f"pendulum n_p = {n_p}")
         proc = subprocess.run([sys.executable, "-m", "linexport.bench", str(n_p)], capture_output=True, text=True,
                               timeout=1800)
         if proc.returncode != 0:
-            raise RuntimeError(f"pendulum benchmark n_p={n_p} failed: {proc.stderr.strip().splitlines()[-1:]}")
+            raise ConvergenceError(f"pendulum benchmark n_p={n_p} failed: {proc.stderr.strip().splitlines()[-1:]}")
         pend.append(json.loads(proc.stdout))
-    return {"machine": machine(), "repeats": repeats, "fourbar": rows, "pendulum": pend,
-            "blas_threads": _blas_threads_dense(repeats=max(1, min(5, repeats)))}
+        bar.update()
+    bar.set_postfix_str("BLAS threads")
+    threads = _blas_threads_dense(repeats=max(1, min(5, repeats)))
+    bar.close()
+    return {"machine": machine(), "repeats": repeats, "fourbar": rows, "pendulum": pend, "blas_threads": threads}
 
 
 def format_bench(res: dict) -> str:

@@ -20,6 +20,7 @@ Errors print one line on stderr and exit with status 1 (2 for usage errors,
 from __future__ import annotations
 
 import argparse
+import os
 import json
 import math
 import sys
@@ -32,6 +33,7 @@ from . import models as gallery
 from .equilibrium import static_equilibrium
 from .errors import LinexportError, LinexportWarning, MethodError, ParameterError
 from .linearize import get_method, linearize, methods
+from .progress import progress_bar, terminal
 from .version import __version__
 
 __all__ = ["main"]
@@ -90,17 +92,22 @@ def _linearize(args) -> dict:
         raise MethodError(f"unknown option(s) {', '.join(unknown)} for method(s) {', '.join(chosen)}; "
                           f"expected some of {', '.join(sorted(known))}")
     guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
+    bar = progress_bar(1 + len(chosen), "linearize", terminal() and not args.json)
+    bar.set_postfix_str("equilibrium")
     op = static_equilibrium(mech, gallery.guess(args.model, mech, guess) if guess else None)
+    bar.update()
     doc = {
         "model": mech.name,
         "parameters": mech.parameter_dict,
         "equilibrium": {
-            "q0": op.q.tolist(), "lambda0": op.lam.tolist(), "iterations": op.iterations,
+            "coordinates": list(mech.coordinates), "q0": op.q.tolist(), "lambda0": op.lam.tolist(),
+            "iterations": op.iterations,
             "residual": op.residual, "constraint_rank": op.constraint_rank, "seconds": op.seconds,
         },
         "results": [],
     }
     for meth in chosen:
+        bar.set_postfix_str(meth)
         lin = linearize(mech, op, meth, eigs="all" if args.eigs is None else args.eigs, sigma=args.sigma,
                         **_method_options(meth, given))
         lop = lin.operating_point
@@ -115,8 +122,11 @@ def _linearize(args) -> dict:
             "solver": lin.spectrum.solver,
             "separation": lin.spectrum.separation if np.isfinite(lin.spectrum.separation) else None,
             "options": dict(lin.options),
+            "stability": _stability(_complex_pairs(lin.eigenvalues())).split(" (")[0],
             "notes": [n.as_dict() for n in lin.notes], "times": times,
         })
+        bar.update()
+    bar.close()
     return doc
 
 
@@ -134,15 +144,22 @@ def _export(args) -> tuple[str, list]:
     if args.nonlinear:
         if args.format not in (None, "fmu") or path.suffix.lower() != ".fmu":
             raise ParameterError("--nonlinear writes an FMU: give -o NAME.fmu")
+        if args.method not in (None, "ucs"):
+            raise MethodError(f"--nonlinear exports the penalty ODE of Eq. 12, the UCS equations; --method "
+                              f"{args.method} cannot be honoured (omit it, or give --method ucs)")
+        unknown = sorted(set(given) - {"alpha", "xi", "omega"})
+        if unknown:
+            raise MethodError(f"--nonlinear takes the penalty options alpha, xi, omega; received {', '.join(unknown)}")
         from .export import export_nonlinear_fmu
 
         return str(export_nonlinear_fmu(mech, path, op=op, overwrite=args.overwrite,
                                         **_method_options("ucs", {k: v for k, v in given.items()
                                                                   if k in ("alpha", "xi", "omega")}))), []
-    lin = linearize(mech, op, args.method, eigs=None, **_method_options(args.method, given))
-    unknown = sorted(set(given) - {f.name for f in fields(get_method(args.method).Options)})
+    method = args.method or "mcs"
+    lin = linearize(mech, op, method, eigs=None, **_method_options(method, given))
+    unknown = sorted(set(given) - {f.name for f in fields(get_method(method).Options)})
     if unknown:
-        raise MethodError(f"unknown option(s) {', '.join(unknown)} for method {args.method}")
+        raise MethodError(f"unknown option(s) {', '.join(unknown)} for method {method}")
     outputs = [s for s in args.outputs.split(",") if s] if args.outputs else None
     if args.format and path.suffix.lower() != f".{args.format}":
         raise ParameterError(f"--format {args.format} does not match the file name {path.name!r}")
@@ -151,7 +168,7 @@ def _export(args) -> tuple[str, list]:
             raise MethodError("--dt and --modes apply to state-space models, not to --descriptor")
         system = lin.to_descriptor(outputs)
     else:
-        system = lin.to_statespace(outputs, dt=args.dt, modes=args.modes, sigma=args.sigma)
+        system = lin.to_statespace(outputs, dt=args.dt, modes=args.modes, sigma=args.sigma, reduction=args.reduction)
     notes = list(metadata(system).get("notes", []))
     if path.suffix.lower() == ".fmu":
         from .export import export_fmu
@@ -162,15 +179,39 @@ def _export(args) -> tuple[str, list]:
     return str(export(system, path, overwrite=args.overwrite)), notes
 
 
+#: Eigenvalues with real part above this fraction of their modulus are reported unstable in the text output.
+UNSTABLE_TOL = 1e-8
+
+
+def _stability(eigenvalues) -> str:
+    """'stable', 'marginally stable (undamped)' or 'unstable equilibrium (...)' from [re, im] pairs."""
+    if not eigenvalues:
+        return "no eigenvalues computed"
+    worst = max(eigenvalues, key=lambda p: p[0])
+    size = max(max(abs(complex(a, b)) for a, b in eigenvalues), 1.0)
+    if worst[0] > UNSTABLE_TOL * size:
+        return f"unstable equilibrium (eigenvalue {worst[0]:+.6g}{worst[1]:+.6g}i has a positive real part)"
+    if worst[0] >= -UNSTABLE_TOL * size:
+        return "marginally stable (eigenvalues on the imaginary axis: undamped)"
+    return "stable (every eigenvalue in the left half-plane)"
+
+
+def _coordinates(names, values, limit: int = 12) -> str:
+    shown = ", ".join(f"{k}={v:.6g}" for k, v in list(zip(names, values))[:limit])
+    return shown + (f", ... ({len(names) - limit} more; --json for all)" if len(names) > limit else "")
+
+
 def _print_linearize(doc: dict) -> None:
     eq = doc["equilibrium"]
     print(f"{doc['model']}  " + " ".join(f"{k}={v:g}" for k, v in doc["parameters"].items()))
     print(f"equilibrium: {eq['iterations']} Newton iterations, residual {eq['residual']:.2e}, "
           f"constraint rank {eq['constraint_rank']}")
+    print(f"     q0: {_coordinates(eq['coordinates'], eq['q0'])}")
     for r in doc["results"]:
         vals = ", ".join(f"{a:+.6g}{b:+.6g}i" for a, b in r["eigenvalues"])
         ms = ", ".join(f"{k} {1e3 * v:.3f} ms" for k, v in r["times"].items())
         print(f"{r['method'].upper()}: n={r['n']} m={r['m']} dof={r['dof']}  eigenvalues: {vals}")
+        print(f"     {_stability(r['eigenvalues'])}")
         print(f"     spurious: {len(r['spurious'])} finite, {r['spurious_infinite']} infinite; {ms}")
         for note in r["notes"]:
             print(f"     note: {note['message']}")
@@ -186,52 +227,120 @@ def _models(args) -> None:
             print(f"    {p.name:<8} {'float':<6} default {p.default:<10g} {p.description}")
 
 
+class _Help(argparse.RawDescriptionHelpFormatter):
+    """Each option's default in its help (where it has one), and the examples of the epilog kept as written."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if not (action.default is None or action.default is False or action.default is argparse.SUPPRESS) \
+                and "%(default)" not in text and action.option_strings:
+            text += " (default: %(default)s)"
+        return text
+
+
+def _examples(*lines: str) -> str:
+    return "examples:\n" + "\n".join(f"  {line}" for line in lines)
+
+
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="linexport", description="Exact linearization of constrained mechanisms.")
+    models_ = gallery.available()
+    ap = argparse.ArgumentParser(
+        prog="linexport", formatter_class=_Help,
+        description="Exact linearization of constrained mechanisms (MCS, RCS, UCS; Gonzalez et al. 2017).",
+        epilog=_examples("linexport models", "linexport linearize fourbar -p N=5 --method all",
+                         "linexport reproduce"))
     ap.add_argument("--version", action="version", version=f"linexport {__version__}")
     ap.add_argument("--traceback", action="store_true", help="show Python tracebacks on errors")
-    sub = ap.add_subparsers(dest="command", required=True)
-    sub.add_parser("models", help="list the gallery models and their parameters")
-    lp = sub.add_parser("linearize", help="static equilibrium and linearization of a gallery model")
-    lp.add_argument("model")
-    lp.add_argument("-p", "--param", action="append", metavar="NAME=VALUE", help="model parameter (repeatable)")
-    lp.add_argument("--method", default="all", choices=(*methods(), "all"))
-    lp.add_argument("-O", "--option", action="append", metavar="NAME=VALUE",
-                    help="method option, e.g. alpha=1e7, independent=phi (repeatable)")
-    lp.add_argument("--guess", action="append", metavar="COORD=VALUE", help="initial guess for a coordinate")
-    lp.add_argument("--eigs", type=int, metavar="K", help="only the K modes nearest --sigma (sparse shift-invert)")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub.add_parser("models", formatter_class=_Help, help="list the gallery models and their parameters",
+                   description="The gallery models with their structural options and parameters (name, default, "
+                               "meaning and unit).", epilog=_examples("linexport models"))
+
+    def model_options(sp, method_default, method_choices, method_help):
+        sp.add_argument("model", metavar="MODEL", help=f"gallery model, one of: {', '.join(models_)}")
+        sp.add_argument("-p", "--param", action="append", metavar="NAME=VALUE",
+                        help="model parameter or structural option, repeatable (see 'linexport models')")
+        sp.add_argument("--method", default=method_default, choices=method_choices, help=method_help)
+        sp.add_argument("-O", "--option", action="append", metavar="NAME=VALUE",
+                        help="method option, repeatable: the fields of lx.MCSOptions (independent, basis, "
+                             "on_singular, rank_tol), lx.RCSOptions (rank_tol), lx.UCSOptions (alpha, xi, omega, "
+                             "penalty_equilibrium, rank_tol)")
+        sp.add_argument("--guess", action="append", metavar="COORD=VALUE",
+                        help="equilibrium guess for a coordinate, repeatable (four-bar: phi places the whole "
+                             "linkage at that angle)")
+
+    lp = sub.add_parser(
+        "linearize", formatter_class=_Help, help="static equilibrium and linearization of a gallery model",
+        description="Find the static equilibrium of a gallery model and linearize it; print the equilibrium, "
+                    "its stability and the physical eigenvalues of each method.",
+        epilog=_examples("linexport linearize fourbar -p N=5 -p c=1 --method all",
+                         "linexport linearize fourbar -p N=1 -p k=0 -p gx=9.81 -p gy=0 --guess phi=0.1 "
+                         "--method mcs -O independent=phi",
+                         "linexport linearize flexible_pendulum -p n_p=50 --eigs 4 --json"))
+    model_options(lp, "all", (*methods(), "all"), "linearization method, or all of them")
+    lp.add_argument("--eigs", type=int, metavar="K",
+                    help="only the K modes nearest --sigma (sparse shift-invert); default: every physical "
+                         "eigenvalue")
     lp.add_argument("--sigma", type=complex, default=0.0,
-                    help="shift for --eigs, e.g. 20j near 20 rad/s (default 0: smallest |s|)")
-    lp.add_argument("--json", action="store_true", help="print one JSON object")
-    rp = sub.add_parser("reproduce", help="the paper's Tables 1, 2 and the singular case beside ours")
-    rp.add_argument("--json", action="store_true")
-    rp.add_argument("--repeats", type=int, default=21, help="timing repeats (median)")
-    ep = sub.add_parser("export", help="linearize a gallery model and write its state space to .mat/.npz")
-    ep.add_argument("model")
-    ep.add_argument("-p", "--param", action="append", metavar="NAME=VALUE", help="model parameter (repeatable)")
-    ep.add_argument("--method", default="mcs", choices=methods())
-    ep.add_argument("-O", "--option", action="append", metavar="NAME=VALUE", help="method option (repeatable)")
-    ep.add_argument("--guess", action="append", metavar="COORD=VALUE", help="initial guess for a coordinate")
+                    help="shift for --eigs, e.g. 20j for the modes near 20 rad/s")
+    lp.add_argument("--json", action="store_true", help="print one JSON object (documented in the README)")
+
+    rp = sub.add_parser(
+        "reproduce", formatter_class=_Help,
+        help="the paper's Tables 1-5 and the singular case, beside linexport's results",
+        description="Recompute the paper's Tables 1 and 2 (four-bar), the singular case of Section 5.1 and "
+                    "Tables 3-5 (flexible pendulum), and print them beside the printed values.",
+        epilog=_examples("linexport reproduce", "linexport reproduce --json > paper.json",
+                         "linexport reproduce --repeats 5"))
+    rp.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    rp.add_argument("--repeats", type=int, default=21, help="timing repeats per method (the median is shown)")
+
+    ep = sub.add_parser(
+        "export", formatter_class=_Help,
+        help="linearize a gallery model and write it as .mat, .npz or an FMI 3.0 FMU",
+        description="Linearize a gallery model and write the plant (state space, descriptor, modal ROM or "
+                    "discretised) to .mat or .npz, or as an FMI 3.0 model-exchange FMU; --nonlinear writes the "
+                    "nonlinear mechanism (the penalty ODE of Eq. 12) as an FMU.",
+        epilog=_examples("linexport export fourbar -p N=5 --method rcs -o plant.mat",
+                         "linexport export fourbar -p N=5 --method mcs -o fourbar_lin.fmu",
+                         "linexport export fourbar -p N=5 --nonlinear -O alpha=1e6 -o fourbar.fmu"))
+    model_options(ep, None, methods(), "linearization method (default mcs; with --nonlinear only ucs, the "
+                                       "equations the nonlinear FMU integrates)")
+    ep.add_argument("-o", "--output", required=True, metavar="FILE", help="file to write (.mat, .npz or .fmu)")
     ep.add_argument("--format", choices=("mat", "npz", "fmu"), help="file format (default: from the file name)")
     ep.add_argument("--nonlinear", action="store_true",
-                    help="FMU: the nonlinear mechanism (penalty ODE of Eq. 12) instead of its linearization")
+                    help="FMU of the nonlinear mechanism (penalty ODE of Eq. 12) instead of its linearization")
     ep.add_argument("--absolute", action="store_true",
                     help="FMU: absolute inputs and outputs (u0 + du, y0 + dy) instead of deviations")
-    ep.add_argument("-o", "--output", required=True, help="file to write")
-    ep.add_argument("--outputs", help="comma-separated output names (default: the model's)")
+    ep.add_argument("--outputs", metavar="NAMES", help="comma-separated output names (default: the model's)")
     ep.add_argument("--descriptor", action="store_true", help="RCS: export E, A, B, C, D instead of the reduction")
+    ep.add_argument("--reduction", default="auto", choices=("auto", "direct", "qz", "nullspace"),
+                    help="how the full model is realised (RCS: qz or nullspace; MCS, UCS: direct)")
     ep.add_argument("--dt", type=float, help="zero-order-hold discretisation with this sample time [s]")
     ep.add_argument("--modes", type=int, help="a modal reduced-order model of this many modes")
     ep.add_argument("--sigma", type=complex, default=0.0, help="with --modes: keep the modes nearest this shift")
     ep.add_argument("--overwrite", action="store_true", help="replace an existing file")
-    bp = sub.add_parser("bench", help="time the three methods")
-    bp.add_argument("--json", action="store_true")
-    bp.add_argument("--repeats", type=int, default=21)
+
+    bp = sub.add_parser(
+        "bench", formatter_class=_Help, help="time the three methods against the paper and against BLAS threads",
+        description="Time linearize (terms + eigen-solution) for the four-bar of Table 1 with default and "
+                    "one BLAS thread, and the flexible pendulum up to n_p = 2000 in fresh processes.",
+        epilog=_examples("linexport bench", "linexport bench --repeats 5", "linexport bench --json > bench.json"))
+    bp.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    bp.add_argument("--repeats", type=int, default=21, help="timing repeats (the median is shown)")
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    try:
+        return _main(args)
+    except BrokenPipeError:  # the reader (e.g. head) closed the pipe: not an error of ours
+        sys.stdout = open(os.devnull, "w")
+        return 0
+
+
+def _main(args) -> int:
     with warnings.catch_warnings():
         # numerical trouble is reported by linexport's own errors, in one line; linexport's warnings
         # travel as notes in the output (printed by 'linearize', in the metadata of exports)
@@ -255,13 +364,15 @@ def _run(args) -> int:
         elif args.command == "reproduce":
             from .reproduce import format_report, reproduce
 
-            res = reproduce(repeats=max(1, args.repeats))
+            res = reproduce(repeats=max(1, args.repeats), show_progress=terminal() and not args.json)
             print(json.dumps(res, indent=1)) if args.json else print(format_report(res))
         elif args.command == "bench":
             from .bench import bench, format_bench
 
-            res = bench(repeats=max(1, args.repeats))
+            res = bench(repeats=max(1, args.repeats), show_progress=terminal() and not args.json)
             print(json.dumps(res, indent=1)) if args.json else print(format_bench(res))
+    except BrokenPipeError:
+        raise
     except LinexportError as exc:
         if args.traceback:
             raise

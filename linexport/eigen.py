@@ -298,8 +298,12 @@ def _violation_count(measure: np.ndarray) -> int:
     return int(np.sum(v < VIOLATION_TOL))
 
 
-def _qz(A, E, right: bool, left: bool):
+def _qz(A, E, right: bool, left: bool, k: int | None = None):
     if A.shape[0] > DENSE_EIG_MAX:
+        if k is not None:
+            raise MethodError(f"{k} modes need more eigenpairs than ARPACK can give for a pencil of size "
+                              f"{A.shape[0]}, which is too large for a dense QZ (limit {DENSE_EIG_MAX}); "
+                              "request fewer modes")
         raise MethodError(f"a dense QZ of a pencil of size {A.shape[0]} exceeds the limit {DENSE_EIG_MAX}; "
                           "ask for the k lowest modes instead (eigs=k)")
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(E))):
@@ -395,7 +399,8 @@ def _spectrum(s, keep, drop, sep, measure, cls, solver, k, sigma, V, W, r, c, ri
     if k is not None:
         idx = nearest_modes(s[phys], k, sigma)
         if idx is None:
-            raise MethodError(f"eigs: {k} modes requested, the pencil has {count_modes(s[phys])}")
+            raise MethodError(f"{k} modes requested, the model has {count_modes(s[phys])} (a mode is a conjugate "
+                              "pair or one real eigenvalue)")
         phys = phys[idx]
     phys = phys[sort_order(s[phys])]
     spurious = s[drop][sort_order(s[drop])]
@@ -457,7 +462,7 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         raise MethodError("solver='shift-invert' computes k modes: pass eigs=k")
     As, Es, r, c = equilibrate_pencil(A, E, dense=solver == "qz")
     if solver == "qz":
-        alpha, beta, V, W = _qz(As, Es, right=right or cls.kind == "velocity-constraint", left=left)
+        alpha, beta, V, W = _qz(As, Es, right=right or cls.kind == "velocity-constraint", left=left, k=k)
         with np.errstate(divide="ignore", invalid="ignore"):
             s = alpha / beta
         keep, drop, sep, measure = _classify(s, chordal(alpha, beta), V, cls, c, partial=False)

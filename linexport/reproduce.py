@@ -16,6 +16,7 @@ import numpy as np
 
 from .equilibrium import operating_point, static_equilibrium
 from .linearize import METHODS, linearize
+from .progress import progress_bar
 
 __all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "PAPER_SINGULAR", "PAPER_TABLE3", "PAPER_TABLE4", "PAPER_TABLE5",
            "reproduce", "format_report", "time_linearize"]
@@ -83,12 +84,17 @@ def _first(lin) -> complex:
     return s[np.argmax(s.imag)] if np.any(s.imag > 0) else s[0]
 
 
-def reproduce(repeats: int = 21) -> dict:
-    """Recompute Tables 1 and 2 and the singular case; returns a JSON-ready dict."""
+def reproduce(repeats: int = 21, show_progress: bool = False) -> dict:
+    """Recompute Tables 1–5 and the singular case; returns a JSON-ready dict.
+
+    ``show_progress`` draws a progress bar on stderr (the command line does on a terminal).
+    """
     from .models import fourbar
 
+    bar = progress_bar(len(PAPER_TABLE1) + len(PAPER_TABLE2) + 1 + len(PAPER_TABLE4), "reproduce", show_progress)
     table1, table2 = [], []
     for N, (n, phi0, s1, paper_ms) in PAPER_TABLE1.items():
+        bar.set_postfix_str(f"Table 1, N = {N}")
         mech = fourbar.build(N=N)
         op = static_equilibrium(mech)
         lins = {meth: linearize(mech, op, meth, **FOURBAR_OPTIONS[meth]) for meth in METHODS}
@@ -115,7 +121,9 @@ def reproduce(repeats: int = 21) -> dict:
                 f"s1 = {s['mcs'].imag:.4f}i agrees with the printed s1 = {s1:.4f}i of the same row"
             )
         table1.append(row)
+        bar.update()
     for N, (re, im) in PAPER_TABLE2.items():
+        bar.set_postfix_str(f"Table 2, N = {N}")
         mech = fourbar.build(N=N, c=1.0)
         op = static_equilibrium(mech)
         s = {meth: _first(linearize(mech, op, meth, **FOURBAR_OPTIONS[meth])) for meth in METHODS}
@@ -124,6 +132,8 @@ def reproduce(repeats: int = 21) -> dict:
             "agrees": all(_agrees(v.real, re) and _agrees(v.imag, im) for v in s.values()),
             "ucs_error": abs(s["ucs"] - s["mcs"]),
         })
+        bar.update()
+    bar.set_postfix_str("singular case")
     mech = fourbar.build(N=1, k=0.0, gx=9.81, gy=0.0, phi_guess=0.0)
     op = static_equilibrium(mech)
     singular = {"phi0": float(op.q[mech.index("phi")]), "constraint_rank": op.constraint_rank, "m": mech.m,
@@ -135,7 +145,11 @@ def reproduce(repeats: int = 21) -> dict:
             "dof": lin.dof, "states": list(lin.states), "imag": pos, "notes": [n.as_dict() for n in lin.notes],
             "agrees": len(pos) == 2 and all(_agrees(a, b) for a, b in zip(pos, PAPER_SINGULAR)),
         }
-    return {"table1": table1, "table2": table2, "singular": singular, **pendulum(max(3, repeats // 4))}
+    bar.update()
+    try:
+        return {"table1": table1, "table2": table2, "singular": singular, **pendulum(max(3, repeats // 4), bar)}
+    finally:
+        bar.close()
 
 
 def _upper(s, count=4):
@@ -143,13 +157,15 @@ def _upper(s, count=4):
     return s[np.argsort(s.imag)][:count]
 
 
-def pendulum(repeats: int = 5) -> dict:
+def pendulum(repeats: int = 5, bar=None) -> dict:
     """Tables 3, 4 and 5: the flexible double pendulum, four lowest modes (``eigs=4``)."""
     from .models import flexible_pendulum
 
     rows = []
     table3 = None
     for n_p in PAPER_TABLE4:
+        if bar is not None:
+            bar.set_postfix_str(f"Tables 3-5, n_p = {n_p}")
         mech = flexible_pendulum.build(n_p=n_p)
         op = static_equilibrium(mech)
         opts = PENDULUM_OPTIONS
@@ -164,6 +180,8 @@ def pendulum(repeats: int = 5) -> dict:
                      "seconds": {meth: time_linearize(mech, op, meth, repeats, eigs=4, **opts[meth]) for meth in METHODS},
                      "paper_seconds": dict(zip(METHODS, PAPER_TABLE4[n_p])),
                      "error": err, "paper_error": dict(zip(("rcs_re", "ucs_re", "rcs_im", "ucs_im"), PAPER_TABLE5[n_p]))})
+        if bar is not None:
+            bar.update()
     return {"table3": table3, "table4_5": rows}
 
 

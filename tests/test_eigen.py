@@ -152,7 +152,7 @@ def test_bad_requests_are_clear_errors():
         lx.eigenpairs(A, E, cls, 0)
     with pytest.raises(lx.MethodError, match="pass eigs=k"):
         lx.eigenpairs(A, E, cls, solver="shift-invert")
-    with pytest.raises(lx.MethodError, match="5 modes requested, the pencil has 4"):
+    with pytest.raises(lx.MethodError, match="5 modes requested, the model has 4"):
         lx.eigenpairs(A, E, cls, 5)
     singular = sp.csc_array(np.diag([1.0, 1.0, 1.0, 0.0]))
     E2, A2, _ = first_order_pencil(singular, C, K, F)

@@ -131,7 +131,8 @@ def test_bad_eigs(p50):
     mech, op = p50
     with pytest.raises(lx.MethodError, match="positive number of modes"):
         lx.linearize(mech, op, "mcs", eigs=0)
-    with pytest.raises(lx.MethodError, match="degrees of freedom"):
+    # n_p = 1: n - m = 18 - 10 = 8 degrees of freedom, each an oscillating mode
+    with pytest.raises(lx.MethodError, match="50 modes requested, the model has 8 "):
         lx.linearize(flexible_pendulum.build(n_p=1), None, "mcs", eigs=50)
 
 

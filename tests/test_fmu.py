@@ -148,9 +148,53 @@ def test_cli_nonlinear_fmu(tmp_path):
     assert validate_fmu(str(out)) == []
 
 
-def test_mx_models_are_refused(tmp_path):
-    from linexport.export import export_nonlinear_fmu
+def read_model_description(path):
+    from fmpy import read_model_description as read
+
+    return read(str(path))
+
+
+def test_default_experiment_and_naming_rule(fmu, nonlinear):
+    """Both FMUs declare a DefaultExperiment and follow one naming rule: a state named like an output gets x_."""
+    lin_md, nl_md = read_model_description(fmu[0]), read_model_description(nonlinear[2])
+    for md in (lin_md, nl_md):
+        assert md.defaultExperiment.stopTime == "10.0" and md.defaultExperiment.tolerance == "1e-12"
+    lin_names = {v.name for v in lin_md.modelVariables}
+    nl_names = {v.name for v in nl_md.modelVariables}
+    assert {"x_phi", "phi_dot", "phi"} <= lin_names and {"x_phi", "phi_dot", "phi", "xB0"} <= nl_names
+    assert not any(name.startswith("y_") for name in lin_names | nl_names)
+
+
+def test_nonlinear_fmu_stays_at_rest_at_its_default_experiment(nonlinear):
+    """Simulated as declared (FMPy takes the DefaultExperiment's stop time and tolerance), it stays at rest."""
+    mech, lin, nl, _, _ = nonlinear
+    res = simulate_fmu(str(nl), output=["phi", "xBN", "yBN"])
+    assert res["time"][-1] == pytest.approx(10.0)
+    for key in ("phi", "xBN", "yBN"):
+        assert np.max(np.abs(res[key] - res[key][0])) < 1e-9
+
+
+def test_files_get_a_normal_files_permissions(plant, tmp_path):
+    _, sys = plant
+    old = os.umask(0o022)
+    try:
+        for name in ("p.mat", "p.npz", "p.fmu"):
+            lx.export(sys, tmp_path / name)
+            assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
+        os.umask(0o077)
+        lx.export(sys, tmp_path / "private.npz")
+        assert (tmp_path / "private.npz").stat().st_mode & 0o777 == 0o600
+    finally:
+        os.umask(old)
+
+
+def test_mx_model_nonlinear_fmu(tmp_path):
+    """The flexible pendulum (an MX graph) as a nonlinear FMU: valid, and at rest at its penalty equilibrium."""
     from linexport.models import flexible_pendulum
 
-    with pytest.raises(lx.ExportError, match="casadi.SX"):
-        export_nonlinear_fmu(flexible_pendulum.build(n_p=2), tmp_path / "p.fmu")
+    mech = flexible_pendulum.build(n_p=2)
+    path = lx.export_nonlinear_fmu(mech, tmp_path / "pendulum.fmu", alpha=1e7)
+    assert validate_fmu(str(path)) == []
+    res = simulate_fmu(str(path), output=["th1", "tip_deflection"])  # its DefaultExperiment: 10 s, tol 1e-12
+    for key in ("th1", "tip_deflection"):
+        assert np.max(np.abs(res[key] - res[key][0])) < 1e-9

@@ -156,7 +156,7 @@ def test_descriptor_modal_rom_and_errors():
     s = np.sort(np.abs(np.linalg.eigvals(rom.A)))
     np.testing.assert_allclose(s[[0, 2]], np.abs(lx.linearize(mech, op, "mcs", eigs=2).eigenvalues())[[0, 2]],
                                rtol=1e-8)
-    with pytest.raises(lx.MethodError, match="degrees of freedom"):
+    with pytest.raises(lx.MethodError, match="modes requested, the model has"):
         lin.to_statespace(modes=10_000)
 
 

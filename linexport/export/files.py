@@ -33,6 +33,7 @@ import numpy as np
 import scipy.io
 
 from ..errors import ExportError, LinexportError
+from .fmu import default_file_mode
 from ..systems import DescriptorSystem, descriptor
 from ..version import __version__
 
@@ -127,6 +128,7 @@ def export(system, path, *, overwrite: bool = False) -> pathlib.Path:
                            np.array(v) if not isinstance(v, np.ndarray) else v) for k, v in fields.items()}
                 np.savez(fh.file, **npz)
             fh.flush()
+            os.fchmod(fh.fileno(), default_file_mode())  # a temporary file is 0600: give it a normal file's mode
             os.fsync(fh.fileno())
         os.replace(tmp, path)
         tmp = None

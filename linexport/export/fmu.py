@@ -75,8 +75,30 @@ def _fmi3_headers() -> str:
     return str(root)
 
 
+#: The DefaultExperiment of every FMU: the stop time and a tolerance at which the FMUs stay at rest.
+DEFAULT_STOP_TIME = 10.0
+DEFAULT_TOLERANCE = 1e-12  # measured: the nonlinear four-bar FMU drifts 1.2e-10 in 10 s (1.6e-8 at 1e-8)
+
+
+def state_names(states, inputs, outputs) -> list[str]:
+    """The one naming rule of both FMUs: inputs and outputs keep their names; a state named like one of them
+    is prefixed ``x_`` (MCS's state ``phi`` and the nonlinear FMU's coordinate ``phi`` are also outputs)."""
+    taken = set(inputs) | set(outputs)
+    return [f"x_{s}" if s in taken else s for s in states]
+
+
+def default_file_mode() -> int:
+    """The permissions of a newly created file under the current umask (0666 & ~umask)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def _repair(xml: str, states: list[str], x0: np.ndarray, description: str, annotation: str) -> str:
     xml = xml.replace('variableNamingConvention="structured"', 'variableNamingConvention="flat"')
+    experiment = (f'    <DefaultExperiment startTime="0.0" stopTime="{DEFAULT_STOP_TIME!r}" '
+                  f'tolerance="{DEFAULT_TOLERANCE!r}"/>\n    <ModelVariables>')
+    xml = xml.replace("    <ModelVariables>", experiment, 1)
     for name, value in zip(states, x0):
         pattern = re.compile(r'<Float64 initial="calculated" name="%s" valueReference="(\d+)"/>' % re.escape(name))
         xml, count = pattern.subn(r'<Float64 initial="exact" start="%r" name="%s" valueReference="\1"/>'
@@ -127,9 +149,7 @@ def export_fmu(system, path, *, overwrite: bool = False, absolute: bool = False,
     nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
     unames = [sanitize_identifier(s, "input name") for s in system.input_labels]
     ynames = [sanitize_identifier(s, "output name") for s in system.output_labels]
-    # a state named like an input or output (MCS: phi is both) is prefixed x_
-    snames = [sanitize_identifier(s, "state name") for s in system.state_labels]
-    snames = [f"x_{s}" if s in unames or s in ynames else s for s in snames]
+    snames = state_names([sanitize_identifier(s, "state name") for s in system.state_labels], unames, ynames)
     labels = [*snames, *unames, *ynames]
     if len(set(labels)) != len(labels):
         raise ExportError("FMU export: state, input and output names must be distinct after sanitising")
@@ -193,6 +213,7 @@ def _build(ident, equations, snames, x_start, description, annotation, path) -> 
         tmp.close()
         try:
             shutil.copyfile(tmp_fmu, tmp.name)
+            os.chmod(tmp.name, default_file_mode())  # a temporary file is 0600: give it a normal file's mode
             os.replace(tmp.name, path)
         finally:
             if os.path.exists(tmp.name):
@@ -210,16 +231,20 @@ def export_nonlinear_fmu(mech, path, *, op=None, overwrite: bool = False, name: 
                          **penalty) -> pathlib.Path:
     r"""The nonlinear mechanism as an FMI 3.0 model-exchange FMU: the penalty (UCS) ODE of Eq. 12.
 
-    States q and q̇ (named after the coordinates, velocities ``<q>_dot``),
+    States q and q̇ (named after the coordinates, velocities ``<q>_dot``; a
+    state named like an output is prefixed ``x_``, the rule of both FMUs),
     the model's inputs, its outputs (reaction forces excepted), and its
     parameters as tunable FMU parameters at their current values.  The states
     start at the penalty formulation's static equilibrium (computed from
     ``op`` or from the model's default guess), where the ODE is at rest.
+    These are the UCS equations, the one formulation that is an ODE in the
+    coordinates themselves (MCS needs a coordinate partition that may change
+    along a motion, RCS is an index-3 DAE).
 
     Parameters
     ----------
     mech : Mechanism
-        Built on casadi.SX symbols (the four-bar; MX models are refused).
+        SX or MX graph (for MX the generated code solves M_p q̈ = −H3 by QR).
     penalty : alpha, xi, omega
         Penalty parameters (:class:`linexport.UCSOptions`).
     """
@@ -243,16 +268,15 @@ def export_nonlinear_fmu(mech, path, *, op=None, overwrite: bool = False, name: 
     op_p = op if op.kind == "penalty" else penalty_equilibrium(mech, op, alpha=opts.alpha, omega=opts.omega)
     ident = sanitize_identifier(name or mech.name)
     qn = [sanitize_identifier(c, "coordinate name") for c in mech.coordinates]
-    snames = qn + [f"{c}_dot" for c in qn]
     unames = [sanitize_identifier(s, "input name") for s in mech.inputs]
     pnames = [sanitize_identifier(prm.name, "parameter name") for prm in mech.parameters]
     outs = [k for k in mech.outputs if k not in mech.graph.lambda_outputs]
-    ynames = [f"y_{sanitize_identifier(k, 'output name')}" if k in qn else sanitize_identifier(k, "output name")
-              for k in outs]
+    ynames = [sanitize_identifier(k, "output name") for k in outs]
+    snames = state_names(qn + [f"{c}_dot" for c in qn], unames, ynames)
     if len(set([*snames, *unames, *pnames, *ynames])) != len(snames) + len(unames) + len(pnames) + len(ynames):
         raise ExportError("nonlinear FMU export: variable names must be distinct after sanitising")
     h = ca.Function("h", [mech.graph.q, mech.graph.qd, mech.graph.u, mech.graph.p, mech.graph.t],
-                    [ca.vertcat(*[mech.graph.outputs[k] for k in outs]) if outs else ca.SX(0, 1)])
+                    [ca.vertcat(*[mech.graph.outputs[k] for k in outs]) if outs else g.sym(0, 1)])
     x_start = np.concatenate([op_p.q, np.zeros(mech.n)])
 
     def equations(dae):

@@ -107,8 +107,6 @@ def linearize(
                           "depend on the method and the coordinates and are not the stability of the motion"))
     spec = None
     if eigs is not None:
-        if eigs != "all" and eigs > dof:
-            raise MethodError(f"eigs: {eigs} modes requested, the linearization has {dof} degrees of freedom")
         t1 = time.perf_counter()
         E, A, _ = meth.pencil(terms)
         spec = eigenpairs(A, E, meth.classifier(terms, dof), None if eigs == "all" else int(eigs), sigma)

@@ -280,10 +280,8 @@ class Linearization:
         from ..systems.statespace import finish_statespace, named_statespace
 
         idx = self.output_indices(outputs)
-        if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)) or not 1 <= modes <= 2 * self.dof:
-            raise MethodError(f"modes: expected a number of modes from 1 to {2 * self.dof} (the linearization has "
-                              f"{self.dof} degrees of freedom; a mode is a conjugate pair or one real eigenvalue), "
-                              f"received {modes!r}")
+        if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)) or modes < 1:
+            raise MethodError(f"modes: expected a positive number of modes, received {modes!r}")
         E, A, B = self.pencil()
         cls = self.method_object.classifier(self.terms, self.dof)
         real = modal_realization(E, A, B, self.output_map(idx), to_dense(self.Du)[idx], int(modes), cls,

@@ -31,7 +31,7 @@ import scipy.sparse as sp
 
 from ..eigen import Classifier
 from ..equilibrium import penalty_equilibrium
-from ..errors import AccuracyWarning, MethodError, ModelError, note
+from ..errors import AccuracyWarning, MethodError, note
 from ..matrices import gram, to_csc
 from ..model import Mechanism
 from ..terms import first_order_terms, penalty_casadi_function, penalty_first_order_terms, penalty_function
@@ -141,18 +141,15 @@ def penalty_ode(mech: Mechanism, options: UCSOptions | None = None) -> ca.Functi
     H3 is linear in q̈: H3 = M_p q̈ + H3(q̈ = 0), so q̈ = −M_p⁻¹ H3(q, q̇, 0, u, t)
     with M_p = M + Φ_qᵀΞΦ_q.  Built from the same exact expressions as the UCS
     linearizer, so that its Jacobians are exactly UCS's matrices.  Used by the
-    nonlinear FMU exporter; SX mechanisms only (CasADi cannot generate C code
-    for the MX graphs' sparse solves in this form).
+    nonlinear FMU exporter.  For MX graphs the solve is a CasADi linear-solver
+    node (QR), which code generation supports.
     """
     opts = options if options is not None else UCSOptions()
     if not isinstance(opts, UCSOptions):
         raise MethodError(f"penalty_ode: expected UCSOptions, received {type(opts).__name__}")
     g = mech.graph
-    if g.sym is not ca.SX:
-        raise ModelError(f"penalty_ode: {mech.name!r} is built on casadi.MX symbols; the penalty ODE is "
-                         "formed symbolically for casadi.SX mechanisms only")
     pm = opts.matrices(mech.m)
-    out = penalty_casadi_function(mech)(g.q, g.qd, ca.SX.zeros(mech.n), g.u, g.p, g.t, *pm)
+    out = penalty_casadi_function(mech)(g.q, g.qd, g.sym.zeros(mech.n), g.u, g.p, g.t, *pm)
     H3_0, M_p = out[0], out[3]
     return ca.Function("qdd", [g.q, g.qd, g.u, g.p, g.t], [-ca.solve(M_p, H3_0)], ["q", "qd", "u", "p", "t"],
                        ["qdd"])
