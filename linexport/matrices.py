@@ -157,16 +157,17 @@ def equilibrate(J, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
         v = B.max(axis=axis)
         return np.asarray(v.toarray() if sp.issparse(v) else v, dtype=float).ravel()
 
-
+    # rows and columns that are rounding noise of the original matrix stay unscaled in every sweep
+    # (rescaled, noise of 1e-11 beside 1e8 would become O(1) and hide a singular direction)
+    noise_r, noise_c = maxima(A, 1) <= floor, maxima(A, 0) <= floor
     for _ in range(iterations):
         rm, cm = maxima(A, 1), maxima(A, 0)
-        dr = np.exp2(-np.round(0.5 * np.log2(np.where(rm > floor, rm, 1.0))))
-        dc = np.exp2(-np.round(0.5 * np.log2(np.where(cm > floor, cm, 1.0))))
+        dr = np.where(noise_r, 1.0, np.exp2(-np.round(0.5 * np.log2(np.where(rm > 0, rm, 1.0)))))
+        dc = np.where(noise_c, 1.0, np.exp2(-np.round(0.5 * np.log2(np.where(cm > 0, cm, 1.0)))))
         if np.all(dr == 1.0) and np.all(dc == 1.0):
             break
         A = sp.csc_array(sp.diags_array(dr) @ A @ sp.diags_array(dc)) if sparse else dr[:, None] * A * dc[None, :]
         r, c = r * dr, c * dc
-        floor = np.finfo(float).eps * float(A.max())
     return r, c
 
 

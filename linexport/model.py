@@ -264,6 +264,8 @@ def _column_symbol(x, what: str, sym) -> Any:
 
 def _expression(x, sym, what: str):
     try:
+        if isinstance(x, (list, tuple)):  # a list of scalar expressions or numbers: a column
+            return ca.vertcat(*[sym(e) for e in x]) if len(x) else sym(0, 1)
         return sym(x)
     except (NotImplementedError, TypeError, ValueError, RuntimeError):
         raise ModelError(f"{what}: expected a casadi.{sym.__name__} expression (or numbers), "
@@ -313,10 +315,16 @@ def mechanism(
         Column symbols of the coordinates and velocities (n each).
     M : casadi expression
         n×n mass matrix M(q, p) (Eq. 1a).
-    f : casadi expression
+    f : casadi expression or list of them
         n-vector of applied and velocity-dependent forces f(q, q̇, u, p, t).
-    phi : casadi expression
-        m-vector of holonomic constraints Φ(q, p, t) = 0 (Eq. 1b); m may be 0.
+    phi : casadi expression, list of them, or None
+        m-vector of holonomic constraints Φ(q, p, t) = 0 (Eq. 1b); None (or
+        an empty list) for an unconstrained mechanism.
+
+    The equations of motion are those of Eq. 1 with this sign convention:
+    M q̈ + Φ_qᵀ λ = f, Φ = 0 — applied forces (gravity, springs, inputs) and
+    the quadratic-velocity forces go into f with the sign that makes them
+    accelerate q; λ are the multipliers of the constraints as written.
     coordinates : sequence of str
         Names of the coordinates.
     q_guess : sequence of float
@@ -354,6 +362,7 @@ def mechanism(
         raise ModelError(f"qd: expected {n} entries (one per coordinate), received {qd.numel()}")
     if t.numel() != 1:
         raise ModelError(f"t: expected a scalar symbol, received {t.numel()} entries")
+    phi = sym(0, 1) if phi is None else phi  # an unconstrained mechanism
     M, f, phi = (_expression(x, sym, what) for x, what in ((M, "M"), (f, "f"), (phi, "phi")))
     if M.shape != (n, n):
         raise ModelError(f"M: expected shape ({n}, {n}), received {M.shape}")

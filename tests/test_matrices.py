@@ -95,3 +95,14 @@ def test_lsmr_exit_status_is_checked(monkeypatch):
     monkeypatch.setattr(spla, "lsmr", stalled)
     with pytest.raises(lx.ConvergenceError, match="LSMR stopped with code 7"):
         mx.solve_or_lstsq(A, np.ones(n))
+
+
+def test_rounding_noise_is_not_scaled_into_a_direction():
+    """The penalty Newton matrix of a Cartesian pendulum at its constrained equilibrium: the tangential direction
+    has only rounding noise (5.6e-11 beside 1e8); equilibrating it up made that noise look regular and gave a
+    step of 7e10.  The minimum-norm step moves along the rod only."""
+    J = np.array([[-3.15523029e-29, 5.61714366e-11], [5.61714366e-11, -1.0e8]])
+    r, c = mx.equilibrate(J)
+    assert r[0] == 1.0 and c[0] == 1.0
+    step = mx.solve_or_lstsq(J, np.array([0.0, 19.62]))
+    np.testing.assert_allclose(step, [0.0, -19.62e-8], atol=1e-15)
