@@ -196,8 +196,17 @@ def _stability(eigenvalues) -> str:
     return "stable (every eigenvalue in the left half-plane)"
 
 
+#: In text output, parts below this fraction of the largest are shown as 0 (rounding noise; --json has them).
+DISPLAY_NOISE = 1e-12
+
+
+def _clean(v: float, scale: float) -> float:
+    return 0.0 if abs(v) <= DISPLAY_NOISE * scale else v
+
+
 def _coordinates(names, values, limit: int = 12) -> str:
-    shown = ", ".join(f"{k}={v:.6g}" for k, v in list(zip(names, values))[:limit])
+    scale = max((abs(v) for v in values), default=1.0)
+    shown = ", ".join(f"{k}={_clean(v, scale):.6g}" for k, v in list(zip(names, values))[:limit])
     return shown + (f", ... ({len(names) - limit} more; --json for all)" if len(names) > limit else "")
 
 
@@ -208,7 +217,8 @@ def _print_linearize(doc: dict) -> None:
           f"constraint rank {eq['constraint_rank']}")
     print(f"     q0: {_coordinates(eq['coordinates'], eq['q0'])}")
     for r in doc["results"]:
-        vals = ", ".join(f"{a:+.6g}{b:+.6g}i" for a, b in r["eigenvalues"])
+        vals = ", ".join(f"{_clean(a, abs(complex(a, b))):+.6g}{_clean(b, abs(complex(a, b))):+.6g}i"
+                         for a, b in r["eigenvalues"])
         ms = ", ".join(f"{k} {1e3 * v:.3f} ms" for k, v in r["times"].items())
         print(f"{r['method'].upper()}: n={r['n']} m={r['m']} dof={r['dof']}  eigenvalues: {vals}")
         print(f"     {_stability(r['eigenvalues'])}")

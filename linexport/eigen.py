@@ -58,10 +58,9 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from threadpoolctl import ThreadpoolController
 
 from .errors import ConvergenceError, FallbackWarning, MethodError
-from .matrices import equilibrate, to_csc, to_dense
+from .matrices import equilibrate, one_blas_thread, to_csc, to_dense
 
 __all__ = [
     "CHORDAL_GAP",
@@ -91,12 +90,6 @@ VIOLATION_GAP = 100.0
 VIOLATION_TOL = 1e-3
 #: |Im s| ≤ REAL_TOL · max(|s|, 1): a real eigenvalue (a mode of its own).
 REAL_TOL = 1e-9
-
-# Handles to the loaded BLAS libraries.  Dense QZ runs with one BLAS thread:
-# measured with ``linexport bench`` on this 2-core machine, a second thread never
-# made it faster (ratios 0.96-1.04 for pencils of 14 to 1200) and, with the other
-# core busy, made a pencil of 86 three times slower (32 ms against 10 ms).
-_BLAS = ThreadpoolController()
 
 _SOLVERS = ("auto", "qz", "shift-invert")
 
@@ -309,7 +302,7 @@ def _qz(A, E, right: bool, left: bool, k: int | None = None):
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(E))):
         raise ConvergenceError("the linearized matrices contain non-finite entries; check the operating point")
     try:
-        with _BLAS.limit(limits=1, user_api="blas"):
+        with one_blas_thread():  # the matrix layer's thread policy (measured, see linexport.matrices)
             out = sla.eig(A, E, left=left, right=right, homogeneous_eigvals=True, check_finite=False)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ConvergenceError(f"the QZ eigen-solution failed ({exc})") from None

@@ -6,8 +6,9 @@ pattern, whatever the size of the model; callers never test types.  The
 dense/sparse decision is taken here, once, where it pays: a linear solve or
 a rank decision on a matrix of at most :data:`DENSE_MAX` rows converts it
 to a dense array and calls LAPACK (scipy.sparse's per-call overhead
-dominates below that size), larger ones use SuperLU.  Eigen-solutions make
-the same choice in :mod:`linexport.eigen`.
+dominates below that size), larger ones use SuperLU; dense work runs with
+one BLAS thread (:func:`one_blas_thread`, measured).  Eigen-solutions make
+the same choices in :mod:`linexport.eigen`.
 """
 
 from __future__ import annotations
@@ -18,13 +19,26 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from threadpoolctl import ThreadpoolController
 
 from .errors import ConvergenceError, FallbackWarning
 
-__all__ = ["DENSE_MAX", "use_dense", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis", "first_order_pencil", "block", "equilibrate", "solve", "solve_or_lstsq"]
+__all__ = ["DENSE_MAX", "use_dense", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
+           "first_order_pencil", "block", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq"]
 
 #: Largest matrix dimension solved with dense LAPACK rather than SuperLU.
 DENSE_MAX = 800
+
+# Handles to the loaded BLAS libraries.  Dense work runs with one BLAS thread: measured with
+# ``linexport bench`` on this 2-core machine, a second thread never made dense QZ faster (ratios 0.96-1.04
+# for pencils of 14 to 1200) and, with the other core busy, made a pencil of 86 three times slower; the
+# MCS products R^T K R of the n_p = 50 pendulum took 29 ms with two threads and 14 ms with one.
+_BLAS = ThreadpoolController()
+
+
+def one_blas_thread():
+    """A context in which BLAS and LAPACK use one thread (threadpoolctl; 2.6 µs per entry)."""
+    return _BLAS.limit(limits=1, user_api="blas")
 
 
 def use_dense(size: int) -> bool:
@@ -66,7 +80,8 @@ def congruence(R, A, S=None) -> sp.csc_array:
     """Rᵀ A S (S = R by default; dense products below :data:`DENSE_MAX` rows, where they are faster)."""
     if use_dense(A.shape[0]):
         Rd = to_dense(R)
-        return to_csc(Rd.T @ to_dense(A) @ (Rd if S is None else to_dense(S)))
+        with one_blas_thread():
+            return to_csc(Rd.T @ to_dense(A) @ (Rd if S is None else to_dense(S)))
     R = to_csc(R)
     return sp.csc_array(R.T @ to_csc(A) @ (R if S is None else to_csc(S)))
 
@@ -75,7 +90,8 @@ def gram(G, w) -> sp.csc_array:
     """Gᵀ diag(w) G (dense products below :data:`DENSE_MAX` columns)."""
     if use_dense(G.shape[1]):
         Gd = to_dense(G)
-        return to_csc(Gd.T @ (np.asarray(w, dtype=float)[:, None] * Gd))
+        with one_blas_thread():
+            return to_csc(Gd.T @ (np.asarray(w, dtype=float)[:, None] * Gd))
     return sp.csc_array(to_csc(G).T @ scale_rows(w, G))
 
 
@@ -179,7 +195,8 @@ def solve(A, B) -> np.ndarray:
     B = to_dense(B)
     try:
         if use_dense(A.shape[0]):
-            return sla.solve(to_dense(A), B, check_finite=False)
+            with one_blas_thread():
+                return sla.solve(to_dense(A), B, check_finite=False)
         X = spla.splu(sp.csc_array(A)).solve(np.asarray(B, dtype=float))
     except (np.linalg.LinAlgError, RuntimeError, ValueError) as exc:
         raise ConvergenceError(f"a singular system of size {A.shape[0]} ({exc})") from None
@@ -225,10 +242,11 @@ def solve_or_lstsq(J, rhs: np.ndarray, rcond_min: float = 1e-12) -> np.ndarray:
                       FallbackWarning, stacklevel=2)
         return c * y
     Jd = r[:, None] * to_dense(J) * c[None, :]
-    lu, piv, info = sla.lapack.dgetrf(Jd)
-    if info == 0:
-        rcond, _ = sla.lapack.dgecon(lu, np.linalg.norm(Jd, 1), norm="1")
-        if rcond > np.finfo(float).eps:  # ill-conditioned (stiff) but regular: LU is backward stable
-            return c * sla.lu_solve((lu, piv), b, check_finite=False)
-    y, *_ = sla.lstsq(Jd, b, cond=rcond_min, lapack_driver="gelsd", check_finite=False)
+    with one_blas_thread():
+        lu, piv, info = sla.lapack.dgetrf(Jd)
+        if info == 0:
+            rcond, _ = sla.lapack.dgecon(lu, np.linalg.norm(Jd, 1), norm="1")
+            if rcond > np.finfo(float).eps:  # ill-conditioned (stiff) but regular: LU is backward stable
+                return c * sla.lu_solve((lu, piv), b, check_finite=False)
+        y, *_ = sla.lstsq(Jd, b, cond=rcond_min, lapack_driver="gelsd", check_finite=False)
     return c * y
