@@ -101,9 +101,10 @@ def partition_basis(n: int, independent, dependent, Rd) -> sp.csc_array:
     ind, dep = np.asarray(independent, dtype=int), np.asarray(dependent, dtype=int)
     Rd = to_dense(Rd).reshape(dep.size, ind.size)
     k = ind.size
-    rows = np.concatenate([ind, np.repeat(dep[None, :], k, axis=0).ravel()])
-    cols = np.concatenate([np.arange(k), np.repeat(np.arange(k), dep.size)])
-    vals = np.concatenate([np.ones(k), Rd.T.ravel()])
+    jj, ii = np.nonzero(Rd.T)  # the structural zeros of Rd (most of it, for a large mechanism) are left out
+    rows = np.concatenate([ind, dep[ii]])
+    cols = np.concatenate([np.arange(k), jj])
+    vals = np.concatenate([np.ones(k), Rd.T[jj, ii]])
     return sp.csc_array(sp.coo_array((vals, (rows, cols)), shape=(n, k)))
 
 

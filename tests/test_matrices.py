@@ -43,6 +43,8 @@ def test_type_conversions():
     assert mx.to_dense(dup)[0, 0] == 3.0  # duplicate entries are summed
     R = mx.partition_basis(4, [1, 3], [0, 2], np.array([[1.0, 2.0], [3.0, 4.0]]))
     np.testing.assert_array_equal(R.toarray(), [[1, 2], [1, 0], [3, 4], [0, 1]])
+    # the zeros of the solved block are not stored: R of a 12,012-coordinate pendulum had 11x the entries
+    assert mx.partition_basis(4, [1, 3], [0, 2], np.array([[1.0, 0.0], [0.0, 0.0]])).nnz == 3
 
 
 def test_equilibration_is_exact_and_balances():

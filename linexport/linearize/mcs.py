@@ -140,7 +140,7 @@ class MCS(Method):
             F = congruence(R, sp.identity(n, format="csc"), T.f_u)
             residuals = {}
         Phi_r = T.phi_q[list(rows)] if r < m else T.phi_q
-        residuals["projection"] = float(np.abs(G[list(rows)] @ to_dense(R)).max()) if r else 0.0
+        residuals["projection"] = float(abs(Phi_r @ R).max()) if r else 0.0
         return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
                            R=to_csc(R), Phi_q=to_csc(Phi_r), constraint_rows=tuple(rows),
                            constraint_rank=r, states=names, operating_point=op,
