@@ -66,3 +66,71 @@ def test_installed_command_exit_status():
 def test_models_lists_parameters(capsys):
     code, out, _ = run(capsys, "models")
     assert code == 0 and "fourbar" in out and "gy" in out and "N " in out
+
+
+@pytest.mark.parametrize("command", ["models", "linearize", "export", "reproduce", "bench"])
+def test_every_command_explains_itself(capsys, command):
+    """--help lists the choices and defaults and ends with real examples of the command."""
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    examples = text.split("examples:\n", 1)[1].strip().splitlines()
+    assert 1 <= len(examples) <= 3 and all(line.strip().startswith(f"linexport {command}") for line in examples)
+    text = " ".join(text.split())  # argparse wraps lines
+    if command in ("linearize", "export"):
+        assert "{mcs,rcs,ucs" in text and "fourbar, flexible_pendulum" in text and "(default:" in text
+    if command in ("reproduce", "bench"):
+        assert "(default: 21)" in text
+
+
+def test_text_output_shows_equilibrium_and_stability(capsys):
+    """Section 5.1's parameters without a guess: Newton lands on the hanging-up branch phi = pi, where the
+    linkage is unstable (a real eigenvalue pair +-s), and the output says so."""
+    code, out, _ = run(capsys, "linearize", "fourbar", "-p", "N=1", "-p", "k=0", "-p", "gx=9.81", "-p", "gy=0",
+                       "--method", "rcs")
+    assert code == 0
+    assert "q0: xB0=-1, yB0=0, xB1=0, yB1=0, phi=3.14159" in out
+    assert "unstable equilibrium (eigenvalue +4.42945+0i has a positive real part)" in out
+    code, out, _ = run(capsys, "linearize", "fourbar", "-p", "N=5", "-p", "c=1", "--method", "mcs")
+    assert "stable (every eigenvalue in the left half-plane)" in out
+
+
+def test_json_carries_stability_and_structured_notes(capsys):
+    code, out, _ = run(capsys, "linearize", "fourbar", "-p", "N=1", "-p", "k=0", "-p", "gx=9.81", "-p", "gy=0",
+                       "--guess", "phi=0.1", "--method", "mcs", "-O", "independent=phi", "--json")
+    (res,) = json.loads(out)["results"]
+    assert res["stability"] == "marginally stable"
+    assert [n["kind"] for n in res["notes"]] == ["reselected-coordinates", "singular-configuration"]
+
+
+def test_nonlinear_fmu_refuses_another_method(capsys, tmp_path):
+    code, _, err = run(capsys, "export", "fourbar", "--nonlinear", "--method", "rcs", "-o", str(tmp_path / "a.fmu"))
+    assert code == 1 and "--nonlinear exports the penalty ODE of Eq. 12, the UCS equations" in err
+    code, _, err = run(capsys, "export", "fourbar", "--nonlinear", "-O", "independent=phi",
+                       "-o", str(tmp_path / "a.fmu"))
+    assert code == 1 and "penalty options alpha, xi, omega" in err
+
+
+@pytest.mark.parametrize("modes, message", [(2, "2 modes requested, the model has 1 "),
+                                            (6, "6 modes requested, the model has 1 ")])
+def test_modes_counts_are_exact(capsys, tmp_path, modes, message):
+    """The 1-DOF four-bar (undamped) has one mode, a conjugate pair."""
+    code, _, err = run(capsys, "export", "fourbar", "--modes", str(modes), "-o", str(tmp_path / "a.npz"))
+    assert code == 1 and message in err
+    assert run(capsys, "export", "fourbar", "--modes", "1", "-o", str(tmp_path / "b.npz"))[0] == 0
+
+
+def test_piped_output_has_no_progress_bar(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "linexport.cli", "linearize", "flexible_pendulum", "-p", "n_p=10",
+                           "--eigs", "2"], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stderr == "" and "MCS:" in proc.stdout
+
+
+def test_export_prints_the_notes(capsys, tmp_path):
+    code, out, err = run(capsys, "export", "fourbar", "-p", "k=0", "-p", "gx=9.81", "-p", "gy=0", "--guess",
+                         "phi=0.1", "-O", "independent=phi", "-o", str(tmp_path / "s.npz"))
+    assert code == 0 and out.strip().endswith("s.npz")
+    assert "linexport: note: independent velocities re-selected" in err
+    meta = __import__("linexport").load(tmp_path / "s.npz").linexport_metadata
+    assert [n["kind"] for n in meta["notes"]] == ["reselected-coordinates", "singular-configuration"]

@@ -164,3 +164,26 @@ def test_penalty_equilibrium_full_grid(gallery_points, alpha):
             for omega in OMEGAS:
                 converged += penalty_case(mech, op, alpha, xi, omega) is not None
     assert converged >= (len(points) * 9 if alpha >= 1e4 else 1)
+
+
+def test_singular_guess_gets_a_hint():
+    """A pendulum guessed at its pivot: Phi_q = 0 there, the Newton step is zero, and the error says why."""
+    import casadi as ca
+
+    q, qd = ca.SX.sym("q", 2), ca.SX.sym("qd", 2)
+    mech = lx.mechanism("pendulum", q=q, qd=qd, M=ca.SX.eye(2), f=[0, -9.81], phi=[q[0] ** 2 + q[1] ** 2 - 1],
+                        coordinates=["x", "y"], q_guess=[0.0, 0.0])
+    with pytest.raises(lx.ConvergenceError, match="Newton matrix is singular there.*try another guess"):
+        lx.static_equilibrium(mech)
+    assert lx.static_equilibrium(mech, [0.1, -0.5]).q[1] == pytest.approx(-1.0, abs=1e-12)
+
+
+def test_constraints_as_lists_and_none():
+    import casadi as ca
+
+    q, qd = ca.SX.sym("q", 2), ca.SX.sym("qd", 2)
+    free = lx.mechanism("free", q=q, qd=qd, M=ca.SX.eye(2), f=[-q[0], -4 * q[1]], phi=None, coordinates=["a", "b"],
+                        q_guess=[0.1, 0.1])
+    assert free.m == 0
+    s = lx.linearize(free, None, "mcs").eigenvalues()
+    np.testing.assert_allclose(np.sort(s.imag), [-2, -1, 1, 2], atol=1e-14)  # s^2 = -1 and s^2 = -4
