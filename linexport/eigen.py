@@ -30,8 +30,8 @@ Steps, in order:
    * ``"none"`` (MCS, Eq. 6): every eigenvalue is physical (and must be finite);
    * ``"infinite"`` (RCS, Eqs. 8–9, and descriptor systems): the finite
      eigenvalues are the ``n_physical`` pairs (α, β) of largest chordal
-     value |β|/hypot(α, β) — or, if the count is unknown, those above the
-     largest gap of at least :data:`CHORDAL_GAP`;
+     value |β|/hypot(α, β) — or, if the count is unknown, those above
+     :data:`CHORDAL_INFINITE`;
    * ``"velocity-constraint"`` (UCS, Eq. 14, Section 3.3): an eigenvector
      [δq; δq̇] of a physical eigenvalue nearly satisfies Φ_q δq̇ = 0, so the
      measure ‖Φ_q δq‖ / (‖Φ_q‖₁ ‖δq‖) is computed for each; of the whole
@@ -63,7 +63,8 @@ from .errors import ConvergenceError, FallbackWarning, MethodError
 from .matrices import equilibrate, one_blas_thread, to_csc, to_dense
 
 __all__ = [
-    "CHORDAL_GAP",
+    "CHORDAL_INFINITE",
+    "PAIR_TOL",
     "DENSE_EIG_MAX",
     "DENSE_PAIRS_MAX",
     "REAL_TOL",
@@ -82,8 +83,11 @@ __all__ = [
 DENSE_EIG_MAX = 6000
 #: Largest pencil for which k modes with left eigenvectors come from dense QZ (``solver="auto"``).
 DENSE_PAIRS_MAX = 2000
-#: Without a known count, finite and infinite chordal values must be this far apart.
-CHORDAL_GAP = 1e6
+#: Without a known count, a QZ pair with chordal value |β|/hypot(α, β) at or below this is infinite
+#: (|s| ≳ 1e10 after equilibration: QZ leaves β = O(eps) for a true infinite eigenvalue).
+CHORDAL_INFINITE = 1e-10
+#: Relative distance within which two eigenvalues are taken as conjugates of each other.
+PAIR_TOL = 1e-6
 #: A jump of the sorted velocity-constraint measures by this factor separates physical from spurious.
 VIOLATION_GAP = 100.0
 #: Without such a jump, a measure below this value is physical.
@@ -223,17 +227,13 @@ def chordal(alpha, beta) -> np.ndarray:
 
 def finite_mask(alpha, beta, n_finite: int | None = None) -> np.ndarray:
     """Which QZ pairs (α, β) are finite: the ``n_finite`` of largest chordal value, or (count unknown)
-    those above the first gap, from the top, of at least :data:`CHORDAL_GAP` (all without such a gap)."""
+    those whose chordal value exceeds :data:`CHORDAL_INFINITE`."""
     chord = chordal(alpha, beta)
-    mask = np.zeros(chord.size, bool)
     if n_finite is not None:
+        mask = np.zeros(chord.size, bool)
         mask[np.argsort(-chord, kind="stable")[:n_finite]] = True
         return mask
-    order = np.sort(chord)[::-1]
-    gaps = np.flatnonzero(order[:-1] >= CHORDAL_GAP * order[1:])
-    if gaps.size:
-        return chord >= order[gaps[0]]
-    return ~mask
+    return chord > CHORDAL_INFINITE
 
 
 def nearest_modes(s: np.ndarray, k: int, sigma: complex = 0.0) -> np.ndarray | None:
@@ -258,7 +258,7 @@ def nearest_modes(s: np.ndarray, k: int, sigma: complex = 0.0) -> np.ndarray | N
         if not real[j]:
             gap = np.where(used | real, np.inf, np.abs(s - np.conj(s[j])))
             p = int(np.argmin(gap)) if gap.size else -1
-            if p < 0 or gap[p] > 1e-6 * max(abs(s[j]), 1.0):
+            if p < 0 or gap[p] > PAIR_TOL * max(abs(s[j]), 1.0):
                 return None  # the conjugate was not computed
             used[p] = True
             picked.append(p)
@@ -339,7 +339,7 @@ def _arnoldi(A, E, nev: int, sigma: complex):
     if np.iscomplexobj(sigma) and np.imag(sigma) != 0:  # a real pencil: complete the conjugates
         pair = ~_is_real(s)
         missing = [j for j in np.flatnonzero(pair)
-                   if np.min(np.abs(s - np.conj(s[j]))) > 1e-6 * max(abs(s[j]), 1.0)]
+                   if np.min(np.abs(s - np.conj(s[j]))) > PAIR_TOL * max(abs(s[j]), 1.0)]
         if missing:
             s = np.concatenate([s, np.conj(s[missing])])
             V = np.concatenate([V, np.conj(V[:, missing])], axis=1)
@@ -353,7 +353,7 @@ def _left_by_arnoldi(As, Es, s, nev, sigma):
     for j, v in enumerate(s):
         # Aᵀ w̄ = s Eᵀ w̄: the transposed pencil has the same eigenvalues; its eigenvector is w̄
         i = int(np.argmin(np.abs(sl - v)))
-        if abs(sl[i] - v) > 1e-6 * max(abs(v), 1.0):
+        if abs(sl[i] - v) > PAIR_TOL * max(abs(v), 1.0):
             raise ConvergenceError(f"no left eigenvector found for s = {v:.6g}")
         out[:, j] = np.conj(W[:, i])
     return out
@@ -373,9 +373,7 @@ def _classify(s, chord, V, cls: Classifier, c, partial: bool):
         sep = float(measure[drop].min() / worst) if drop.size and worst > 0 else np.inf
         return keep, drop, sep, measure
     if cls.kind == "infinite" and chord is not None:
-        count = cls.n_physical
-        if count is None:
-            count = int(finite_mask(np.sqrt(np.maximum(1.0 - chord**2, 0.0)), chord).sum())
+        count = cls.n_physical if cls.n_physical is not None else int(np.sum(chord > CHORDAL_INFINITE))
         order = np.argsort(-chord, kind="stable")
         keep, drop = order[:count], order[count:]
         sep = float(chord[keep].min() / chord[drop].max()) if drop.size and chord[drop].max() > 0 else np.inf
@@ -434,6 +432,8 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         If the eigen-solver fails, or a physical eigenvalue is infinite (a
         singular mass matrix where the method expects a regular one).
     """
+    if not isinstance(classifier, Classifier):
+        raise MethodError(f"classifier: expected a linexport.Classifier, received {type(classifier).__name__}")
     if solver not in _SOLVERS:
         raise MethodError(f"solver: expected one of {', '.join(_SOLVERS)}, received {solver!r}")
     try:

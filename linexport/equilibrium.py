@@ -33,7 +33,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .errors import ConvergenceError, OperatingPointError
-from .matrices import block, gram, solve_or_lstsq, to_dense
+from .matrices import block, factorize, gram, solve_or_lstsq, to_dense
 from .terms import constraint_rates, first_order_terms, penalty_first_order_terms
 from .model import Mechanism
 
@@ -192,24 +192,27 @@ def _newton(
     what: str,
     nq: int,
 ) -> tuple[np.ndarray, int]:
-    """Damped Newton with Armijo backtracking on ‖r / scale‖; minimum-norm steps where J is singular.
+    """Damped Newton's method, affine covariant; minimum-norm steps where J is singular.
 
-    Converged when every |r_i| ≤ tol · scale_i, ``scale`` being the
-    residual's own units (forces, constraint values), so that the test does not
-    depend on the units; the weights 1/scale make the merit function unit-free
-    too.  Where the residual cannot decrease any more — the line search fails,
-    or a full step no longer changes the coordinates (the first ``nq``
-    components below 1e3·eps of their size) — the point is accepted if every
+    Converged when every |r_i| ≤ tol · scale_i, ``scale`` being the size of the
+    terms of each equation in its own units (:func:`equation_scales`), so that
+    the test does not depend on the units.  The damping does not depend on
+    them either: a step t·Δx is accepted when the simplified Newton
+    correction J(x)⁻¹ r(x + t Δx) is smaller than (1 − t/4) of Δx (Deuflhard's
+    natural monotonicity test, which no scaling of the equations changes),
+    measured in the unknowns' own units (the column scaling of the
+    equilibrated J).  Where no step makes progress — the damping fails, or a
+    full step no longer changes the coordinates (the first ``nq`` components
+    below 1e3·eps of their size) — the point is accepted if every
     |r_i| ≤ tol · scale_i + floor_i, floor being the rounding floor
     (:func:`rounding_floor`): the equations cannot give more digits (a penalty
     equilibrium at α = 1e12).  A stagnating step is also accepted within √tol
-    (slow convergence at a singular configuration).  Otherwise
-    :class:`_NewtonFailure` says how and where it stopped.
+    (slow convergence at a singular point).  Otherwise :class:`_NewtonFailure`
+    says how and where it stopped.
     """
     x = np.array(x0, dtype=float)
     res, J = residual(x)
     eps = np.finfo(float).eps
-    weights = 1.0 / scale
 
     def excess(res, J, x, factor):  # > 1: not converged at this tolerance
         return float(np.max(np.abs(res) / (factor * scale + rounding_floor(J, x)))) if res.size else 0.0
@@ -221,7 +224,8 @@ def _newton(
             return x, it
         if it == max_iter:
             break
-        step = solve_or_lstsq(J, -res, rank_tol * 1e-3)
+        solve = factorize(J, rank_tol * 1e-3)
+        step = solve(-res)
         if np.all(np.abs(step[:nq]) <= 1e3 * eps * (1.0 + np.abs(x[:nq]))):
             x_new = x + step
             res_new, J_new = residual(x_new)
@@ -230,23 +234,47 @@ def _newton(
             raise _NewtonFailure("stagnation", f"{what}: stagnated at iteration {it}: the Newton step no longer "
                                  f"changes q, residual {np.linalg.norm(res_new, np.inf):.3e} is "
                                  f"{excess(res_new, J_new, x_new, tol):.3g} times the tolerance", x)
-        norm0 = np.linalg.norm(weights * res)
+        units = solve.column_scale
+        size0 = np.linalg.norm(step / units)
         t_step = 1.0
         for _ in range(40):
             x_try = x + t_step * step
             res_try, J_try = residual(x_try)
-            if np.all(np.isfinite(res_try)) and np.linalg.norm(weights * res_try) <= (1.0 - 1e-4 * t_step) * norm0:
+            if np.all(np.isfinite(res_try)) and np.linalg.norm(solve(-res_try) / units) <= (1 - t_step / 4) * size0:
                 break
             t_step *= 0.5
         else:
             if excess(res, J, x, tol) <= 1.0:
                 return x, it  # at the rounding floor: no step can lower the residual further
-            raise _NewtonFailure("line-search", f"{what}: line search failed at iteration {it}: the residual "
-                                 f"{np.linalg.norm(res, np.inf):.3e} does not decrease along the Newton step and is "
+            raise _NewtonFailure("line-search", f"{what}: damping failed at iteration {it}: no step along the "
+                                 f"Newton direction reduces the residual {np.linalg.norm(res, np.inf):.3e}, which is "
                                  f"{excess(res, J, x, tol):.3g} times the tolerance (its rounding floor included)", x)
         x, res, J = x_try, res_try, J_try
     raise _NewtonFailure("iterations", f"{what}: no convergence in {max_iter} iterations, residual "
                          f"{np.linalg.norm(res, np.inf):.3e} ({excess(res, J, x, tol):.3g} times the tolerance)", x)
+
+
+#: Smallest per-equation scale, relative to the largest of its kind (see :func:`equation_scales`).
+SCALE_FLOOR = 1e-3
+
+
+def equation_scales(T, q: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-equation scales of the static residuals f − Φ_qᵀλ and Φ: the size of the terms that cancel.
+
+    Force row i: |f_i| + (|Φ_q|ᵀ|λ|)_i; constraint row i: |Φ_i| + (|Φ_q| |q|)_i, the size of its
+    linear terms.  Each is in the units of its own equation (a torque beside a force, a squared
+    length beside an angle), so tolerances relative to them do not depend on the units of the
+    coordinates (a length scale from ‖q‖∞ mixed angles with millimetres).  Rows whose terms vanish
+    take the largest scale of their kind, and no row's scale falls below :data:`SCALE_FLOOR` times
+    that largest one (such rows hold rounding noise, and weighting them up stalls the line search).
+    """
+    def filled(v):
+        big = float(v.max()) if v.size and v.max() > 0 else 1.0
+        return np.maximum(np.where(v > 0, v, big), SCALE_FLOOR * big)
+
+    fscale = filled(np.abs(T.f) + abs(T.phi_q).T @ np.abs(lam))
+    cscale = filled(np.abs(T.phi) + abs(T.phi_q) @ np.abs(q)) if T.phi.size else np.zeros(0)
+    return fscale, cscale
 
 
 def _check_settings(tol, max_iter, rank_tol) -> None:
@@ -273,8 +301,10 @@ def _time(t) -> float:
     return t
 
 
-def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank_tol) -> OperatingPoint:
-    """The OperatingPoint of a static solution, with its residuals (T: the terms at q)."""
+def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank_tol,
+             extra: Mapping[str, float] | None = None) -> OperatingPoint:
+    """The OperatingPoint of a static solution, with its residuals (T: the terms at q); ``extra`` options
+    (the penalty parameters of a penalty equilibrium) are recorded beside the tolerances."""
     zero = _frozen(np.zeros(mech.n))
     residuals = {
         "force": float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf)),
@@ -285,7 +315,7 @@ def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank
         q=_frozen(q), qd=zero, qdd=zero, u=_frozen(u), t=float(t), lam=_frozen(lam), kind=kind, static=True,
         constraint_rank=constraint_rank(T.phi_q, rank_tol), residuals=residuals, iterations=iterations,
         seconds=time.perf_counter() - start, coordinates=mech.coordinates, parameter_values=mech.parameter_values,
-        options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol},
+        options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol, **dict(extra or {})},
     )
 
 
@@ -356,18 +386,12 @@ def static_equilibrium(
     if not all(np.all(np.isfinite(a)) for a in (T0.f, T0.f_q.data, T0.phi, T0.phi_q.data)):
         raise ConvergenceError(f"static equilibrium of {mech.name!r}: the model evaluates to non-finite values "
                                "at the initial guess")
-    # force and length scales of the tolerances (relative to the problem's own units)
-    fscale = np.linalg.norm(T0.f, np.inf) or 1.0
-    qscale = np.linalg.norm(q0, np.inf) or 1.0
-
-    # a constraint residual in its own units, divided by its gradient, is a distance
-    grad = abs(T0.phi_q).max(axis=1).toarray().ravel() if m else np.zeros(0)
-    cscale = qscale * np.where(grad > 0, grad, 1.0)
-
     lam0 = min_norm_multipliers(T0.phi_q, T0.f, rank_tol)
+    fscale, cscale = equation_scales(T0, q0, lam0)
+    qscale = np.linalg.norm(q0, np.inf) or 1.0
     what = f"static equilibrium of {mech.name!r}"
     try:
-        x, iterations = _newton(residual, np.concatenate([q0, lam0]), np.concatenate([np.full(n, fscale), cscale]),
+        x, iterations = _newton(residual, np.concatenate([q0, lam0]), np.concatenate([fscale, cscale]),
                                 tol, max_iter, rank_tol, what, n)
     except _NewtonFailure as exc:
         hint = {"line-search": "; the equations may have no solution near the initial guess (try another guess)",
@@ -378,7 +402,7 @@ def static_equilibrium(
     T = terms(q, np.zeros(m))
     lam = min_norm_multipliers(T.phi_q, T.f, rank_tol)
     if m:
-        phi_t, _, gamma = constraint_rates(mech, q, zero, t)
+        _, phi_t, gamma = constraint_rates(mech, q, zero, t)  # at rest Φ̇ = Φ_t, and Φ_q q̈ = γ = −Φ̇_t
         if max(np.linalg.norm(phi_t, np.inf), np.linalg.norm(gamma, np.inf)) > math.sqrt(tol) * qscale:
             raise OperatingPointError(
                 f"static equilibrium of {mech.name!r}: the constraints move at t = {t:g} "
@@ -437,14 +461,15 @@ def penalty_equilibrium(
     k = Xi * Omega
 
     what = f"penalty equilibrium of {mech.name!r}"
-    fscale = np.linalg.norm(penalty_first_order_terms(mech, np.array(op.q), zero, op.u, op.t, k)[0].f, np.inf) or 1.0
+    fscale, _ = equation_scales(first_order_terms(mech, np.array(op.q), zero, op.u, op.t, op.lam), np.array(op.q),
+                                np.array(op.lam))
 
     def solve(kk, q0):
         def residual(q):
             T, lam = penalty_first_order_terms(mech, q, zero, op.u, op.t, kk)
             return T.f - T.phi_q.T @ lam, T.f_q - T.H - gram(T.phi_q, kk)
 
-        return _newton(residual, q0, np.full(n, fscale), tol, max_iter, rank_tol, what, n)
+        return _newton(residual, q0, fscale, tol, max_iter, rank_tol, what, n)
 
     try:
         q, iterations = solve(k, np.array(op.q))
@@ -456,9 +481,31 @@ def penalty_equilibrium(
                 qq, it = solve(k * factor, q)
                 q, iterations = qq, iterations + it
         except _NewtonFailure:
-            raise ConvergenceError(_penalty_failure(mech, op, k, first, fscale)) from None
+            raise ConvergenceError(_penalty_failure(mech, op, k, str(first), fscale)) from None
     T, lam = penalty_first_order_terms(mech, q, zero, op.u, op.t, k)
-    return _at_rest(mech, "penalty", q, op.u, op.t, lam, T, iterations, start, tol, max_iter, rank_tol)
+    # the penalty equilibrium must be the constrained one perturbed, not another branch far away
+    moved = _relative_displacement(mech, op, q)
+    if moved > MAX_DISPLACEMENT:
+        raise ConvergenceError(_penalty_failure(
+            mech, op, k, f"{what}: the equilibrium found lies {moved:.3g} (relative to the mechanism's size) away from "
+            "the constrained one: another branch, not the constrained equilibrium perturbed", fscale))
+    return _at_rest(mech, "penalty", q, op.u, op.t, lam, T, iterations, start, tol, max_iter, rank_tol,
+                    {"alpha": Xi.tolist(), "omega": np.sqrt(Omega).tolist()})
+
+
+#: Largest displacement of a penalty equilibrium from the constrained one, relative to the mechanism's
+#: size (:func:`_relative_displacement`); more means the penalty is so soft that it found another branch.
+MAX_DISPLACEMENT = 0.1
+
+
+def _relative_displacement(mech, op, q) -> float:
+    """max_j |q_j − q0_j| / (|q0_j| + L), L a length of the mechanism: the largest (|Φ_q| |q0|)_i / ‖∇Φ_i‖₁."""
+    T = first_order_terms(mech, np.array(op.q), np.zeros(mech.n), op.u, op.t, op.lam)
+    A = abs(T.phi_q)
+    grad = np.asarray(A.sum(axis=1)).ravel()
+    lengths = (A @ np.abs(op.q))[grad > 0] / grad[grad > 0]
+    L = float(lengths.max()) if lengths.size and lengths.max() > 0 else 1.0
+    return float(np.max(np.abs(q - op.q) / (np.abs(op.q) + L)))
 
 
 #: Penalty continuation: when Newton from the constrained equilibrium fails, solve at αω² times these
@@ -469,7 +516,7 @@ CONTINUATION = (1e6, 1e4, 1e2, 1.0)
 def _penalty_failure(mech, op, k, failure, fscale) -> str:
     """A message naming the real cause of a failed penalty equilibrium: a penalty too soft or too stiff."""
     T = first_order_terms(mech, np.array(op.q), np.zeros(mech.n), op.u, op.t, op.lam)
-    physical = float(abs(T.f_q - T.H).max()) or fscale
+    physical = float(abs(T.f_q - T.H).max()) or float(fscale.max())
     penalty = float(abs(gram(T.phi_q, k)).max())
     ratio = penalty / physical
     if ratio > 1e10:

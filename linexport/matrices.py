@@ -24,7 +24,8 @@ from threadpoolctl import ThreadpoolController
 from .errors import ConvergenceError, FallbackWarning
 
 __all__ = ["DENSE_MAX", "use_dense", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
-           "first_order_pencil", "block", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq"]
+           "first_order_pencil", "block", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
+           "Factorization", "factorize"]
 
 #: Largest matrix dimension solved with dense LAPACK rather than SuperLU.
 DENSE_MAX = 800
@@ -210,44 +211,85 @@ def solve(A, B) -> np.ndarray:
 _LSMR_SOLVED = (1, 2)
 
 
-def solve_or_lstsq(J, rhs: np.ndarray, rcond_min: float = 1e-12) -> np.ndarray:
-    """Solve J x = rhs by LU; if J is (numerically) singular, a minimum-norm least-squares x.
+class Factorization:
+    """A reusable solver for J x = b: LU where J is regular, the minimum-norm least-squares x where not.
 
-    J is first equilibrated (:func:`equilibrate`), so that badly scaled but
-    regular systems — stiffness 1e8 beside unit constraint rows — are not
-    mistaken for singular ones.  Up to :data:`DENSE_MAX` rows: LU with
-    LAPACK's reciprocal condition estimate of the scaled matrix; below
-    machine precision the SVD-based minimum-norm solution (``rcond_min``
-    relative cut-off) is returned — the intended step at a singular
-    configuration.  Larger J: sparse LU (SuperLU); a singular factor falls
-    back to LSMR with a :class:`~linexport.FallbackWarning`, and LSMR's exit
-    status is checked (:class:`~linexport.ConvergenceError` if it did not
-    reach a least-squares solution).
+    Made by :func:`factorize`; ``column_scale`` is the equilibration's column scaling c (x = c ∘ y
+    for the balanced unknowns y), which also gives the unknowns' natural units.
     """
-    r, c = equilibrate(J)
-    b = r * rhs
-    if not use_dense(J.shape[0]):
-        Js = sp.csc_array(sp.diags_array(r) @ to_csc(J) @ sp.diags_array(c))
-        try:
-            y = spla.splu(Js).solve(b)
-            if np.all(np.isfinite(y)):
-                return c * y
-        except RuntimeError:
-            pass
-        y, istop, itn, normr = spla.lsmr(Js, b, atol=1e-14, btol=1e-14, maxiter=10 * Js.shape[0])[:4]
+
+    def __init__(self, J, rcond_min: float):
+        self.shape = J.shape
+        self.row_scale, self.column_scale = equilibrate(J)
+        r, c = self.row_scale, self.column_scale
+        self._lu = self._svd = self._lsmr = None
+        if not use_dense(J.shape[0]):
+            Js = sp.csc_array(sp.diags_array(r) @ to_csc(J) @ sp.diags_array(c))
+            try:
+                lu = spla.splu(Js)
+                # LAPACK's rcond test, for SuperLU: Hager-Higham's 1-norm estimate of the inverse
+                inverse = spla.LinearOperator(Js.shape, matvec=lu.solve, rmatvec=lambda x: lu.solve(x, trans="T"),
+                                              dtype=float)
+                rcond = 1.0 / (spla.norm(Js, 1) * spla.onenormest(inverse))
+                if np.isfinite(rcond) and rcond > np.finfo(float).eps:
+                    self._lu = ("sparse", lu)
+            except RuntimeError:
+                pass
+            if self._lu is None:
+                self._lsmr = Js
+            return
+        Jd = r[:, None] * to_dense(J) * c[None, :]
+        with one_blas_thread():
+            lu, piv, info = sla.lapack.dgetrf(Jd)
+            if info == 0:
+                rcond, _ = sla.lapack.dgecon(lu, np.linalg.norm(Jd, 1), norm="1")
+                if rcond > np.finfo(float).eps:  # ill-conditioned (stiff) but regular: LU is backward stable
+                    self._lu = ("dense", (lu, piv))
+                    return
+            U, sv, Vt = sla.svd(Jd, full_matrices=False, check_finite=False)
+        keep = sv > rcond_min * (sv[0] if sv.size else 0.0)
+        self._svd = (U[:, keep], sv[keep], Vt[keep])
+
+    @property
+    def singular(self) -> bool:
+        """Whether J was numerically singular (the solutions are minimum-norm least-squares ones)."""
+        return self._lu is None
+
+    def __call__(self, rhs: np.ndarray) -> np.ndarray:
+        r, c = self.row_scale, self.column_scale
+        b = r * np.asarray(rhs, dtype=float)
+        if self._lu is not None:
+            kind, lu = self._lu
+            if kind == "sparse":
+                return c * lu.solve(b)
+            with one_blas_thread():
+                return c * sla.lu_solve(lu, b, check_finite=False)
+        if self._svd is not None:
+            U, sv, Vt = self._svd
+            return c * (Vt.T @ ((U.T @ b) / sv))
+        y, istop, itn, normr = spla.lsmr(self._lsmr, b, atol=1e-14, btol=1e-14, maxiter=10 * self.shape[0])[:4]
         if istop not in _LSMR_SOLVED:
-            raise ConvergenceError(f"a singular sparse system of size {Js.shape[0]} could not be solved: LSMR "
+            raise ConvergenceError(f"a singular sparse system of size {self.shape[0]} could not be solved: LSMR "
                                    f"stopped with code {istop} after {itn} iterations, residual {normr:.3e}")
-        warnings.warn(f"a sparse system of size {Js.shape[0]} is singular; its minimum-norm least-squares "
+        warnings.warn(f"a sparse system of size {self.shape[0]} is singular; its minimum-norm least-squares "
                       f"solution was taken by LSMR ({itn} iterations, residual {normr:.3e})",
-                      FallbackWarning, stacklevel=2)
+                      FallbackWarning, stacklevel=3)
         return c * y
-    Jd = r[:, None] * to_dense(J) * c[None, :]
-    with one_blas_thread():
-        lu, piv, info = sla.lapack.dgetrf(Jd)
-        if info == 0:
-            rcond, _ = sla.lapack.dgecon(lu, np.linalg.norm(Jd, 1), norm="1")
-            if rcond > np.finfo(float).eps:  # ill-conditioned (stiff) but regular: LU is backward stable
-                return c * sla.lu_solve((lu, piv), b, check_finite=False)
-        y, *_ = sla.lstsq(Jd, b, cond=rcond_min, lapack_driver="gelsd", check_finite=False)
-    return c * y
+
+
+def factorize(J, rcond_min: float = 1e-12) -> Factorization:
+    """A :class:`Factorization` of J (equilibrated first, so that badly scaled but regular systems —
+    stiffness 1e8 beside unit constraint rows — are not mistaken for singular ones).
+
+    Up to :data:`DENSE_MAX` rows: LU with LAPACK's reciprocal condition estimate of the scaled matrix;
+    below machine precision the SVD-based minimum-norm solution (``rcond_min`` relative cut-off) — the
+    intended step at a singular configuration.  Larger J: sparse LU (SuperLU); a singular factor falls
+    back to LSMR with a :class:`~linexport.FallbackWarning`, and LSMR's exit status is checked
+    (:class:`~linexport.ConvergenceError` if it did not reach a least-squares solution).
+    """
+    return Factorization(J, rcond_min)
+
+
+def solve_or_lstsq(J, rhs: np.ndarray, rcond_min: float = 1e-12) -> np.ndarray:
+    """Solve J x = rhs once (:func:`factorize`): LU, or the minimum-norm least-squares x if J is singular."""
+    return factorize(J, rcond_min)(rhs)

@@ -392,13 +392,14 @@ def _build_projected(rows: tuple[int, ...], dependent: tuple[int, ...], independ
         f = graph.f_fun(q, qd, u, p, t)
         H1 = ca.mtimes(R.T, ca.mtimes(M, qdd) - f)
         K_r = ca.mtimes(jacobian(H1, q), R)
-        outs = [H1, K_r, jacobian(H1, zd), jacobian(H1, zdd), -jacobian(H1, u), R, qd, qdd]
+        V = ca.mtimes(jacobian(qd, q), R)  # ∂q̇/∂z at fixed ż: how the velocities follow the configuration
+        outs = [H1, K_r, jacobian(H1, zd), jacobian(H1, zdd), -jacobian(H1, u), R, qd, qdd, V]
         return ca.Function(
             "projected_terms",
             [q, zd, zdd, u, p, t],
             outs,
             ["q", "zd", "zdd", "u", "p", "t"],
-            ["H1", "K_r", "C_r", "M_r", "F_r", "R", "qd", "qdd"],
+            ["H1", "K_r", "C_r", "M_r", "F_r", "R", "qd", "qdd", "V"],
         )
 
     return build

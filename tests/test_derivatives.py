@@ -132,7 +132,7 @@ def test_projected_terms_fourbar_closed_form():
         return I * phdd + dV + N * c * dL**2 * phd
 
     args = (np.array([phid]), np.array([phidd]), np.zeros(1), mech.parameter_values, 0.0)
-    H1, K, C, M, F, R, qd, qdd = fun(q, *args)
+    H1, K, C, M, F, R, qd, qdd, V = fun(q, *args)
     assert H1.item() == pytest.approx(closed(phi0, phid, phidd), rel=1e-12)
     h = 1e-6
     assert K.toarray().item() == pytest.approx((closed(phi0 + h, phid, phidd) - closed(phi0 - h, phid, phidd)) / (2 * h),

@@ -131,11 +131,17 @@ def test_nearest_modes_and_sort_order():
 
 
 def test_finite_mask():
-    alpha = np.array([1.0, 2.0, 1.0, 3.0])
-    beta = np.array([1.0, 1.0, 1e-14, 0.0])
-    assert eigen.finite_mask(alpha, beta).tolist() == [True, True, False, False]
-    assert eigen.finite_mask(alpha, beta, 3).tolist() == [True, True, True, False]
-    assert eigen.finite_mask(alpha[:2], beta[:2]).tolist() == [True, True]  # no gap: all finite
+    alpha = np.array([1.0, 2.0, 1.0, 3.0, 1e7])
+    beta = np.array([1.0, 1.0, 1e-14, 0.0, 1.0])
+    assert eigen.finite_mask(alpha, beta).tolist() == [True, True, False, False, True]
+    assert eigen.finite_mask(alpha, beta, 3).tolist() == [True, True, False, False, True]
+
+
+def test_descriptor_without_a_count_keeps_large_finite_eigenvalues():
+    """diag(1, 1, 0) s = diag(-1, -1e7, 1): eigenvalues -1, -1e7 and one infinite (a first-gap rule lost -1e7)."""
+    d = lx.descriptor(np.diag([1.0, 1.0, 0.0]), np.diag([-1.0, -1e7, 1.0]), np.ones((3, 1)), np.ones((1, 3)))
+    np.testing.assert_allclose(np.sort(d.finite_eigenvalues().real), [-1e7, -1.0], rtol=1e-12)
+    assert d.to_statespace().nstates == 2
 
 
 def test_bad_requests_are_clear_errors():

@@ -158,12 +158,12 @@ def test_penalty_equilibrium_full_grid(gallery_points, alpha):
         points[f"fourbar N={N}"] = (m, lx.static_equilibrium(m))
     m = flexible_pendulum.build(n_p=50)
     points["pendulum n_p=50"] = (m, lx.static_equilibrium(m))
-    converged = 0
     for key, (mech, op) in points.items():
         for xi in XIS:
             for omega in OMEGAS:
-                converged += penalty_case(mech, op, alpha, xi, omega) is not None
-    assert converged >= (len(points) * 9 if alpha >= 1e4 else 1)
+                pen = penalty_case(mech, op, alpha, xi, omega)
+                # measured: only penalties softer than alpha omega^2 = 1e6 fail (with the documented cause)
+                assert pen is not None or alpha * omega**2 < 1e6, (key, alpha, xi, omega)
 
 
 def test_singular_guess_gets_a_hint():

@@ -108,3 +108,18 @@ def test_rounding_noise_is_not_scaled_into_a_direction():
     assert r[0] == 1.0 and c[0] == 1.0
     step = mx.solve_or_lstsq(J, np.array([0.0, 19.62]))
     np.testing.assert_allclose(step, [0.0, -19.62e-8], atol=1e-15)
+
+
+def test_nearly_singular_sparse_system_is_treated_as_singular():
+    """A KKT matrix whose two constraint rows agree to 1e-15: SuperLU factors it and gave lambda ~ 6e14; the
+    1-norm condition estimate sends it to the minimum-norm solution (0.5, 0.5), with a FallbackWarning."""
+    n = mx.DENSE_MAX + 100
+    G = np.zeros((2, n - 2))
+    G[0, 0], G[1, 0] = 1.0, 1.0 + 1e-15
+    K = sp.block_array([[sp.identity(n - 2, format="csc"), sp.csc_array(G).T], [sp.csc_array(G), None]],
+                       format="csc")
+    b = np.zeros(n)
+    b[0] = 1.0
+    with pytest.warns(lx.FallbackWarning, match="minimum-norm"):
+        x = mx.solve_or_lstsq(K, b)
+    np.testing.assert_allclose(x[-2:], [0.5, 0.5], atol=1e-6)

@@ -173,3 +173,59 @@ def test_over_stiff_penalty_is_flagged():
     with pytest.warns(lx.AccuracyWarning, match="penalty mass"):
         lin = lx.linearize(mech, op, "ucs", alpha=1e6)
     assert "penalty-mass" in [n.kind for n in lin.notes]
+
+
+def test_mcs_velocity_output_at_a_moving_point():
+    """The output map of MCS at a moving point: dq'/dz at fixed z' enters (yd = y' of the swinging bar, whose
+    y follows x on the moving circle), checked against central differences of the closed-form velocity."""
+    import math
+
+    from mechanisms import A, RADIUS, W
+
+    mech = swinging_bar()
+    mech = mech.with_outputs({"yd": mech.symbols.qd[1]})
+    q, qd, t = swinging_bar_state()
+    lin = lx.linearize(mech, lx.operating_point(mech, q, qd, t=t), "mcs", independent=("x", "th"))
+
+    def yd(x, xd):  # the velocity constraint of (x - A sin Wt)^2 + y^2 = R^2 solved for y', y < 0
+        xc = A * math.sin(W * t)
+        y = -math.sqrt(RADIUS**2 - (x - xc) ** 2)
+        return -(x - xc) * (xd - A * W * math.cos(W * t)) / y
+
+    h = 1e-6
+    C = lin.output_map([mech.outputs.index("yd")])[0]  # states x, th, x_dot, th_dot
+    assert C[0] == pytest.approx((yd(q[0] + h, qd[0]) - yd(q[0] - h, qd[0])) / (2 * h), rel=1e-7)
+    assert C[2] == pytest.approx((yd(q[0], qd[0] + h) - yd(q[0], qd[0] - h)) / (2 * h), rel=1e-7)
+    assert C[1] == 0.0 and C[3] == 0.0
+
+
+def test_ucs_general_formulas_at_rest_use_the_penalty_equilibrium():
+    """formulas='general' changes the formulas, not the point: UCS still moves to its penalty equilibrium."""
+    mech = fourbar.build(N=5)
+    op = lx.static_equilibrium(mech)
+    a = lx.linearize(mech, op, "ucs").eigenvalues()
+    b = lx.linearize(mech, op, "ucs", formulas="general").eigenvalues()
+    np.testing.assert_allclose(b, a, rtol=1e-7)  # the penalty terms magnify rounding by alpha omega^2 = 1e8
+
+
+def test_penalty_point_of_other_parameters_is_refused():
+    mech = fourbar.build(N=2)
+    op = lx.static_equilibrium(mech)
+    pen = lx.penalty_equilibrium(mech, op, alpha=1e4, omega=10.0)
+    with pytest.raises(lx.MethodError, match="penalty equilibrium of other penalty parameters"):
+        lx.linearize(mech, pen, "ucs", alpha=1e6)
+    assert lx.linearize(mech, pen, "ucs", alpha=1e4).operating_point is pen
+
+
+def test_ucs_away_from_equilibrium_keeps_the_geometric_stiffness():
+    """At rest 0.2 rad from equilibrium (accelerating), UCS linearizes its own ODE at its own acceleration: the
+    penalty forces then carry the multipliers (they vanished with the constrained acceleration, and UCS gave
+    3.35 rad/s against 2.725).  The frozen-time frequencies of the formulations still differ by O(q''), here
+    0.7 %, and do not depend on alpha."""
+    mech = fourbar.build(N=1)
+    phi0 = lx.static_equilibrium(mech).q[-1]
+    st = lx.operating_point(mech, fourbar.configuration(1, phi0 + 0.2))
+    ref = np.abs(lx.linearize(mech, st, "rcs").eigenvalues())
+    s = [np.abs(lx.linearize(mech, st, "ucs", alpha=a).eigenvalues()) for a in (1e6, 1e8)]
+    np.testing.assert_allclose(s[0], ref, rtol=1e-2)
+    np.testing.assert_allclose(s[1], s[0], rtol=1e-5)

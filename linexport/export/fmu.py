@@ -254,6 +254,13 @@ def export_nonlinear_fmu(mech, path, *, op=None, overwrite: bool = False, name: 
     from ..errors import LinexportError
     from ..linearize import get_method, penalty_ode
 
+    from ..equilibrium import OperatingPoint
+    from ..model import Mechanism
+
+    if not isinstance(mech, Mechanism):
+        raise ExportError(f"nonlinear FMU export: expected a linexport.Mechanism, received {type(mech).__name__}")
+    if op is not None and not isinstance(op, OperatingPoint):
+        raise ExportError(f"nonlinear FMU export: op: expected an OperatingPoint, received {type(op).__name__}")
     path = _check_target(path, overwrite)
     g = mech.graph
     if ca.depends_on(ca.vertcat(g.f, g.phi, g.h), g.t):

@@ -122,5 +122,5 @@ def linearize(
         coordinates=mech.coordinates, options=MappingProxyType(opts.as_dict()), terms=terms, n=mech.n, m=mech.m,
         dof=dof, spectrum=spec, residuals=MappingProxyType(residuals), times=MappingProxyType(times),
         notes=tuple(notes), inputs=mech.inputs, outputs=mech.outputs, y0=y0, Cq=Cq, Cqd=Cqd, Du=Du, Clam=Clam,
-        lambda_outputs=tuple(sorted(mech.graph.lambda_outputs)),
+        lambda_outputs=tuple(sorted(mech.graph.lambda_outputs)), method_object=meth,
     )

@@ -125,7 +125,7 @@ class MCS(Method):
         if opts.basis == "partition" and general:
             fun = projected_function(mech, part.rows, part.dependent, part.independent)
             idx = list(part.independent)
-            H1, K, C, M, F, R, qd, _ = fun(op.q, op.qd[idx], op.qdd[idx], op.u, mech.parameter_values, op.t)
+            H1, K, C, M, F, R, qd, _, V = fun(op.q, op.qd[idx], op.qdd[idx], op.u, mech.parameter_values, op.t)
             residuals = {"H1": float(np.linalg.norm(H1, np.inf)),
                          "velocity_reconstruction": float(np.linalg.norm(qd - op.qd, np.inf))}
         else:
@@ -138,13 +138,15 @@ class MCS(Method):
             C = -congruence(R, T.f_qd)
             M = congruence(R, T.M)
             F = congruence(R, sp.identity(n, format="csc"), T.f_u)
+            V = None  # at rest the velocities do not follow the configuration
             residuals = {}
         Phi_r = T.phi_q[list(rows)] if r < m else T.phi_q
         residuals["projection"] = float(abs(Phi_r @ R).max()) if r else 0.0
         return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
                            R=to_csc(R), Phi_q=to_csc(Phi_r), constraint_rows=tuple(rows),
                            constraint_rank=r, states=names, operating_point=op,
-                           residuals=MappingProxyType(residuals), notes=tuple(notes))
+                           residuals=MappingProxyType(residuals), notes=tuple(notes),
+                           V=None if V is None else to_csc(V))
 
 
 register_method(MCS())

@@ -103,6 +103,9 @@ class MethodTerms:
     notes : tuple of Note
     times : Mapping[str, float]
         Extra stages timed by the method (e.g. ``penalty_equilibrium``).
+    V : scipy.sparse.csc_array or None
+        δq̇ = V δx + R δẋ: ∂q̇/∂x at fixed ẋ (MCS at a moving point, where q̇ = R(q) ż + s(q, t));
+        None where it vanishes (at rest, or where x = q).
     """
 
     M: sp.csc_array
@@ -118,6 +121,7 @@ class MethodTerms:
     residuals: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     notes: tuple[Note, ...] = ()
     times: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    V: sp.csc_array | None = None
 
 
 class Method:
@@ -161,9 +165,10 @@ class Method:
         return (*terms.states, *(f"{s}_dot" for s in terms.states))
 
     def output_map(self, terms: MethodTerms, Cq, Cqd, Clam) -> np.ndarray:
-        """δy = C δstates (without the feedthrough): [∂h/∂q R, ∂h/∂q̇ R]."""
+        """δy = C δstates (without the feedthrough): [∂h/∂q R + ∂h/∂q̇ V, ∂h/∂q̇ R]."""
         R = terms.R
-        return np.hstack([to_dense(Cq @ R), to_dense(Cqd @ R)])
+        Cx = to_dense(Cq @ R) + (0.0 if terms.V is None else to_dense(Cqd @ terms.V))
+        return np.hstack([Cx, to_dense(Cqd @ R)])
 
     def classifier(self, terms: MethodTerms, dof: int) -> Classifier:
         """How spurious eigenvalues are told apart: none for an ODE in independent coordinates."""

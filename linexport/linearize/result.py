@@ -25,7 +25,7 @@ from ..eigen import Spectrum
 from ..equilibrium import OperatingPoint
 from ..errors import MethodError, Note
 from ..matrices import to_dense
-from .method import Method, MethodTerms, get_method
+from .method import Method, MethodTerms
 
 __all__ = ["Linearization"]
 
@@ -71,6 +71,9 @@ class Linearization:
     lambda_outputs : tuple of str
         Outputs that depend on the multipliers (reaction forces): only methods
         with multiplier states (RCS) give them.
+    method_object : Method
+        The method that made this result (asked for its pencil, states, output map and realizations, so
+        a result keeps working whatever is registered later).
     """
 
     method: str
@@ -94,6 +97,7 @@ class Linearization:
     Du: sp.csc_array
     Clam: sp.csc_array
     lambda_outputs: tuple[str, ...]
+    method_object: Method
 
     # -- the method's terms, by name ------------------------------------------------------------
     @property
@@ -145,11 +149,6 @@ class Linearization:
     def operating_point(self) -> OperatingPoint:
         """The point linearized about (UCS at a static point: the penalty equilibrium)."""
         return self.terms.operating_point
-
-    @property
-    def method_object(self) -> Method:
-        """The registered :class:`Method` that made this result."""
-        return get_method(self.method)
 
     # -- first-order forms ---------------------------------------------------------------------
     def eigenvalues(self) -> np.ndarray:

@@ -21,6 +21,7 @@ moving point the general Eq. 15 is obtained by differentiating H3 exactly.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import NamedTuple
@@ -32,10 +33,11 @@ import scipy.sparse as sp
 from ..eigen import Classifier
 from ..equilibrium import penalty_equilibrium
 from ..errors import AccuracyWarning, MethodError, note
-from ..matrices import gram, to_csc
+from ..matrices import gram, solve, to_csc, to_dense
 from ..model import Mechanism
 from ..terms import first_order_terms, penalty_casadi_function, penalty_first_order_terms, penalty_function
 from .method import Method, MethodOptions, MethodTerms, check_number, register_method
+from .partition import independent_rows
 
 __all__ = ["PenaltyMatrices", "UCS", "UCSOptions", "penalty_ode"]
 
@@ -102,11 +104,23 @@ class UCS(Method):
     def terms(self, mech, op, opts, general):
         pm = opts.matrices(mech.m)
         times = {}
-        if not general and opts.penalty_equilibrium and op.kind != "penalty":
+        if op.kind == "penalty" and (op.options.get("alpha") != list(pm.Xi)
+                                     or op.options.get("omega") != list(np.sqrt(pm.Omega))):
+            raise MethodError("this operating point is the penalty equilibrium of other penalty parameters "
+                              f"(alpha={op.options.get('alpha')}, omega={op.options.get('omega')}); pass the "
+                              "constrained equilibrium, or the same alpha and omega")
+        if op.static and opts.penalty_equilibrium and op.kind != "penalty":
             op = penalty_equilibrium(mech, op, alpha=opts.alpha, omega=opts.omega, rank_tol=opts.rank_tol)
             times["penalty_equilibrium"] = op.seconds
         notes = []
-        if not general:
+        if not op.static:
+            # the penalty ODE's own acceleration at this state: H3 = M_p q'' + H3(q'' = 0) = 0.  With the
+            # constrained q'' (Φ'' = 0) the penalty forces would vanish at Φ = 0 and with them the geometric
+            # stiffness λ ∇²Φ that the real constraint forces carry
+            fun = penalty_function(mech)
+            H3_0, _, _, M_p, _, _ = fun(op.q, op.qd, np.zeros(mech.n), op.u, mech.parameter_values, op.t, *pm)
+            op = dataclasses.replace(op, qdd=_frozen(solve(M_p, -H3_0)))
+        if not general and op.static:
             T, lam = penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, pm.Xi * pm.Omega)
             G = T.phi_q
             penalty_mass = gram(G, pm.Xi)
@@ -121,18 +135,25 @@ class UCS(Method):
                 notes.append(note("penalty-mass", f"the penalty mass Φ_qᵀΞΦ_q exceeds M by {ratio:.1e}: double "
                                   "precision leaves few correct digits in the UCS eigenvalues; lower alpha (it has "
                                   "the units of the constraints)", AccuracyWarning, stacklevel=4))
-        else:
+        else:  # Eq. 15 at the penalty formulation's own state (q'' = 0 at its equilibrium)
             H3, K, C, M, F, _ = penalty_function(mech)(op.q, op.qd, op.qdd, op.u, mech.parameter_values, op.t, *pm)
             G = first_order_terms(mech, op.q, op.qd, op.u, op.t, np.zeros(mech.m)).phi_q
             residuals = {"H3": float(np.linalg.norm(H3, np.inf))}
+        rank = len(independent_rows(to_dense(G), opts.rank_tol))
         return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
                            R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(G),
-                           constraint_rows=tuple(range(mech.m)), constraint_rank=op.constraint_rank,
+                           constraint_rows=tuple(range(mech.m)), constraint_rank=rank,
                            states=mech.coordinates, operating_point=op, residuals=MappingProxyType(residuals),
                            notes=tuple(notes), times=MappingProxyType(times))
 
     def classifier(self, terms, dof):
         return Classifier.velocity_constraint(2 * dof, terms.Phi_q, terms.M.shape[0])
+
+
+def _frozen(x) -> np.ndarray:
+    a = np.array(x, dtype=float)
+    a.flags.writeable = False
+    return a
 
 
 def penalty_ode(mech: Mechanism, options: UCSOptions | None = None) -> ca.Function:
@@ -144,6 +165,8 @@ def penalty_ode(mech: Mechanism, options: UCSOptions | None = None) -> ca.Functi
     nonlinear FMU exporter.  For MX graphs the solve is a CasADi linear-solver
     node (QR), which code generation supports.
     """
+    if not isinstance(mech, Mechanism):
+        raise MethodError(f"penalty_ode: expected a linexport.Mechanism, received {type(mech).__name__}")
     opts = options if options is not None else UCSOptions()
     if not isinstance(opts, UCSOptions):
         raise MethodError(f"penalty_ode: expected UCSOptions, received {type(opts).__name__}")

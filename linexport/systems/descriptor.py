@@ -38,7 +38,10 @@ __all__ = ["DescriptorSystem", "descriptor"]
 
 
 def _frozen(x):
-    a = np.array(to_dense(x), dtype=float)
+    try:
+        a = np.array(to_dense(x), dtype=float)
+    except (TypeError, ValueError):
+        raise MethodError(f"descriptor: expected real matrices, received {type(x).__name__}") from None
     a.flags.writeable = False
     return a
 
@@ -81,10 +84,19 @@ class DescriptorSystem:
 
     def frequency_response(self, omega) -> np.ndarray:
         """G(jω) = C (jωE − A)⁻¹ B + D, shape (len(omega), outputs, inputs)."""
-        omega = np.atleast_1d(np.asarray(omega, dtype=float))
+        try:
+            omega = np.atleast_1d(np.asarray(omega, dtype=float)).ravel()
+        except (TypeError, ValueError):
+            raise MethodError(f"frequency_response: expected real frequencies [rad/s], received {omega!r}") from None
+        if not np.all(np.isfinite(omega)):
+            raise MethodError("frequency_response: expected finite frequencies")
         out = np.empty((omega.size, self.C.shape[0], self.B.shape[1]), dtype=complex)
         for i, w in enumerate(omega):
-            out[i] = self.C @ np.linalg.solve(1j * w * self.E - self.A, self.B) + self.D
+            try:
+                out[i] = self.C @ np.linalg.solve(1j * w * self.E - self.A, self.B) + self.D
+            except np.linalg.LinAlgError:
+                raise MethodError(f"frequency_response: jωE − A is singular at ω = {w:g} rad/s (a pole on the "
+                                  "imaginary axis)") from None
         return out
 
     def to_statespace(self, dt: float | None = None, modes: int | None = None, sigma: complex = 0.0):
@@ -148,8 +160,12 @@ class DescriptorSystem:
                                       "(outputs respond to derivatives of the inputs)")
         else:
             B1, C1, D = Bq, Cz, self.D
-        A_ss = np.linalg.solve(E11, A11)
-        B_ss = np.linalg.solve(E11, B1)
+        try:
+            A_ss = np.linalg.solve(E11, A11)
+            B_ss = np.linalg.solve(E11, B1)
+        except np.linalg.LinAlgError:
+            raise MethodError(f"the descriptor system's finite part is singular: n_finite = {self.n_finite} does not "
+                              "match its pencil") from None
         sys = named_statespace(A_ss, B_ss, C1, D, [f"x{i}" for i in range(nf)], self.inputs, self.outputs)
         return finish_statespace(sys, dt, {**self.metadata, "reduction": "qz"})
 
@@ -164,6 +180,13 @@ def descriptor(E, A, B, C, D=None, *, states=None, inputs=None, outputs=None, n_
                            (D, (ny, nu), "D")):
         if M.shape != shape:
             raise MethodError(f"descriptor {what}: expected shape {shape}, received {M.shape}")
+    for M, what in ((E, "E"), (A, "A"), (B, "B"), (C, "C"), (D, "D")):
+        if not np.all(np.isfinite(M)):
+            raise MethodError(f"descriptor {what}: expected finite entries")
+    if n_finite is not None and (isinstance(n_finite, bool) or not isinstance(n_finite, (int, np.integer))
+                                 or not 0 <= n_finite <= n):
+        raise MethodError(f"descriptor n_finite: expected an integer from 0 to {n} (the states), "
+                          f"received {n_finite!r}")
     names = []
     for given, size, prefix in ((states, n, "x"), (inputs, nu, "u"), (outputs, ny, "y")):
         given = tuple(given) if given is not None else tuple(f"{prefix}{i}" for i in range(size))

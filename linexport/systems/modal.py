@@ -25,7 +25,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..eigen import REAL_TOL, Classifier, eigenpairs
+from ..eigen import PAIR_TOL, REAL_TOL, Classifier, eigenpairs
 from ..errors import MethodError
 from ..matrices import to_csc, to_dense
 from .statespace import Realization
@@ -82,7 +82,7 @@ def modal_realization(E, A, B, C, D, k: int, classifier: Classifier | None = Non
             done.add(j)
         else:
             beta = (np.conj(w) @ B) / (np.conj(w) @ (E @ x))
-            partner = [p for p in range(s.size) if p not in done and p != j and abs(s[p] - np.conj(v)) < 1e-6 * abs(v)]
+            partner = [p for p in range(s.size) if p not in done and p != j and abs(s[p] - np.conj(v)) < PAIR_TOL * abs(v)]
             done.update([j, *partner[:1]])
             blocks_A.append(np.array([[v.real, -v.imag], [v.imag, v.real]]))
             rows_B.append(np.vstack([beta.real, beta.imag]))
