@@ -63,7 +63,7 @@ def pendulum_case(n_p: int, repeats: int = 3, modes: int = 8) -> dict:
         samples, lin = [], None
         for _ in range(repeats):
             t1 = time.perf_counter()
-            lin = linearize(mech, op, meth, eigs=modes, **opts)
+            lin = linearize(mech, op, meth, eigs=modes, bounds=False, **opts)
             samples.append(time.perf_counter() - t1)
         s = lin.eigenvalues()
         out["methods"][meth] = {"first_s": samples[0], "median_s": statistics.median(samples),
@@ -83,7 +83,7 @@ def _blas_threads_dense(n_p: int = 25, repeats: int = 5) -> dict:
         samples = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            linearize(mech, op, "rcs")
+            linearize(mech, op, "rcs", bounds=False)
             samples.append(time.perf_counter() - t0)
         return statistics.median(samples)
 
@@ -106,14 +106,14 @@ def bench(repeats: int = 21, pendulum_sizes=PENDULUM_SIZES, show_progress: bool 
         bar.set_postfix_str(f"four-bar N = {N}")
         mech = fourbar.build(N=N)
         op = static_equilibrium(mech)
-        ref = linearize(mech, op, "mcs", **FOURBAR_OPTIONS["mcs"]).eigenvalues()
+        ref = linearize(mech, op, "mcs", bounds=False, **FOURBAR_OPTIONS["mcs"]).eigenvalues()
         row = {"N": N, "n": mech.n, "ms": {}, "ms_1thread": {}, "error": {}}
         for meth in METHODS:
             opts = FOURBAR_OPTIONS[meth]
             row["ms"][meth] = 1e3 * time_linearize(mech, op, meth, repeats, **opts)
             with threadpool_limits(1):
                 row["ms_1thread"][meth] = 1e3 * time_linearize(mech, op, meth, repeats, **opts)
-            s = linearize(mech, op, meth, **opts).eigenvalues()
+            s = linearize(mech, op, meth, bounds=False, **opts).eigenvalues()
             row["error"][meth] = float(np.max(np.abs(s - ref)))
         t0 = time.perf_counter()
         fourbar.build(N=N)

@@ -122,7 +122,8 @@ def _linearize(args) -> dict:
             "solver": lin.spectrum.solver,
             "separation": lin.spectrum.separation if np.isfinite(lin.spectrum.separation) else None,
             "options": dict(lin.options),
-            "stability": _stability(_complex_pairs(lin.eigenvalues())).split(" (")[0],
+            "eigenvalue_bounds": [float(b) for b in lin.eigenvalue_bounds],
+            "stability": _stability(_complex_pairs(lin.eigenvalues()), list(lin.eigenvalue_bounds)).split(" (")[0],
             "notes": [n.as_dict() for n in lin.notes], "times": times,
         })
         bar.update()
@@ -183,16 +184,20 @@ def _export(args) -> tuple[str, list]:
 UNSTABLE_TOL = 1e-8
 
 
-def _stability(eigenvalues) -> str:
-    """'stable', 'marginally stable (undamped)' or 'unstable equilibrium (...)' from [re, im] pairs."""
+def _stability(eigenvalues, bounds=None) -> str:
+    """'stable', 'marginally stable' or 'unstable equilibrium' from [re, im] pairs and their error bounds:
+    a real part counts as positive (negative) only beyond its bound, and beyond UNSTABLE_TOL of |s|."""
     if not eigenvalues:
         return "no eigenvalues computed"
-    worst = max(eigenvalues, key=lambda p: p[0])
     size = max(max(abs(complex(a, b)) for a, b in eigenvalues), 1.0)
-    if worst[0] > UNSTABLE_TOL * size:
-        return f"unstable equilibrium (eigenvalue {worst[0]:+.6g}{worst[1]:+.6g}i has a positive real part)"
-    if worst[0] >= -UNSTABLE_TOL * size:
-        return "marginally stable (eigenvalues on the imaginary axis: undamped)"
+    bounds = [0.0] * len(eigenvalues) if bounds is None else bounds
+    margin = [max(b, UNSTABLE_TOL * size) for b in bounds]
+    unstable = [(p, m) for p, m in zip(eigenvalues, margin) if p[0] > m]
+    if unstable:
+        (a, b), _ = max(unstable, key=lambda pm: pm[0][0])
+        return f"unstable equilibrium (eigenvalue {a:+.6g}{b:+.6g}i has a positive real part)"
+    if any(p[0] >= -m for p, m in zip(eigenvalues, margin)):
+        return "marginally stable (eigenvalues on the imaginary axis, within their error bounds: undamped)"
     return "stable (every eigenvalue in the left half-plane)"
 
 
@@ -221,7 +226,8 @@ def _print_linearize(doc: dict) -> None:
                          for a, b in r["eigenvalues"])
         ms = ", ".join(f"{k} {1e3 * v:.3f} ms" for k, v in r["times"].items())
         print(f"{r['method'].upper()}: n={r['n']} m={r['m']} dof={r['dof']}  eigenvalues: {vals}")
-        print(f"     {_stability(r['eigenvalues'])}")
+        print(f"     error bound {max(r['eigenvalue_bounds'], default=0.0):.1e}; "
+              f"{_stability(r['eigenvalues'], r['eigenvalue_bounds'])}")
         print(f"     spurious: {len(r['spurious'])} finite, {r['spurious_infinite']} infinite; {ms}")
         for note in r["notes"]:
             print(f"     note: {note['message']}")

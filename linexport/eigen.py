@@ -94,6 +94,8 @@ VIOLATION_GAP = 100.0
 VIOLATION_TOL = 1e-3
 #: |Im s| ≤ REAL_TOL · max(|s|, 1): a real eigenvalue (a mode of its own).
 REAL_TOL = 1e-9
+#: Rounding of the pencil's entries assumed by the error bounds, in ulps of its norm (:func:`error_bounds`).
+BOUND_ULPS = 16.0
 
 _SOLVERS = ("auto", "qz", "shift-invert")
 
@@ -176,6 +178,9 @@ class Spectrum:
         Right (A v = s E v) and left (wᴴA = s wᴴE) eigenvectors of the
         physical eigenvalues, columns in the same order, in the pencil's own
         (unscaled) coordinates; None unless asked for.
+    bounds : ndarray or None
+        An absolute error bound for each physical eigenvalue, same order
+        (:func:`error_bounds`); None unless asked for.
     """
 
     physical: np.ndarray
@@ -189,6 +194,37 @@ class Spectrum:
     sigma: complex | None = None
     right: np.ndarray | None = None
     left: np.ndarray | None = None
+    bounds: np.ndarray | None = None
+
+
+def error_bounds(A, E, s: np.ndarray, V: np.ndarray, W: np.ndarray) -> np.ndarray:
+    r"""First-order error bounds of computed eigenpairs of the pencil (A, E), componentwise.
+
+    For an eigenvalue s with right and left vectors v, w the first-order change under perturbations
+    δA, δE is wᴴ(δA − s δE)v / wᴴEv (Stewart & Sun, *Matrix Perturbation Theory*, VI.2).  With the
+    computed pair's residual r = A v − s E v (the solver's backward error) and a componentwise rounding
+    of the pencil's entries, |δA| ≤ u|A|, |δE| ≤ u|E| (u = :data:`BOUND_ULPS` · eps, the terms that
+    formed them),
+
+    .. math:: |\delta s| \le \frac{|w^{\mathrm H} r| + u\,|w|^{\mathrm T}(|A| + |s|\,|E|)\,|v|}
+              {|w^{\mathrm H} E v|} .
+
+    Componentwise, it does not charge a penalty stiffness of 1e8 to a mode that never sees it (a
+    normwise bound overstated UCS's rounding error 1e4-fold).
+    """
+    A, E = to_csc(A), to_csc(E)
+    u = BOUND_ULPS * np.finfo(float).eps
+    s = np.asarray(s, dtype=complex)
+    if s.size == 0:
+        return np.zeros(0)
+    AV, EV = A @ V, E @ V
+    Wc = np.conj(W)
+    denom = np.abs(np.sum(Wc * EV, axis=0))
+    residual = np.abs(np.sum(Wc * (AV - EV * s[None, :]), axis=0))
+    absV = np.abs(V)
+    rounding = u * np.sum(np.abs(W) * (abs(A) @ absV + (abs(E) @ absV) * np.abs(s)[None, :]), axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(denom > 0, (residual + rounding) / denom, np.inf)
 
 
 def sort_order(s: np.ndarray) -> np.ndarray:
@@ -381,8 +417,11 @@ def _classify(s, chord, V, cls: Classifier, c, partial: bool):
     return np.arange(s.size), np.zeros(0, int), np.inf, np.zeros(s.size)
 
 
-def _spectrum(s, keep, drop, sep, measure, cls, solver, k, sigma, V, W, r, c, right, left):
-    """The Spectrum of the physical eigenvalues ``s[keep]`` (k modes nearest sigma if k), sorted."""
+def _spectrum(s, keep, drop, sep, measure, cls, solver, k, sigma, V, W, r, c, right, left, bounds=None):
+    """The Spectrum of the physical eigenvalues ``s[keep]`` (k modes nearest sigma if k), sorted.
+
+    ``bounds`` = (As, Es): the equilibrated pencil, for :func:`error_bounds` (V, W then scaled vectors).
+    """
     phys = keep
     if not np.all(np.isfinite(s[phys])):
         raise ConvergenceError("infinite or undefined eigenvalues among the physical ones: the mass matrix is "
@@ -396,13 +435,14 @@ def _spectrum(s, keep, drop, sep, measure, cls, solver, k, sigma, V, W, r, c, ri
     phys = phys[sort_order(s[phys])]
     spurious = s[drop][sort_order(s[drop])]
     criterion = "shift-invert" if cls.kind == "infinite" and solver == "shift-invert" else cls.criterion
+    errs = None if bounds is None else error_bounds(*bounds, s[phys], V[:, phys], W[:, phys])
     return Spectrum(s[phys], spurious, cls.n_infinite, criterion, sep, measure[phys], solver, k,
                     None if k is None else sigma,
-                    c[:, None] * V[:, phys] if right else None, r[:, None] * W[:, phys] if left else None)
+                    c[:, None] * V[:, phys] if right else None, r[:, None] * W[:, phys] if left else None, errs)
 
 
 def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: complex = 0.0, *,
-               right: bool = False, left: bool = False, solver: str = "auto") -> Spectrum:
+               right: bool = False, left: bool = False, solver: str = "auto", bounds: bool = False) -> Spectrum:
     """Physical eigenvalues (and eigenvectors if asked) of the pencil (A, E), spurious ones set apart.
 
     Parameters
@@ -417,6 +457,9 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         Shift (default 0: the modes of smallest |s|).
     right, left : bool
         Return right and/or left eigenvectors of the physical eigenvalues.
+    bounds : bool
+        Also an error bound per physical eigenvalue (:func:`error_bounds`; needs both
+        eigenvectors, so it costs a QZ with vectors or a second, transposed Arnoldi run).
     solver : {"auto", "qz", "shift-invert"}
         See the module text for the automatic choice.
 
@@ -455,26 +498,30 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         raise MethodError("solver='shift-invert' computes k modes: pass eigs=k")
     As, Es, r, c = equilibrate_pencil(A, E, dense=solver == "qz")
     if solver == "qz":
-        alpha, beta, V, W = _qz(As, Es, right=right or cls.kind == "velocity-constraint", left=left, k=k)
+        alpha, beta, V, W = _qz(As, Es, right=right or bounds or cls.kind == "velocity-constraint",
+                                left=left or bounds, k=k)
         with np.errstate(divide="ignore", invalid="ignore"):
             s = alpha / beta
         keep, drop, sep, measure = _classify(s, chordal(alpha, beta), V, cls, c, partial=False)
-        return _spectrum(s, keep, drop, sep, measure, cls, "qz", k, sigma, V, W, r, c, right, left)
+        return _spectrum(s, keep, drop, sep, measure, cls, "qz", k, sigma, V, W, r, c, right, left,
+                         (As, Es) if bounds else None)
     # shift-invert: grow the number of eigenpairs until k physical modes are among them
     while nev < N - 2:
         s, V = _arnoldi(As, Es, nev, sigma)
         keep, drop, sep, measure = _classify(s, None, V, cls, c, partial=True)
         if nearest_modes(s[keep], k, sigma) is not None:
-            spec = _spectrum(s, keep, drop, sep, measure, cls, "shift-invert", k, sigma, V, None, r, c, right,
+            spec = _spectrum(s, keep, drop, sep, measure, cls, "shift-invert", k, sigma, V, None, r, c, True,
                              False)
-            if not left:
-                return spec
+            if not (left or bounds):
+                return spec if right else dataclasses.replace(spec, right=None)
             W = _left_by_arnoldi(As, Es, spec.physical, nev, sigma)
-            return dataclasses.replace(spec, left=r[:, None] * W)
+            errs = error_bounds(As, Es, spec.physical, spec.right / c[:, None], W) if bounds else None
+            return dataclasses.replace(spec, left=r[:, None] * W if left else None,
+                                       right=spec.right if right else None, bounds=errs)
         nev = 2 * nev
     # ARPACK needs nev < N - 2: the whole spectrum is cheaper
     if requested == "shift-invert":
         warnings.warn(f"solver='shift-invert': {k} modes need more eigenpairs than ARPACK can give for a pencil "
                       f"of size {N}; dense QZ was used (the result's solver says 'qz')", FallbackWarning,
                       stacklevel=2)
-    return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")
+    return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz", bounds=bounds)

@@ -33,7 +33,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .errors import ConvergenceError, OperatingPointError
-from .matrices import block, factorize, gram, solve_or_lstsq, to_dense
+from .matrices import block, equilibrate, factorize, gram, solve_or_lstsq, to_dense, use_dense
 from .terms import constraint_rates, first_order_terms, penalty_first_order_terms
 from .model import Mechanism
 
@@ -81,6 +81,13 @@ class OperatingPoint:
         Parameter values of the mechanism the point was computed for.
     options : Mapping
         Tolerances and settings used.
+    correction : ndarray or None
+        An estimate of the remaining error of q: the Newton correction −J⁻¹r at the solution (None for a
+        given state, which is exact by definition).  The eigenvalue bounds propagate it.
+    uncertainty : ndarray or None
+        How far q can be off along the Newton matrix's least determined direction: its smallest singular
+        vector times (residual + rounding floor) / σ_min, in the equilibrated units (large near a singular
+        configuration, where the equilibrium is ill-posed).  Also propagated by the eigenvalue bounds.
     """
 
     q: np.ndarray
@@ -98,6 +105,8 @@ class OperatingPoint:
     coordinates: tuple[str, ...]
     parameter_values: np.ndarray
     options: Mapping[str, object] = field(default_factory=dict)
+    correction: np.ndarray | None = None
+    uncertainty: np.ndarray | None = None
 
     @property
     def residual(self) -> float:
@@ -236,8 +245,9 @@ def _newton(
                                  f"{excess(res_new, J_new, x_new, tol):.3g} times the tolerance", x)
         units = solve.column_scale
         size0 = np.linalg.norm(step / units)
+        at_floor = excess(res, J, x, tol) <= 1.0
         t_step = 1.0
-        for _ in range(40):
+        for _ in range(1 if at_floor else 40):  # at the rounding floor only a full step is worth a try
             x_try = x + t_step * step
             res_try, J_try = residual(x_try)
             if np.all(np.isfinite(res_try)) and np.linalg.norm(solve(-res_try) / units) <= (1 - t_step / 4) * size0:
@@ -256,6 +266,26 @@ def _newton(
 
 #: Smallest per-equation scale, relative to the largest of its kind (see :func:`equation_scales`).
 SCALE_FLOOR = 1e-3
+
+
+def least_determined(J, res: np.ndarray, x: np.ndarray, nq: int) -> np.ndarray | None:
+    """The displacement of the first ``nq`` unknowns along J's smallest singular direction that a residual
+    of |r| + rounding floor allows (in the equilibrated J: (‖D_r(|r| + floor)‖ / σ_min) D_c v_min).
+
+    A well-conditioned equilibrium gets a displacement of the order of eps; near a singular configuration
+    it grows as 1/σ_min.  Systems above :data:`~linexport.matrices.DENSE_MAX` rows (an SVD is too costly)
+    return None.
+    """
+    if not use_dense(J.shape[0]) or J.shape[0] == 0:
+        return None
+    r, c = equilibrate(J)
+    Js = r[:, None] * to_dense(J) * c[None, :]
+    _, sv, Vt = np.linalg.svd(Js)
+    width = np.linalg.norm(r * (np.abs(res) + rounding_floor(J, x)))
+    if not sv[-1] > 0:
+        return None  # exactly singular: the minimum-norm solution is the one meant (Section 5.1)
+    direction = c * Vt[-1]
+    return (width / sv[-1]) * direction[:nq]
 
 
 def equation_scales(T, q: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -302,7 +332,7 @@ def _time(t) -> float:
 
 
 def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank_tol,
-             extra: Mapping[str, float] | None = None) -> OperatingPoint:
+             extra: Mapping[str, float] | None = None, correction=None, uncertainty=None) -> OperatingPoint:
     """The OperatingPoint of a static solution, with its residuals (T: the terms at q); ``extra`` options
     (the penalty parameters of a penalty equilibrium) are recorded beside the tolerances."""
     zero = _frozen(np.zeros(mech.n))
@@ -316,6 +346,8 @@ def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank
         constraint_rank=constraint_rank(T.phi_q, rank_tol), residuals=residuals, iterations=iterations,
         seconds=time.perf_counter() - start, coordinates=mech.coordinates, parameter_values=mech.parameter_values,
         options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol, **dict(extra or {})},
+        correction=None if correction is None else _frozen(correction),
+        uncertainty=None if uncertainty is None else _frozen(uncertainty),
     )
 
 
@@ -398,9 +430,18 @@ def static_equilibrium(
                 "stagnation": "; the Newton matrix is singular there (a singular configuration?): try another guess",
                 "iterations": ""}[exc.kind]
         raise ConvergenceError(str(exc) + hint) from None
+    # one polishing Newton step (kept if it lowers the residual), then the next correction as q's error
+    res, J = residual(x)
+    polished = x + factorize(J, rank_tol * 1e-3)(-res)
+    res_p, J_p = residual(polished)
+    if np.all(np.isfinite(res_p)) and np.max(np.abs(res_p) / np.concatenate([fscale, cscale])) <= \
+            np.max(np.abs(res) / np.concatenate([fscale, cscale])):
+        x, res, J = polished, res_p, J_p
     q = x[:n]
     T = terms(q, np.zeros(m))
     lam = min_norm_multipliers(T.phi_q, T.f, rank_tol)
+    correction = factorize(J, rank_tol * 1e-3)(-res)[:n]
+    uncertainty = least_determined(J, res, x, n)
     if m:
         _, phi_t, gamma = constraint_rates(mech, q, zero, t)  # at rest Φ̇ = Φ_t, and Φ_q q̈ = γ = −Φ̇_t
         if max(np.linalg.norm(phi_t, np.inf), np.linalg.norm(gamma, np.inf)) > math.sqrt(tol) * qscale:
@@ -408,7 +449,8 @@ def static_equilibrium(
                 f"static equilibrium of {mech.name!r}: the constraints move at t = {t:g} "
                 f"(|dPhi/dt| = {np.linalg.norm(phi_t, np.inf):.3e}), so the mechanism cannot be at rest; "
                 "linearize about a moving state from lx.operating_point instead")
-    return _at_rest(mech, "constrained", q, uu, t, lam, T, iterations, start, tol, max_iter, rank_tol)
+    return _at_rest(mech, "constrained", q, uu, t, lam, T, iterations, start, tol, max_iter, rank_tol,
+                    correction=correction, uncertainty=uncertainty)
 
 
 def penalty_equilibrium(
@@ -489,8 +531,11 @@ def penalty_equilibrium(
         raise ConvergenceError(_penalty_failure(
             mech, op, k, f"{what}: the equilibrium found lies {moved:.3g} (relative to the mechanism's size) away from "
             "the constrained one: another branch, not the constrained equilibrium perturbed", fscale))
+    J = T.f_q - T.H - gram(T.phi_q, k)
+    res = T.f - T.phi_q.T @ lam
+    correction = factorize(J, rank_tol * 1e-3)(-res)
     return _at_rest(mech, "penalty", q, op.u, op.t, lam, T, iterations, start, tol, max_iter, rank_tol,
-                    {"alpha": Xi.tolist(), "omega": np.sqrt(Omega).tolist()})
+                    {"alpha": Xi.tolist(), "omega": np.sqrt(Omega).tolist()}, correction)
 
 
 #: Largest displacement of a penalty equilibrium from the constrained one, relative to the mechanism's

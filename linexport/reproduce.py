@@ -68,13 +68,13 @@ def time_linearize(mech, op, method: str, repeats: int, eigs="all", **options) -
 
     The point each method linearizes about is computed once beforehand (for
     UCS its penalty equilibrium), as the paper's times exclude the
-    equilibrium computation.
+    equilibrium computation; error bounds are not computed (the paper has none).
     """
     op = linearize(mech, op, method, eigs=None, **options).operating_point
     samples = []
     for _ in range(repeats + 1):  # the first call builds and caches the CasADi functions
         t0 = time.perf_counter()
-        linearize(mech, op, method, eigs=eigs, **options)
+        linearize(mech, op, method, eigs=eigs, bounds=False, **options)  # the paper timed no error bounds
         samples.append(time.perf_counter() - t0)
     return statistics.median(samples[1:])
 
@@ -97,7 +97,7 @@ def reproduce(repeats: int = 21, show_progress: bool = False) -> dict:
         bar.set_postfix_str(f"Table 1, N = {N}")
         mech = fourbar.build(N=N)
         op = static_equilibrium(mech)
-        lins = {meth: linearize(mech, op, meth, **FOURBAR_OPTIONS[meth]) for meth in METHODS}
+        lins = {meth: linearize(mech, op, meth, bounds=False, **FOURBAR_OPTIONS[meth]) for meth in METHODS}
         s = {meth: _first(lin) for meth, lin in lins.items()}
         ours_phi = float(op.q[mech.index("phi")])
         row = {
@@ -126,7 +126,7 @@ def reproduce(repeats: int = 21, show_progress: bool = False) -> dict:
         bar.set_postfix_str(f"Table 2, N = {N}")
         mech = fourbar.build(N=N, c=1.0)
         op = static_equilibrium(mech)
-        s = {meth: _first(linearize(mech, op, meth, **FOURBAR_OPTIONS[meth])) for meth in METHODS}
+        s = {meth: _first(linearize(mech, op, meth, bounds=False, **FOURBAR_OPTIONS[meth])) for meth in METHODS}
         table2.append({
             "N": N, "s1": {meth: [v.real, v.imag] for meth, v in s.items()}, "paper_s1": [re, im],
             "agrees": all(_agrees(v.real, re) and _agrees(v.imag, im) for v in s.values()),
@@ -139,7 +139,7 @@ def reproduce(repeats: int = 21, show_progress: bool = False) -> dict:
     singular = {"phi0": float(op.q[mech.index("phi")]), "constraint_rank": op.constraint_rank, "m": mech.m,
                 "paper": list(PAPER_SINGULAR), "methods": {}}
     for meth in METHODS:
-        lin = linearize(mech, op, meth, **FOURBAR_OPTIONS[meth])
+        lin = linearize(mech, op, meth, bounds=False, **FOURBAR_OPTIONS[meth])
         pos = sorted(v.imag for v in lin.eigenvalues() if v.imag > 0)
         singular["methods"][meth] = {
             "dof": lin.dof, "states": list(lin.states), "imag": pos, "notes": [n.as_dict() for n in lin.notes],
@@ -169,7 +169,7 @@ def pendulum(repeats: int = 5, bar=None) -> dict:
         mech = flexible_pendulum.build(n_p=n_p)
         op = static_equilibrium(mech)
         opts = PENDULUM_OPTIONS
-        s = {meth: _upper(linearize(mech, op, meth, eigs=4, **opts[meth]).eigenvalues()) for meth in METHODS}
+        s = {meth: _upper(linearize(mech, op, meth, eigs=4, bounds=False, **opts[meth]).eigenvalues()) for meth in METHODS}
         if n_p == 50:
             table3 = {"s": [v.imag for v in s["mcs"]], "paper": list(PAPER_TABLE3),
                       "agrees": all(_agrees(v.imag, ref) for v, ref in zip(s["mcs"], PAPER_TABLE3))}

@@ -10,34 +10,37 @@ is at the same angle phi, so its motion is one-dimensional with
 * damping along the springs: a Rayleigh function N c L'^2 phi'^2 / 2.
 
 Equilibrium: V'(phi0) = 0 on the leaning branch (phi in (pi/2, pi)); linearization:
-I s^2 + N c L'(phi0)^2 s + V''(phi0) = 0, with every derivative written out by hand below.
+I s^2 + N c L'(phi0)^2 s + V''(phi0) = 0, with every derivative written out by hand below.  Evaluated
+with mpmath at 40 digits, so that the reference is exact to double precision.
 """
 
 import math
 
+import mpmath
 import numpy as np
-from scipy.optimize import brentq
 
 __all__ = ["fourbar"]
 
 
 def fourbar(N, g=9.81, m=1.0, l=1.0, k=25.0, l0=math.sqrt(2.0), c=0.0, bracket=(1.6, 3.0)):
-    """(phi0, the two roots s of the linearized equation) of the N-loop four-bar."""
-    I = m * l**2 * ((N + 1) / 3 + N)
-    w = g * m * l * (3 * N + 1) / 2
+    """(phi0, the two roots s of the linearized equation) of the N-loop four-bar, to double precision."""
+    with mpmath.workdps(40):
+        g, m, l, k, l0, c = (mpmath.mpf(v) for v in (g, m, l, k, l0, c))
+        I = m * l**2 * (mpmath.mpf(N + 1) / 3 + N)
+        w = g * m * l * (3 * N + 1) / 2
 
-    def lengths(phi):
-        root = math.sqrt(2 + 2 * math.cos(phi))
-        L = l * root
-        dL = -l * math.sin(phi) / root
-        ddL = -l * math.cos(phi) / root - l * math.sin(phi) ** 2 / root**3
-        return L, dL, ddL
+        def lengths(phi):
+            root = mpmath.sqrt(2 + 2 * mpmath.cos(phi))
+            return l * root, -l * mpmath.sin(phi) / root, -l * mpmath.cos(phi) / root - l * mpmath.sin(phi) ** 2 / root**3
 
-    def dV(phi):
-        L, dL, _ = lengths(phi)
-        return w * math.cos(phi) + N * k * (L - l0) * dL
+        def dV(phi):
+            L, dL, _ = lengths(phi)
+            return w * mpmath.cos(phi) + N * k * (L - l0) * dL
 
-    phi0 = brentq(dV, *bracket, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-    L, dL, ddL = lengths(phi0)
-    stiffness = -w * math.sin(phi0) + N * k * (dL**2 + (L - l0) * ddL)
-    return phi0, np.roots([I, N * c * dL**2, stiffness])
+        phi0 = mpmath.findroot(dV, bracket, solver="anderson")
+        L, dL, ddL = lengths(phi0)
+        stiffness = -w * mpmath.sin(phi0) + N * k * (dL**2 + (L - l0) * ddL)
+        damping = N * c * dL**2
+        disc = mpmath.sqrt(damping**2 - 4 * I * stiffness)
+        roots = [(-damping + disc) / (2 * I), (-damping - disc) / (2 * I)]
+        return float(phi0), np.array([complex(r) for r in roots])

@@ -11,6 +11,7 @@ pencil and classifier describe (:mod:`linexport.eigen`), and returns one
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from types import MappingProxyType
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from ..eigen import eigenpairs
 from ..equilibrium import OperatingPoint, static_equilibrium
-from ..errors import AccuracyWarning, MethodError, note
+from ..errors import AccuracyWarning, LinexportError, MethodError, note
 from ..model import Mechanism
 from ..terms import output_terms
 from .mcs import MCS, MCSOptions
@@ -29,12 +30,18 @@ from .ucs import UCS, PenaltyMatrices, UCSOptions, penalty_ode
 
 __all__ = ["METHODS", "Linearization", "MCS", "MCSOptions", "Method", "MethodOptions", "MethodTerms", "RCS",
            "RCSOptions", "UCS", "UCSOptions", "PenaltyMatrices", "get_method", "linearize",
-           "methods", "penalty_ode", "register_method", "unregister_method", "SEPARATION_MIN"]
+           "methods", "penalty_ode", "register_method", "unregister_method", "SEPARATION_MIN", "BOUND_WARN"]
 
 #: The paper's three methods (the registry may hold more: :func:`methods`).
 METHODS = ("mcs", "rcs", "ucs")
 #: Below this separation ratio spurious and physical eigenvalues are not clearly told apart (a note and warning).
 SEPARATION_MIN = 10.0
+#: Above this relative error bound an eigenvalue is flagged (a note and an AccuracyWarning).
+BOUND_WARN = 1e-4
+#: The bounds take this multiple of the eigenvalues' change under the operating point's possible error
+#: (near the four-bar's singular configuration the change is far from linear in the error: at a tilt of 1e-8
+#: the true error was 0.21, twice the change, 0.09, of a first-order shift).
+PROPAGATION_SAFETY = 4.0
 _FORMULAS = ("auto", "general")
 
 
@@ -46,6 +53,7 @@ def linearize(
     eigs: str | int | None = "all",
     sigma: complex = 0.0,
     formulas: str = "auto",
+    bounds: bool = True,
     **options,
 ) -> Linearization:
     """Linearize ``mech`` about ``op`` with a registered method (the paper's three by default).
@@ -71,6 +79,12 @@ def linearize(
         (Eqs. 16–18), which skip every term that vanishes at rest; elsewhere the
         general ones (Eqs. 5, 10, 15).  ``"general"``: the general formulas
         everywhere (they must agree at rest; a check, and slower).
+    bounds : bool
+        Compute an error bound for every physical eigenvalue (``eigenvalue_bounds``): the eigen-solver's
+        own error from both eigenvectors (:func:`linexport.eigen.error_bounds`), the propagation of the
+        operating point's remaining error (its Newton correction) and the method's truncation error
+        (UCS: the penalty error, by comparison with 2α).  It costs a second eigen-solution with vectors
+        and a re-linearization (two for UCS); ``bounds=False`` skips it (timings of the paper's tables).
     **options
         Method options: see :class:`MCSOptions`, :class:`RCSOptions`,
         :class:`UCSOptions` (e.g. ``independent=("phi",)``, ``alpha=1e7``).
@@ -115,6 +129,15 @@ def linearize(
             notes.append(note("separation", f"spurious and physical eigenvalues are not clearly separated "
                               f"(criterion ratio {spec.separation:.3g}); for UCS the penalty parameters may not "
                               "suit this model's scaling", AccuracyWarning))
+    errs = None
+    if spec is not None and bounds:
+        t2 = time.perf_counter()
+        errs = _bounds(meth, mech, terms, opts, spec, formulas == "general" or not lop.static, dof)
+        times["bounds"] = time.perf_counter() - t2
+        worst = float(np.max(errs / np.maximum(np.abs(spec.physical), 1e-300))) if errs.size else 0.0
+        if worst > BOUND_WARN:
+            notes.append(note("accuracy", f"an eigenvalue's error bound is {worst:.1e} of its size (more than "
+                              f"{BOUND_WARN:g}): it may have few correct digits", AccuracyWarning))
     y0, Cq, Cqd, Du, Clam = output_terms(mech, lop.q, lop.qd, lop.u, lop.t, lop.lam)
     residuals = {**{f"operating_point_{k}": v for k, v in lop.residuals.items()}, **terms.residuals}
     return Linearization(
@@ -123,4 +146,51 @@ def linearize(
         dof=dof, spectrum=spec, residuals=MappingProxyType(residuals), times=MappingProxyType(times),
         notes=tuple(notes), inputs=mech.inputs, outputs=mech.outputs, y0=y0, Cq=Cq, Cqd=Cqd, Du=Du, Clam=Clam,
         lambda_outputs=tuple(sorted(mech.graph.lambda_outputs)), method_object=meth,
+        eigenvalue_bounds=errs,
     )
+
+
+def _match(reference: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """|reference_i − nearest of values| for each reference eigenvalue."""
+    if values.size == 0:
+        return np.full(reference.size, np.inf)
+    return np.array([np.min(np.abs(values - s)) for s in reference])
+
+
+def _bounds(meth, mech, terms, opts, spec, general, dof) -> np.ndarray:
+    """The three parts of ``eigenvalue_bounds`` (see :func:`linearize`), added.
+
+    The operating point's possible error (its Newton correction, and ± its least determined displacement)
+    is propagated to first order with the eigenvectors, δs = wᴴ(δA − s δE)v / wᴴEv, δA and δE the change of
+    the pencil when q moves by it (:data:`PROPAGATION_SAFETY` times that, for the nonlinearity near singular
+    configurations); a change of structure (rank) within that error makes the bound infinite.
+    """
+    E, A, _ = meth.pencil(terms)
+    own = eigenpairs(A, E, meth.classifier(terms, dof), spec.k, spec.sigma or 0.0, bounds=True, right=True,
+                     left=True, solver=spec.solver)
+    pick = [int(np.argmin(np.abs(own.physical - s))) for s in spec.physical]
+    solver, V, W = own.bounds[pick], own.right[:, pick], own.left[:, pick]
+    Wc = np.conj(W)
+    denom = np.abs(np.sum(Wc * (E @ V), axis=0))
+    op = terms.operating_point
+    shifts = [] if op.correction is None else [op.correction]
+    if op.uncertainty is not None:  # both ways along the least determined direction
+        shifts += [op.uncertainty, -op.uncertainty]
+    propagated = np.zeros(spec.physical.size)
+    for shift in shifts:
+        if not np.any(shift):
+            continue
+        try:
+            other = meth.terms(mech, dataclasses.replace(op, q=op.q + shift), opts, general)
+        except LinexportError:
+            other = None
+        if other is None or other.constraint_rank != terms.constraint_rank:
+            change = np.full(spec.physical.size, np.inf)  # the structure changes within the point's own error
+        else:
+            E2, A2, _ = meth.pencil(other)
+            dA, dE = A2 - A, E2 - E
+            with np.errstate(divide="ignore", invalid="ignore"):
+                change = np.abs(np.sum(Wc * (dA @ V - (dE @ V) * spec.physical[None, :]), axis=0)) / denom
+        propagated = np.maximum(propagated, PROPAGATION_SAFETY * change)
+    truncation = meth.truncation_error(mech, terms, opts, spec)
+    return solver + propagated + (0.0 if truncation is None else truncation)

@@ -174,6 +174,10 @@ class Method:
         """How spurious eigenvalues are told apart: none for an ODE in independent coordinates."""
         return Classifier.none(2 * dof)
 
+    def truncation_error(self, mech: Mechanism, terms: MethodTerms, opts: MethodOptions, spectrum):
+        """An estimate of the method's own error in each physical eigenvalue (None: the method is exact)."""
+        return None
+
     def realize(self, lin, idx: list[int], reduction: str) -> Realization:
         """A state-space realization of the outputs ``idx`` (``reduction``: "auto" or one of :attr:`reductions`).
 

@@ -74,6 +74,9 @@ class Linearization:
     method_object : Method
         The method that made this result (asked for its pencil, states, output map and realizations, so
         a result keeps working whatever is registered later).
+    eigenvalue_bounds : ndarray or None
+        An absolute error bound for each entry of ``eigenvalues()``, same order (see
+        :func:`linexport.linearize`, ``bounds``); None without a spectrum or with ``bounds=False``.
     """
 
     method: str
@@ -98,6 +101,7 @@ class Linearization:
     Clam: sp.csc_array
     lambda_outputs: tuple[str, ...]
     method_object: Method
+    eigenvalue_bounds: np.ndarray | None = None
 
     # -- the method's terms, by name ------------------------------------------------------------
     @property

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..eigen import Classifier
-from ..equilibrium import penalty_equilibrium
+from ..equilibrium import penalty_equilibrium, static_equilibrium
 from ..errors import AccuracyWarning, MethodError, note
 from ..matrices import gram, solve, to_csc, to_dense
 from ..model import Mechanism
@@ -148,6 +148,21 @@ class UCS(Method):
 
     def classifier(self, terms, dof):
         return Classifier.velocity_constraint(2 * dof, terms.Phi_q, terms.M.shape[0])
+
+    def truncation_error(self, mech, terms, opts, spectrum):
+        """The penalty error, O(1/α) (Section 5.1): with s(α) = s∞ + c/α + …, s(α) − s(2α) = c/(2α), so the
+        error of s(α) is 2 |s(α) − s(2α)| (Richardson), from a second linearization at 2α."""
+        from . import linearize
+
+        op = terms.operating_point
+        twice = dataclasses.replace(opts, alpha=2 * opts.alpha)
+        if op.kind == "penalty":  # from the constrained equilibrium next to it, as the first one was
+            constrained = static_equilibrium(mech, op.q, u=op.u, t=op.t, rank_tol=opts.rank_tol)
+            op = penalty_equilibrium(mech, constrained, alpha=twice.alpha, omega=twice.omega, rank_tol=opts.rank_tol)
+        other = linearize(mech, op, self, eigs="all" if spectrum.k is None else spectrum.k,
+                          sigma=spectrum.sigma or 0.0, bounds=False, **twice.as_dict())
+        s2 = other.eigenvalues()
+        return np.array([2 * np.min(np.abs(s2 - s)) for s in spectrum.physical])
 
 
 def _frozen(x) -> np.ndarray:

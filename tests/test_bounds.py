@@ -1,0 +1,73 @@
+"""Error bounds on every eigenvalue, validated against truth.
+
+Truth: the closed form of the four-bar (tests/closed_forms.py, mpmath at 40 digits) and the chain pencils of
+test_eigen.  The bound must cover the true error in every case, and stay within a few orders of it.
+"""
+
+import numpy as np
+import pytest
+
+import linexport as lx
+from closed_forms import fourbar as closed_form
+from linexport.models import fourbar
+
+
+def errors(lin, exact):
+    return np.array([np.min(np.abs(exact - s)) for s in lin.eigenvalues()])
+
+
+@pytest.mark.parametrize("N", [1, 5, 20])
+@pytest.mark.parametrize("c", [0.0, 1.0])
+@pytest.mark.parametrize("method", ["mcs", "rcs", "ucs"])
+def test_bounds_cover_the_closed_form(N, c, method):
+    mech = fourbar.build(N=N, c=c)
+    op = lx.static_equilibrium(mech)
+    lin = lx.linearize(mech, op, method)
+    err, bound = errors(lin, closed_form(N, c=c)[1]), lin.eigenvalue_bounds
+    assert bound.shape == lin.eigenvalues().shape
+    assert np.all(err <= bound)
+    # not vacuous: exact methods to a few hundred ulps, UCS to ten times its penalty error
+    assert np.all(bound <= (1e-12 if method != "ucs" else 10 * np.maximum(err, 1e-7)))
+
+
+def test_equilibrium_is_polished_to_double_precision():
+    for N in (1, 5, 20):
+        mech = fourbar.build(N=N)
+        op = lx.static_equilibrium(mech)
+        assert abs(op.q[mech.index("phi")] - closed_form(N)[0]) < 1e-14
+        assert np.max(np.abs(op.correction)) < 1e-13
+
+
+@pytest.mark.parametrize("t", [1e-5, 1e-7, 3e-8, 1e-8])
+def test_bounds_grow_near_a_singular_configuration(t):
+    """Gravity tilted by t from the singular case of Section 5.1: the equilibrium phi0 = t is ill-posed as
+    t -> 0 (its residual allows an error ~ 1e-16 / t) and the spectrum is very sensitive to it; the exact
+    s1 = +-3.4310348293i (the issue's value, 10 digits) for every t.  The bound covers the error at every t."""
+    mech = fourbar.build(N=1, k=0.0, gx=9.81 * np.cos(t), gy=9.81 * np.sin(t), phi_guess=0.1)
+    op = lx.static_equilibrium(mech)
+    for method in ("mcs", "rcs"):
+        lin = lx.linearize(mech, op, method)
+        s, bound = lin.eigenvalues(), lin.eigenvalue_bounds
+        i = int(np.argmin(np.abs(np.abs(s) - 3.4310348293)))
+        assert abs(abs(s[i]) - 3.4310348293) <= bound[i] + 5e-11
+
+
+def test_bounds_in_json_and_skippable(capsys):
+    import json
+
+    from linexport.cli import main
+
+    assert main(["linearize", "fourbar", "-p", "N=5", "--json"]) == 0
+    for res in json.loads(capsys.readouterr().out)["results"]:
+        assert len(res["eigenvalue_bounds"]) == len(res["eigenvalues"]) and all(b > 0 for b in res["eigenvalue_bounds"])
+    mech = fourbar.build(N=2)
+    assert lx.linearize(mech, None, "mcs", bounds=False).eigenvalue_bounds is None
+
+
+def test_ucs_stability_verdict_within_the_penalty_error(capsys):
+    """UCS of an undamped model has real parts of the size of its penalty error: not 'unstable'."""
+    from linexport.cli import main
+
+    assert main(["linearize", "fourbar", "-p", "N=5", "--method", "ucs", "-O", "alpha=1e8"]) == 0
+    out = capsys.readouterr().out
+    assert "marginally stable" in out and "unstable" not in out
