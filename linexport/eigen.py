@@ -383,14 +383,22 @@ def _arnoldi(A, E, nev: int, sigma: complex):
 
 
 def _left_by_arnoldi(As, Es, s, nev, sigma):
-    """Left eigenvectors of (As, Es) for the eigenvalues s, from the transposed pencil."""
+    """Left eigenvectors of (As, Es) for the eigenvalues s, from the transposed pencil.
+
+    The transposed pencil has the same eigenvalues, computed again: each s takes the nearest one, which must
+    be unambiguous (nearer than half the distance to the next), not equal to rounding (an ill-conditioned
+    eigenvalue of a fine mesh differs in its fourth digit between the two solutions).
+    """
     sl, W = _arnoldi(sp.csc_array(As.T), sp.csc_array(Es.T), nev, np.conj(sigma))
     out = np.empty((As.shape[0], s.size), dtype=complex)
     for j, v in enumerate(s):
         # Aᵀ w̄ = s Eᵀ w̄: the transposed pencil has the same eigenvalues; its eigenvector is w̄
-        i = int(np.argmin(np.abs(sl - v)))
-        if abs(sl[i] - v) > PAIR_TOL * max(abs(v), 1.0):
-            raise ConvergenceError(f"no left eigenvector found for s = {v:.6g}")
+        dist = np.abs(sl - v)
+        order = np.argsort(dist)
+        i = int(order[0])
+        if order.size > 1 and dist[i] > 0.5 * dist[order[1]]:
+            raise ConvergenceError(f"no left eigenvector found for s = {v:.6g}: the transposed pencil's nearest "
+                                   f"eigenvalues are {sl[order[0]]:.6g} and {sl[order[1]]:.6g}")
         out[:, j] = np.conj(W[:, i])
     return out
 

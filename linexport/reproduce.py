@@ -195,8 +195,9 @@ def format_report(res: dict) -> str:
         t = "  ".join(f"{r['ms'][k]:5.3f}({r['paper_ms'][k]:5.3f})" for k in METHODS)
         out.append(f"{r['N']:>3} {r['n']:>3} {r['paper_phi0']:>10.4f} {r['phi0']:>7.4f}{mark} "
                    f"{r['paper_s1']:>8.4f}i {r['s1']['mcs'][1]:>7.4f}i {r['s1']['rcs'][1]:>7.4f}i "
-                   f"{r['ucs_error']:>9.1e}   {t}")
-    out.append("   (times: ours, paper's in parentheses; '!' marks a printed value ours does not round to)")
+                   f"{r['ucs_error']:>9.0e}   {t}")
+    out.append("   (times: ours, paper's in parentheses; '!' marks a printed value ours does not round to; |UCS-MCS|:"
+               " one digit, as the penalty equilibrium's rounding floor moves the second)")
     for r in res["table1"]:
         if "flag" in r:
             out.append(f"   ! Table 1, N = {r['N']}: {r['flag']}")
@@ -204,10 +205,10 @@ def format_report(res: dict) -> str:
             f"{'N':>3} {'paper':>18} {'MCS':>18} {'RCS':>18} {'UCS':>18} {'|UCS-MCS|':>9}"]
     for r in res["table2"]:
         cells = [f"{a:+.4f}{b:+.4f}i" for a, b in [r["paper_s1"]] + [r["s1"][k] for k in METHODS]]
-        out.append(f"{r['N']:>3} " + " ".join(f"{c:>18}" for c in cells) + f" {r['ucs_error']:>9.1e}"
+        out.append(f"{r['N']:>3} " + " ".join(f"{c:>18}" for c in cells) + f" {r['ucs_error']:>9.0e}"
                    + ("" if r["agrees"] else "  !"))
     sg = res["singular"]
-    out += ["", f"Singular case (Section 5.1: k = 0, gravity +x, N = 1): phi0 = {sg['phi0']:.4f}, "
+    out += ["", f"Singular case (Section 5.1: k = 0, gravity +x, N = 1): phi0 = {round(sg['phi0'], 12) + 0.0:.4f}, "
                 f"rank Phi_q = {sg['constraint_rank']} of {sg['m']}",
             f"   paper: +-{sg['paper'][0]:.4f}i, +-{sg['paper'][1]:.4f}i"]
     for meth, r in sg["methods"].items():
