@@ -9,7 +9,7 @@ Commands
     (documented in the README): ``model``, ``parameters``, ``equilibrium``
     and ``results``, one entry per method.
 ``linexport reproduce [--json]``
-    The paper's Tables 1 and 2 and the singular case beside ours.
+    The paper's Tables 1-5 and the singular case beside ours.
 ``linexport bench [--json]``
     Timings of the three methods (see ``linexport.bench``).
 
@@ -330,8 +330,11 @@ def _parser() -> argparse.ArgumentParser:
                     help="FMU: absolute inputs and outputs (u0 + du, y0 + dy) instead of deviations")
     ep.add_argument("--outputs", metavar="NAMES", help="comma-separated output names (default: the model's)")
     ep.add_argument("--descriptor", action="store_true", help="RCS: export E, A, B, C, D instead of the reduction")
-    ep.add_argument("--reduction", default="auto", choices=("auto", "direct", "qz", "nullspace"),
-                    help="how the full model is realised (RCS: qz or nullspace; MCS, UCS: direct)")
+    reductions = {r: m for m in methods() for r in get_method(m).reductions}
+    ep.add_argument("--reduction", default="auto", choices=("auto", *reductions),
+                    help="how the full model is realised: " + ", ".join(
+                        f"{r} ({', '.join(m.upper() for m in methods() if r in get_method(m).reductions)})"
+                        for r in reductions))
     ep.add_argument("--dt", type=float, help="zero-order-hold discretisation with this sample time [s]")
     ep.add_argument("--modes", type=int, help="a modal reduced-order model of this many modes")
     ep.add_argument("--sigma", type=complex, default=0.0, help="with --modes: keep the modes nearest this shift")

@@ -18,7 +18,7 @@ mechanism that shares the graph and its compiled functions.
 
 The graph is immutable once built.  Derived functions (Jacobians, Hessians of
 ``lambda^T Phi`` and so on) are created on first use by
-:mod:`linexport.linearize.terms` and cached on the graph, never globally.
+:mod:`linexport.terms` and cached on the graph, never globally.
 """
 
 from __future__ import annotations
@@ -88,7 +88,7 @@ class _Graph:
     """The symbolic graph shared by every parameterisation of a mechanism.
 
     Holds the CasADi symbols and expressions and a cache of derived
-    ``casadi.Function`` objects (filled by :mod:`linexport.linearize.terms`).
+    ``casadi.Function`` objects (filled by :mod:`linexport.terms`).
     Not part of the public API.
     """
 
@@ -113,7 +113,7 @@ class Mechanism:
     """A constrained mechanism with bound parameter values.
 
     Create one with :func:`mechanism` (or a gallery factory such as
-    ``models.fourbar.build``); do not call the constructor directly.
+    ``linexport.models.fourbar.build``); do not call the constructor directly.
 
     Attributes
     ----------

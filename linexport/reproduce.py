@@ -1,7 +1,7 @@
 """Reproduction of the paper's tables, side by side with linexport's results.
 
 The reference values below are transcribed from Gonzalez, Masarati, Cuadrado
-& Naya (2017), Tables 1 and 2 and Section 5.1.  :func:`reproduce` recomputes
+& Naya (2017), Tables 1–5 and Section 5.1.  :func:`reproduce` recomputes
 each entry and flags every printed value that our result does not round to;
 the one known inconsistent entry (Table 1, φ0 at N = 15) is explained by the
 residual acceleration of the linkage at the printed angle.

@@ -1,7 +1,7 @@
 r"""Exact derivative terms of the equations of motion, as cached CasADi functions.
 
-This module is the one contract between a :class:`~linexport.Mechanism` and
-the three linearizers: each function below is built once per mechanism graph
+This module holds the derivatives every linearization method builds on
+(the methods' own contract is :mod:`linexport.linearize.method`): each function below is built once per mechanism graph
 (shared by every parameter value), evaluates all the terms a method needs in
 a single call, and returns its matrices as ``scipy.sparse.csc_array`` whose
 pattern comes from CasADi's sparsity (always that one type, see

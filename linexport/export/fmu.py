@@ -1,23 +1,27 @@
-r"""FMI 3.0 model-exchange FMUs of linear plants, built with CasADi's own FMU export.
+r"""FMI 3.0 model-exchange FMUs, built with CasADi's own FMU export: linear plants and nonlinear mechanisms.
 
 :func:`export_fmu` turns a python-control StateSpace (from
 ``Linearization.to_statespace()``) into an FMU: a ``casadi.DaeBuilder`` with one
 continuous state per state of the plant, ẋ = A x + B δu, y = C x + D δu, is
 exported (``export_fmu``), compiled with the FMI 3 headers that ship with FMPy
 (``compile_fmu``, the system C compiler) and packed (``pack_fmu``).
+:func:`export_nonlinear_fmu` does the same with the penalty ODE of Eq. 12
+(:func:`linexport.linearize.ucs.penalty_ode`), its states starting at the penalty equilibrium.
 
 CasADi 3.8's exporter is experimental; its model description needs three
-repairs before it validates (FMPy) and accepts initial states, all made on the
-generated ``modelDescription.xml`` before packing:
+repairs before it validates (FMPy) and accepts initial states, and gets a
+DefaultExperiment, all made on the generated ``modelDescription.xml`` before packing:
 
 1. it declares ``variableNamingConvention="structured"`` but names helper
    variables ``__assign__der(x)__``, which that convention forbids: the
    convention is set to ``"flat"``;
 2. states are ``initial="calculated"`` without start values, so an importer
-   cannot set the initial state: they become ``initial="exact"`` with start 0
-   (the operating point, and the generated code's own default);
+   cannot set the initial state: they become ``initial="exact"`` with the start
+   values the generated code itself uses (0, the operating point, for a linear
+   plant; the penalty equilibrium for a mechanism);
 3. linexport's metadata (operating point, method, model) is added as the
-   ``description`` and as an ``Annotations`` element.
+   ``description`` and as an ``Annotations`` element;
+4. a ``DefaultExperiment`` (:data:`DEFAULT_STOP_TIME`, :data:`DEFAULT_TOLERANCE`).
 
 Limits of the exporter, as found: FMI 3.0 model exchange only (no FMU 2, no
 co-simulation), no event handling, binaries for the building platform only;

@@ -36,6 +36,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from ..eigen import DENSE_EIG_MAX
 from ..errors import FallbackWarning, MethodError, note
 from ..matrices import congruence, partition_basis, solve, to_csc, to_dense
 from ..terms import first_order_terms, projected_function
@@ -104,6 +105,9 @@ class MCS(Method):
             if general:
                 raise MethodError("MCS basis='nullspace' defines quasi-velocities and is offered at static "
                                   "operating points only; use basis='partition' at a moving operating point")
+            if n > DENSE_EIG_MAX:
+                raise MethodError(f"MCS basis='nullspace' forms a dense {n}x{n} basis; for {n} coordinates use "
+                                  "basis='partition' (sparse)")
             rows = independent_rows(G, opts.rank_tol)
             R = sp.csc_array(sla.null_space(G[list(rows)]) if rows else np.eye(n))
             names = tuple(f"z{i}" for i in range(R.shape[1]))

@@ -32,7 +32,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from ..eigen import Classifier
+from ..eigen import DENSE_EIG_MAX, Classifier
 from ..equilibrium import OperatingPoint
 from ..errors import MethodError, Note
 from ..matrices import first_order_pencil, to_dense
@@ -185,7 +185,7 @@ class Method:
         costs digits (README, "Known limit").
         """
         k = lin.M.shape[0]
-        if 2 * k > 6000:
+        if 2 * k > DENSE_EIG_MAX:
             raise MethodError(f"to_statespace: {2 * k} states are too many for a dense StateSpace; "
                               "use to_statespace(modes=k) for a modal model")
         M, C, K, F = (to_dense(x) for x in (lin.M, lin.C, lin.K, lin.F))

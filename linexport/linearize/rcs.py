@@ -29,7 +29,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from ..eigen import Classifier
+from ..eigen import DENSE_EIG_MAX, Classifier
 from ..errors import ConvergenceError, FallbackWarning, MethodError, note
 from ..matrices import first_order_pencil, to_csc, to_dense
 from ..terms import first_order_terms, mass_acceleration_jacobian
@@ -116,6 +116,9 @@ def _nullspace(lin, idx) -> Realization:
     if any(lin.outputs[i] in lin.lambda_outputs for i in idx):
         raise MethodError("reduction='nullspace' has no multiplier states: reaction-force outputs need "
                           "reduction='qz'")
+    if 2 * lin.n > DENSE_EIG_MAX:
+        raise MethodError(f"reduction='nullspace': a dense realization of {2 * lin.n} states is too large; use "
+                          "to_statespace(modes=k) for a modal model")
     Nb = sla.null_space(to_dense(lin.Phi_q)) if lin.Phi_q.shape[0] else np.eye(lin.n)
     k = Nb.shape[1]
     M, C, K = (Nb.T @ to_dense(x) @ Nb for x in (lin.M, lin.C, lin.K))

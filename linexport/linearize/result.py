@@ -21,7 +21,7 @@ from typing import Mapping
 import numpy as np
 import scipy.sparse as sp
 
-from ..eigen import Spectrum
+from ..eigen import DENSE_EIG_MAX, Spectrum
 from ..equilibrium import OperatingPoint
 from ..errors import MethodError, Note
 from ..matrices import to_dense
@@ -214,7 +214,7 @@ class Linearization:
 
         idx = self.output_indices(outputs)
         E, A, B = self.pencil()
-        if E.shape[0] > 6000:
+        if E.shape[0] > DENSE_EIG_MAX:
             raise MethodError(f"to_descriptor: a dense descriptor of {E.shape[0]} states is too large; use "
                               "pencil() for the sparse matrices or to_statespace(modes=k) for a modal model")
         cls = self.method_object.classifier(self.terms, self.dof)
