@@ -238,7 +238,7 @@ class Mechanism:
                     raise ModelError(f"initial guess for {key!r}: expected a real number, received {value!r}") from None
             if not np.all(np.isfinite(out)):
                 raise ModelError(f"initial guess for {self.name!r}: expected finite values")
-            return out
+            return _representable(out, self.name)
         try:
             out = np.asarray(q, dtype=float).reshape(-1)
         except (TypeError, ValueError):
@@ -249,7 +249,19 @@ class Mechanism:
             )
         if not np.all(np.isfinite(out)):
             raise ModelError(f"initial guess for {self.name!r}: expected finite values, received {out.tolist()}")
-        return out
+        return _representable(out, self.name)
+
+
+#: Largest |coordinate| of a guess: beyond it eps·|q| exceeds 1e-4 and the equilibrium has no digits left.
+GUESS_MAX = 1e12
+
+
+def _representable(q: np.ndarray, name: str) -> np.ndarray:
+    big = float(np.max(np.abs(q))) if q.size else 0.0
+    if big > GUESS_MAX:
+        raise ModelError(f"initial guess for {name!r}: a coordinate of {big:.3g} leaves no digits (double precision "
+                         f"resolves it to {big * np.finfo(float).eps:.1e}); expected |q| <= {GUESS_MAX:g}")
+    return q
 
 
 def _column_symbol(x, what: str, sym) -> Any:

@@ -27,13 +27,13 @@ from __future__ import annotations
 import json
 import os
 import pathlib
-import tempfile
+import zipfile
 
 import numpy as np
 import scipy.io
 
 from ..errors import ExportError, LinexportError
-from .fmu import default_file_mode
+from .atomic import atomic_target
 from ..systems import DescriptorSystem, descriptor
 from ..version import __version__
 
@@ -67,6 +67,11 @@ def _fields(system) -> dict:
         names = (system.state_labels, system.input_labels, system.output_labels)
         kind, n_finite = "statespace", -1
         dt = 0.0 if system.dt in (0, None) else float(True if system.dt is True else system.dt)
+    for key, value in mats.items():
+        value = np.asarray(value)
+        if np.iscomplexobj(value) or not np.all(np.isfinite(value)):
+            raise ExportError(f"export: matrix {key} must be real and finite (it has "
+                              f"{'complex' if np.iscomplexobj(value) else 'NaN or infinite'} entries)")
     out = {k: np.array(v, dtype=float) for k, v in mats.items()}
     out.update(states=list(names[0]), inputs=list(names[1]), outputs=list(names[2]), dt=dt, kind=kind,
                model=str(meta.get("model", "")), method=str(meta.get("method", "")),
@@ -111,32 +116,21 @@ def export(system, path, *, overwrite: bool = False) -> pathlib.Path:
     if not path.parent.is_dir():
         raise ExportError(f"export: directory {path.parent} does not exist")
     fields = _fields(system)
-    tmp = None
     try:
-        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.stem}.", suffix=suffix,
-                                         delete=False) as fh:
-            tmp = fh.name
+        with atomic_target(path) as fh:
             if suffix == ".mat":
                 mat = dict(fields)
                 for key in ("states", "inputs", "outputs", "coordinates"):
                     cell = np.empty((len(mat[key]),), dtype=object)
                     cell[:] = mat[key]
                     mat[key] = cell
-                scipy.io.savemat(fh.file, mat, do_compression=False, oned_as="column")
+                scipy.io.savemat(fh, mat, do_compression=False, oned_as="column")
             else:
                 npz = {k: (_names(v) if k in ("states", "inputs", "outputs", "coordinates") else
                            np.array(v) if not isinstance(v, np.ndarray) else v) for k, v in fields.items()}
-                np.savez(fh.file, **npz)
-            fh.flush()
-            os.fchmod(fh.fileno(), default_file_mode())  # a temporary file is 0600: give it a normal file's mode
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        tmp = None
+                np.savez(fh, **npz)
     except OSError as exc:
         raise ExportError(f"export: cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 
@@ -158,6 +152,8 @@ def load(path):
     """Read a linexport export back: a control.StateSpace (with ``linexport_metadata``) or a DescriptorSystem."""
     import control as ct
 
+    if not isinstance(path, (str, os.PathLike)):
+        raise ExportError(f"load: expected a file name, received {type(path).__name__}")
     path = pathlib.Path(path)
     if not path.is_file():
         raise ExportError(f"load: no such file {path}")
@@ -170,12 +166,17 @@ def load(path):
                 get = {k: z[k] for k in z.files}
         else:
             raise ExportError(f"load: expected a .mat or .npz file, received {path.name!r}")
-    except (ValueError, OSError, EOFError) as exc:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, scipy.io.matlab.MatReadError) as exc:
         raise ExportError(f"load: {path} is not a readable .mat/.npz file ({exc})") from None
     if _text(get.get("linexport_format", "")) != FORMAT:
         raise ExportError(f"load: {path} is not a linexport export (no linexport_format = {FORMAT!r})")
     try:
-        mats = {k: np.array(get[k], dtype=float) for k in ("A", "B", "C", "D")}
+        mats = {}
+        for k in ("A", "B", "C", "D", *(("E",) if "E" in get else ())):
+            value = np.asarray(get[k])
+            if np.iscomplexobj(value) or value.dtype.kind not in "fiu" or not np.all(np.isfinite(value)):
+                raise ValueError(f"matrix {k} is not real and finite")
+            mats[k] = np.array(value, dtype=float)
         n, nu, ny = mats["A"].shape[0], mats["B"].shape[1], mats["C"].shape[0]
         names = [_name_list(get[k]) if np.asarray(get[k]).size else [] for k in ("states", "inputs", "outputs")]
         meta = {"model": _text(get["model"]), "method": _text(get["method"]),
@@ -194,7 +195,7 @@ def load(path):
         if not (np.isfinite(dt) and dt >= 0):
             raise ValueError(f"dt = {dt}")
         if kind == "descriptor":
-            return descriptor(np.array(get["E"], dtype=float), mats["A"], mats["B"], mats["C"], mats["D"],
+            return descriptor(mats["E"], mats["A"], mats["B"], mats["C"], mats["D"],
                               states=names[0], inputs=names[1], outputs=names[2],
                               n_finite=None if n_finite < 0 else n_finite, metadata=meta)
         sys = ct.ss(mats["A"], mats["B"], mats["C"], mats["D"], dt if dt > 0 else 0,

@@ -37,12 +37,12 @@ import os
 import pathlib
 import re
 import shutil
-import tempfile
 import xml.sax.saxutils as saxutils
 
 import numpy as np
 
 from ..errors import ExportError
+from .atomic import atomic_target, build_directory
 
 __all__ = ["export_fmu", "export_nonlinear_fmu", "sanitize_identifier"]
 
@@ -89,13 +89,6 @@ def state_names(states, inputs, outputs) -> list[str]:
     is prefixed ``x_`` (MCS's state ``phi`` and the nonlinear FMU's coordinate ``phi`` are also outputs)."""
     taken = set(inputs) | set(outputs)
     return [f"x_{s}" if s in taken else s for s in states]
-
-
-def default_file_mode() -> int:
-    """The permissions of a newly created file under the current umask (0666 & ~umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
 
 
 def _repair(xml: str, states: list[str], x0: np.ndarray, description: str, annotation: str) -> str:
@@ -200,9 +193,8 @@ def _build(ident, equations, snames, x_start, description, annotation, path) -> 
     """Export, compile, repair and pack in a temporary directory; then move the FMU into place atomically."""
     import casadi as ca
 
-    build = tempfile.mkdtemp(prefix="linexport-fmu-")
     try:
-        with _in_directory(build):
+        with build_directory("fmu") as build, _in_directory(build):
             dae = ca.DaeBuilder(ident)
             equations(dae)
             for name, value in zip(snames, x_start):
@@ -213,21 +205,12 @@ def _build(ident, equations, snames, x_start, description, annotation, path) -> 
             md.write_text(_repair(md.read_text(), snames, x_start, description, annotation))
             tmp_fmu = os.path.join(build, f"{ident}.fmu")
             dae.pack_fmu(files, {"path": tmp_fmu})
-        tmp = tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.stem}.", suffix=".fmu", delete=False)
-        tmp.close()
-        try:
-            shutil.copyfile(tmp_fmu, tmp.name)
-            os.chmod(tmp.name, default_file_mode())  # a temporary file is 0600: give it a normal file's mode
-            os.replace(tmp.name, path)
-        finally:
-            if os.path.exists(tmp.name):
-                os.unlink(tmp.name)
+            with open(tmp_fmu, "rb") as packed, atomic_target(path) as fh:
+                shutil.copyfileobj(packed, fh)
     except RuntimeError as exc:
         raise ExportError(f"FMU export: CasADi failed ({str(exc).strip().splitlines()[-1]})") from None
     except OSError as exc:
         raise ExportError(f"FMU export: cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        shutil.rmtree(build, ignore_errors=True)
     return path
 
 

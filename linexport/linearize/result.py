@@ -181,8 +181,9 @@ class Linearization:
             return [i for i, name in enumerate(self.outputs) if name not in self.lambda_outputs]
         if isinstance(outputs, str):
             outputs = [outputs]
-        if not isinstance(outputs, (list, tuple)):
-            raise MethodError(f"outputs: expected a list of output names, received {outputs!r}")
+        if not isinstance(outputs, (list, tuple)) or not outputs:
+            raise MethodError(f"outputs: expected a non-empty list of output names (some of "
+                              f"{', '.join(self.outputs) or '(none)'}), received {outputs!r}")
         idx = []
         for name in outputs:
             if name not in self.outputs:

@@ -51,5 +51,8 @@ def finish_statespace(sys, dt, meta):
         if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not np.isfinite(dt) or dt <= 0:
             raise MethodError(f"dt: expected a positive sample time, received {dt!r}")
         sys = sys.sample(float(dt), method="zoh", copy_names=True)
+        if not all(np.all(np.isfinite(M)) for M in (sys.A, sys.B, sys.C, sys.D)):
+            raise MethodError(f"dt = {dt:g} s: the zero-order-hold discretisation overflows (exp(A dt) is not "
+                              "finite); choose a sample time of the order of the model's time constants")
     sys.linexport_metadata = {**dict(meta), "dt": 0.0 if dt is None else float(dt)}
     return sys
