@@ -499,6 +499,11 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
     cls = classifier
     extra = 2 * cls.phi_q.shape[0] + 4 if cls.kind == "velocity-constraint" else 2
     nev = None if k is None else 2 * k + extra
+    # a descriptor pencil has only n_physical finite eigenvalues: asking ARPACK for more makes it hunt in the
+    # nilpotent cluster at nu = 0 (the infinite ones), where it does not converge (the four-bar, N = 20)
+    finite_cap = cls.n_physical if cls.kind == "infinite" and cls.n_physical is not None else None
+    if nev is not None and finite_cap is not None:
+        nev = min(nev, finite_cap)
     requested = solver
     if solver == "auto":
         solver = "qz" if (k is None or nev >= N - 2 or (left and N <= DENSE_PAIRS_MAX)) else "shift-invert"
@@ -526,7 +531,10 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
             errs = error_bounds(As, Es, spec.physical, spec.right / c[:, None], W) if bounds else None
             return dataclasses.replace(spec, left=r[:, None] * W if left else None,
                                        right=spec.right if right else None, bounds=errs)
-        nev = 2 * nev
+        if finite_cap is not None and nev >= finite_cap:
+            raise MethodError(f"{k} modes requested, the model has {count_modes(s[keep])} (a mode is a conjugate "
+                              "pair or one real eigenvalue)")
+        nev = 2 * nev if finite_cap is None else min(2 * nev, finite_cap)
     # ARPACK needs nev < N - 2: the whole spectrum is cheaper
     if requested == "shift-invert":
         warnings.warn(f"solver='shift-invert': {k} modes need more eigenpairs than ARPACK can give for a pencil "

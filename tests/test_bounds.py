@@ -71,3 +71,14 @@ def test_ucs_stability_verdict_within_the_penalty_error(capsys):
     assert main(["linearize", "fourbar", "-p", "N=5", "--method", "ucs", "-O", "alpha=1e8"]) == 0
     out = capsys.readouterr().out
     assert "marginally stable" in out and "unstable" not in out
+
+
+@pytest.mark.parametrize("N", [20, 200])
+def test_rcs_sparse_path_one_mode(N):
+    """eigs=1 on the four-bar's descriptor pencil: ARPACK was asked for 4 eigenpairs of a pencil with only 2
+    finite ones and failed (N = 20) or hung (N = 500); now it asks for the finite ones only."""
+    mech = fourbar.build(N=N)
+    lin = lx.linearize(mech, lx.static_equilibrium(mech), "rcs", eigs=1)
+    assert lin.spectrum.solver == "shift-invert"
+    err = errors(lin, closed_form(N)[1])
+    assert np.all(err <= lin.eigenvalue_bounds) and np.all(lin.eigenvalue_bounds < 1e-10)
