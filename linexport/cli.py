@@ -68,7 +68,9 @@ def _method_options(method: str, given: dict[str, str]) -> dict:
     for f in fields(get_method(method).Options):
         if f.name in given:
             text = given[f.name]
-            if f.name == "independent":
+            if text.lower() == "auto":  # an option's automatic value (UCS alpha); the option validates it
+                out[f.name] = "auto"
+            elif f.name == "independent":
                 out[f.name] = tuple(s for s in text.split(",") if s)
             elif f.type in ("bool", bool):
                 if text.lower() not in ("1", "0", "true", "false", "yes", "no"):

@@ -54,7 +54,7 @@ PENDULUM_UCS = {"alpha": 1e7, "xi": 1.0, "omega": 10.0}
 #: The methods without a penalty error (UCS is within 1e-6 of them, not to the printed digits).
 EXACT_METHODS = ("mcs", "rcs")
 #: The paper's options per method for the four-bar: MCS with phi as the independent coordinate.
-FOURBAR_OPTIONS = {"mcs": {"independent": ("phi",)}, "rcs": {}, "ucs": {}}
+FOURBAR_OPTIONS = {"mcs": {"independent": ("phi",)}, "rcs": {}, "ucs": {"alpha": 1e6}}
 #: And for the flexible pendulum (Section 5.2).
 PENDULUM_OPTIONS = {"mcs": {}, "rcs": {}, "ucs": PENDULUM_UCS}
 

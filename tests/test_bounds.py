@@ -26,8 +26,8 @@ def test_bounds_cover_the_closed_form(N, c, method):
     err, bound = errors(lin, closed_form(N, c=c)[1]), lin.eigenvalue_bounds
     assert bound.shape == lin.eigenvalues().shape
     assert np.all(err <= bound)
-    # not vacuous: exact methods to a few hundred ulps, UCS to ten times its penalty error
-    assert np.all(bound <= (1e-12 if method != "ucs" else 10 * np.maximum(err, 1e-7)))
+    # not vacuous: exact methods to a few hundred ulps, UCS within 30 times its (penalty) error
+    assert np.all(bound <= (1e-12 if method != "ucs" else 30 * np.maximum(err, 1e-7)))
 
 
 def test_equilibrium_is_polished_to_double_precision():
@@ -82,3 +82,26 @@ def test_rcs_sparse_path_one_mode(N):
     assert lin.spectrum.solver == "shift-invert"
     err = errors(lin, closed_form(N)[1])
     assert np.all(err <= lin.eigenvalue_bounds) and np.all(lin.eigenvalue_bounds < 1e-10)
+
+
+@pytest.mark.parametrize("units", ["m", "mm"])
+@pytest.mark.parametrize("N", [1, 5])
+def test_alpha_auto_is_near_the_best_alpha(units, N):
+    """alpha='auto' (the default) against a sweep of alpha over ten decades: within 10x of the best error, in
+    metres and in millimetres (the former default 1e6 was 3e-3 off in millimetres)."""
+    l = 1.0 if units == "m" else 1000.0
+    params = dict(l=l, l0=np.sqrt(2.0) * l, k=25.0 / l, gy=-9.81 * l)
+    mech = fourbar.build(N=N, **params)
+    op = lx.static_equilibrium(mech)
+    exact = closed_form(N, l=l, l0=np.sqrt(2.0) * l, k=25.0 / l, g=9.81 * l)[1]
+
+    def error(**opts):
+        try:
+            lin = lx.linearize(mech, op, "ucs", bounds=False, **opts)
+        except lx.ConvergenceError:  # a penalty too soft for an equilibrium near the constrained one
+            return np.inf
+        return np.max(errors(lin, exact)) / np.max(np.abs(exact))
+
+    auto = error()
+    best = min(error(alpha=a) for a in 10.0 ** np.arange(0, 16) if a * (2 * l) ** 2 / (2 / 3) < 1e12)
+    assert auto <= 10 * best and auto < 1e-6

@@ -98,13 +98,17 @@ def test_table5_pattern(p50):
 
 
 def test_partial_equals_full_spectrum(p50):
-    """eigs=k (sparse shift-invert) gives the k lowest modes of the full QZ spectrum; spurious ones excluded."""
+    """eigs=k (sparse shift-invert) gives the k lowest modes of the full QZ spectrum within their error bounds;
+    spurious ones excluded."""
     mech, op = p50
     for method in ("mcs", "rcs", "ucs"):
-        full = lx.linearize(mech, op, method).spectrum
-        part = lx.linearize(mech, op, method, eigs=3).spectrum
-        assert part.physical.size == 6 and part.solver == "shift-invert"
-        np.testing.assert_allclose(part.physical, full.physical[:6], rtol=1e-8)
+        full = lx.linearize(mech, op, method)
+        part = lx.linearize(mech, op, method, eigs=3)
+        assert part.spectrum.physical.size == 6 and part.spectrum.solver == "shift-invert"
+        gap = np.abs(part.eigenvalues() - full.eigenvalues()[:6])
+        assert np.all(gap <= part.eigenvalue_bounds + full.eigenvalue_bounds[:6])
+        if method != "ucs":  # the exact methods also agree to 1e-8 (UCS at alpha="auto" has rounding ~1e-7)
+            np.testing.assert_allclose(part.eigenvalues(), full.eigenvalues()[:6], rtol=1e-8)
     rcs = lx.linearize(mech, op, "rcs", eigs=3).spectrum
     assert rcs.infinite == 30 and rcs.spurious.size == 0
 

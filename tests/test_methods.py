@@ -98,7 +98,10 @@ def test_result_is_frozen_and_complete(fb):
     lin = lx.linearize(mech, op, "ucs")
     with pytest.raises(AttributeError):
         lin.method = "mcs"
-    assert lin.options["alpha"] == 1e6 and lin.options["xi"] == 1.0 and lin.options["omega"] == 10.0
+    # alpha="auto": 1e7 max|M| / max|Phi_q|^2 at the operating point (M: the couplers' 2m/3, Phi_q: 2 l)
+    T = lx.terms.first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
+    assert lin.options["alpha"] == pytest.approx(1e7 * abs(T.M).max() / abs(T.phi_q).max() ** 2, rel=1e-12)
+    assert lin.options["xi"] == 1.0 and lin.options["omega"] == 10.0
     assert lin.operating_point.kind == "penalty"
     assert set(lin.times) >= {"terms", "eigen", "penalty_equilibrium"}
     assert lin.parameters["N"] == mech.structure["N"]

@@ -253,12 +253,13 @@ def export_nonlinear_fmu(mech, path, *, op=None, overwrite: bool = False, name: 
     if ca.depends_on(ca.vertcat(g.f, g.phi, g.h), g.t):
         raise ExportError(f"nonlinear FMU export: {mech.name!r} depends on time explicitly, which is not supported")
     opts = get_method("ucs").options(**penalty)
+    if op is None:
+        op = static_equilibrium(mech)
+    opts = opts.resolved(mech, op)
     try:
         acc = penalty_ode(mech, opts)
     except LinexportError as exc:
         raise ExportError(f"nonlinear FMU export: {exc}") from None
-    if op is None:
-        op = static_equilibrium(mech)
     op_p = op if op.kind == "penalty" else penalty_equilibrium(mech, op, alpha=opts.alpha, omega=opts.omega)
     ident = sanitize_identifier(name or mech.name)
     qn = [sanitize_identifier(c, "coordinate name") for c in mech.coordinates]

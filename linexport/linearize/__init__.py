@@ -108,6 +108,7 @@ def linearize(
     op.check(mech)
     t0 = time.perf_counter()
     terms = meth.terms(mech, op, opts, general=formulas == "general" or not op.static)
+    opts = terms.options or opts  # as used (UCS alpha="auto" resolved)
     times = dict(terms.times)
     times["terms"] = time.perf_counter() - t0 - sum(terms.times.values())
     dof = mech.n - terms.constraint_rank

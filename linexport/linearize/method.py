@@ -106,6 +106,8 @@ class MethodTerms:
     V : scipy.sparse.csc_array or None
         δq̇ = V δx + R δẋ: ∂q̇/∂x at fixed ẋ (MCS at a moving point, where q̇ = R(q) ż + s(q, t));
         None where it vanishes (at rest, or where x = q).
+    options : MethodOptions or None
+        The options as used, where the method resolved some (UCS ``alpha="auto"``); None: as given.
     """
 
     M: sp.csc_array
@@ -122,6 +124,7 @@ class MethodTerms:
     notes: tuple[Note, ...] = ()
     times: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     V: sp.csc_array | None = None
+    options: MethodOptions | None = None
 
 
 class Method:

@@ -43,6 +43,8 @@ __all__ = ["PenaltyMatrices", "UCS", "UCSOptions", "penalty_ode"]
 
 #: Above this ratio of the penalty mass Φ_qᵀΞΦ_q to M, double precision leaves few digits (a note and warning).
 PENALTY_MASS_RATIO_MAX = 1e12
+#: alpha="auto" makes the penalty mass this many times the mechanism's (measured best, see UCSOptions.resolved).
+ALPHA_RATIO = 1e7
 
 
 class PenaltyMatrices(NamedTuple):
@@ -59,9 +61,12 @@ class UCSOptions(MethodOptions):
 
     Parameters
     ----------
-    alpha : float
-        Penalty factor α, Ξ = αI (in the units of the constraints: force per
-        constraint unit per acceleration).
+    alpha : float or "auto"
+        Penalty factor α, Ξ = αI (in the units of the constraints: mass per
+        squared constraint unit).  ``"auto"`` (the default): α = :data:`ALPHA_RATIO`
+        · max|M| / max|Φ_q|², from the model at the operating point, which
+        balances the penalty's truncation error (falling as 1/α) against rounding
+        (growing with α) whatever the units (see :meth:`resolved`).
     xi : float
         Damping ratio ξ of the constraint stabilisation, Θ = 2ξωI.
     omega : float
@@ -75,7 +80,7 @@ class UCSOptions(MethodOptions):
         eigenvalues is 2(n − rank)).
     """
 
-    alpha: float = 1e6
+    alpha: float | str = "auto"
     xi: float = 1.0
     omega: float = 10.0
     penalty_equilibrium: bool = True
@@ -84,12 +89,33 @@ class UCSOptions(MethodOptions):
         super().__post_init__()
         # beyond these bounds the penalty terms leave double precision's useful range
         for name, lo, hi, open_lo in (("alpha", 0.0, 1e15, True), ("omega", 0.0, 1e8, True), ("xi", 0.0, 1e6, False)):
+            if name == "alpha" and self.alpha == "auto":
+                continue
             object.__setattr__(self, name, check_number("UCS", name, getattr(self, name), lo, hi, open_lo))
         if not isinstance(self.penalty_equilibrium, bool):
             raise MethodError(f"UCS penalty_equilibrium: expected True or False, received {self.penalty_equilibrium!r}")
 
+    def resolved(self, mech: Mechanism, op) -> "UCSOptions":
+        """These options with ``alpha="auto"`` replaced by its value for ``mech`` at ``op``.
+
+        α = ALPHA_RATIO · max|M| / max|Φ_q|²: the penalty mass Φ_qᵀΞΦ_q is then ALPHA_RATIO times the
+        mechanism's.  Measured (the best decade of a sweep): 1e7 on the four-bar (N = 1, 5) in metres and in
+        millimetres and on the flexible pendulum alike.
+        """
+        if self.alpha != "auto":
+            return self
+        recorded = op.options.get("alpha") if op.kind == "penalty" else None
+        if recorded and len(set(recorded)) == 1:  # a penalty equilibrium: the alpha it was computed for
+            return dataclasses.replace(self, alpha=float(recorded[0]))
+        T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
+        g = float(abs(T.phi_q).max()) if mech.m else 0.0
+        alpha = ALPHA_RATIO * float(abs(T.M).max()) / g**2 if g > 0 else 1.0
+        return dataclasses.replace(self, alpha=float(min(max(alpha, 1e-300), 1e15)))
+
     def matrices(self, m: int) -> PenaltyMatrices:
         """The diagonals of Ξ, Θ and Ω for m constraints."""
+        if self.alpha == "auto":
+            raise MethodError("UCS alpha='auto' must be resolved for a mechanism first (UCSOptions.resolved)")
         one = np.ones(m)
         return PenaltyMatrices(self.alpha * one, 2 * self.xi * self.omega * one, self.omega**2 * one)
 
@@ -102,6 +128,7 @@ class UCS(Method):
     Options = UCSOptions
 
     def terms(self, mech, op, opts, general):
+        opts = opts.resolved(mech, op)
         pm = opts.matrices(mech.m)
         times = {}
         if op.kind == "penalty" and (op.options.get("alpha") != list(pm.Xi)
@@ -144,7 +171,7 @@ class UCS(Method):
                            R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(G),
                            constraint_rows=tuple(range(mech.m)), constraint_rank=rank,
                            states=mech.coordinates, operating_point=op, residuals=MappingProxyType(residuals),
-                           notes=tuple(notes), times=MappingProxyType(times))
+                           notes=tuple(notes), times=MappingProxyType(times), options=opts)
 
     def classifier(self, terms, dof):
         return Classifier.velocity_constraint(2 * dof, terms.Phi_q, terms.M.shape[0])
@@ -182,9 +209,11 @@ def penalty_ode(mech: Mechanism, options: UCSOptions | None = None) -> ca.Functi
     """
     if not isinstance(mech, Mechanism):
         raise MethodError(f"penalty_ode: expected a linexport.Mechanism, received {type(mech).__name__}")
-    opts = options if options is not None else UCSOptions()
+    opts = options if options is not None else UCSOptions(alpha=1e6)
     if not isinstance(opts, UCSOptions):
         raise MethodError(f"penalty_ode: expected UCSOptions, received {type(opts).__name__}")
+    if opts.alpha == "auto":
+        raise MethodError("penalty_ode: resolve alpha='auto' first (UCSOptions.resolved(mech, op))")
     g = mech.graph
     pm = opts.matrices(mech.m)
     out = penalty_casadi_function(mech)(g.q, g.qd, g.sym.zeros(mech.n), g.u, g.p, g.t, *pm)
