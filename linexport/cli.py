@@ -342,6 +342,21 @@ def _parser() -> argparse.ArgumentParser:
     ep.add_argument("--sigma", type=complex, default=0.0, help="with --modes: keep the modes nearest this shift")
     ep.add_argument("--overwrite", action="store_true", help="replace an existing file")
 
+    sp = sub.add_parser(
+        "stress", formatter_class=_Help, help="the numerical-stability suite on a model",
+        description="Linearize the model in ways whose answers agree (the three methods, alpha over six "
+                    "decades, every constraint stated twice, the operating point moved by its own error, "
+                    "random parameter values, and for the four-bar the approach to its singular "
+                    "configuration) and check that they agree within their error bounds; exit status 1 if "
+                    "any case disagrees beyond them.",
+        epilog=_examples("linexport stress fourbar -p N=5", "linexport stress flexible_pendulum -p n_p=4 --json",
+                         "linexport stress fourbar --samples 20 --seed 3"))
+    sp.add_argument("model", metavar="MODEL", help=f"gallery model, one of: {', '.join(models_)}")
+    sp.add_argument("-p", "--param", action="append", metavar="NAME=VALUE", help="model parameter, repeatable")
+    sp.add_argument("--samples", type=int, default=5, help="random parameter sets")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the random parameter sets")
+    sp.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+
     bp = sub.add_parser(
         "bench", formatter_class=_Help, help="time the three methods against the paper and against BLAS threads",
         description="Time linearize (terms + eigen-solution) for the four-bar of Table 1 with default and "
@@ -387,6 +402,15 @@ def _run(args) -> int:
 
             res = reproduce(repeats=max(1, args.repeats), show_progress=terminal() and not args.json)
             print(json.dumps(res, indent=1)) if args.json else print(format_report(res))
+        elif args.command == "stress":
+            from .stress import format_stress, stress
+
+            params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
+            res = stress(gallery.build(args.model, **params), samples=max(0, args.samples), seed=args.seed,
+                         show_progress=terminal() and not args.json)
+            print(json.dumps(res, indent=1)) if args.json else print(format_stress(res))
+            if res["failures"]:
+                return 1
         elif args.command == "bench":
             from .bench import bench, format_bench
 

@@ -197,7 +197,7 @@ class Spectrum:
     bounds: np.ndarray | None = None
 
 
-def error_bounds(A, E, s: np.ndarray, V: np.ndarray, W: np.ndarray) -> np.ndarray:
+def error_bounds(A, E, s: np.ndarray, V: np.ndarray, W: np.ndarray, absA=None, absE=None) -> np.ndarray:
     r"""First-order error bounds of computed eigenpairs of the pencil (A, E), componentwise.
 
     For an eigenvalue s with right and left vectors v, w the first-order change under perturbations
@@ -210,7 +210,9 @@ def error_bounds(A, E, s: np.ndarray, V: np.ndarray, W: np.ndarray) -> np.ndarra
               {|w^{\mathrm H} E v|} .
 
     Componentwise, it does not charge a penalty stiffness of 1e8 to a mode that never sees it (a
-    normwise bound overstated UCS's rounding error 1e4-fold).
+    normwise bound overstated UCS's rounding error 1e4-fold).  ``absA``, ``absE`` (default |A|, |E|) are
+    the magnitudes of the terms each entry was formed from, where they exceed the entries (cancellation:
+    MCS's Rᵀ K R).
     """
     A, E = to_csc(A), to_csc(E)
     u = BOUND_ULPS * np.finfo(float).eps
@@ -222,7 +224,9 @@ def error_bounds(A, E, s: np.ndarray, V: np.ndarray, W: np.ndarray) -> np.ndarra
     denom = np.abs(np.sum(Wc * EV, axis=0))
     residual = np.abs(np.sum(Wc * (AV - EV * s[None, :]), axis=0))
     absV = np.abs(V)
-    rounding = u * np.sum(np.abs(W) * (abs(A) @ absV + (abs(E) @ absV) * np.abs(s)[None, :]), axis=0)
+    absA = abs(A) if absA is None else to_csc(absA)
+    absE = abs(E) if absE is None else to_csc(absE)
+    rounding = u * np.sum(np.abs(W) * (absA @ absV + (absE @ absV) * np.abs(s)[None, :]), axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(denom > 0, (residual + rounding) / denom, np.inf)
 

@@ -17,7 +17,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..eigen import eigenpairs
+from ..eigen import eigenpairs, error_bounds
 from ..equilibrium import OperatingPoint, static_equilibrium
 from ..errors import AccuracyWarning, LinexportError, MethodError, note
 from ..model import Mechanism
@@ -167,10 +167,17 @@ def _bounds(meth, mech, terms, opts, spec, general, dof) -> np.ndarray:
     configurations); a change of structure (rank) within that error makes the bound infinite.
     """
     E, A, _ = meth.pencil(terms)
-    own = eigenpairs(A, E, meth.classifier(terms, dof), spec.k, spec.sigma or 0.0, bounds=True, right=True,
-                     left=True, solver=spec.solver)
+    own = eigenpairs(A, E, meth.classifier(terms, dof), spec.k, spec.sigma or 0.0, right=True, left=True,
+                     solver=spec.solver)
     pick = [int(np.argmin(np.abs(own.physical - s))) for s in spec.physical]
-    solver, V, W = own.bounds[pick], own.right[:, pick], own.left[:, pick]
+    V, W = own.right[:, pick], own.left[:, pick]
+    if terms.magnitudes is not None:  # rounding of the sums the entries were formed from
+        absM, absC, absK = terms.magnitudes
+        absE, absA, _ = meth.pencil(dataclasses.replace(terms, M=absM, C=absC, K=absK, F=abs(terms.F),
+                                                        Phi_q=abs(terms.Phi_q)))
+        solver = error_bounds(A, E, spec.physical, V, W, abs(absA), abs(absE))
+    else:
+        solver = error_bounds(A, E, spec.physical, V, W)
     Wc = np.conj(W)
     denom = np.abs(np.sum(Wc * (E @ V), axis=0))
     op = terms.operating_point

@@ -130,6 +130,7 @@ class MCS(Method):
             fun = projected_function(mech, part.rows, part.dependent, part.independent)
             idx = list(part.independent)
             H1, K, C, M, F, R, qd, _, V = fun(op.q, op.qd[idx], op.qdd[idx], op.u, mech.parameter_values, op.t)
+            magnitudes = None
             residuals = {"H1": float(np.linalg.norm(H1, np.inf)),
                          "velocity_reconstruction": float(np.linalg.norm(qd - op.qd, np.inf))}
         else:
@@ -143,6 +144,9 @@ class MCS(Method):
             M = congruence(R, T.M)
             F = congruence(R, sp.identity(n, format="csc"), T.f_u)
             V = None  # at rest the velocities do not follow the configuration
+            absR = abs(R)
+            magnitudes = (congruence(absR, abs(T.M)), congruence(absR, abs(T.f_qd)),
+                          congruence(absR, abs(T.H) + abs(T.f_q)))
             residuals = {}
         Phi_r = T.phi_q[list(rows)] if r < m else T.phi_q
         residuals["projection"] = float(abs(Phi_r @ R).max()) if r else 0.0
@@ -150,7 +154,7 @@ class MCS(Method):
                            R=to_csc(R), Phi_q=to_csc(Phi_r), constraint_rows=tuple(rows),
                            constraint_rank=r, states=names, operating_point=op,
                            residuals=MappingProxyType(residuals), notes=tuple(notes),
-                           V=None if V is None else to_csc(V))
+                           V=None if V is None else to_csc(V), magnitudes=magnitudes)
 
 
 register_method(MCS())

@@ -108,6 +108,9 @@ class MethodTerms:
         None where it vanishes (at rest, or where x = q).
     options : MethodOptions or None
         The options as used, where the method resolved some (UCS ``alpha="auto"``); None: as given.
+    magnitudes : tuple of csc_array or None
+        (|M|, |C|, |K|) of the terms each entry of M, C, K was summed from (for the rounding part of the
+        error bounds, where sums cancel); None: the entries' own magnitudes.
     """
 
     M: sp.csc_array
@@ -125,6 +128,7 @@ class MethodTerms:
     times: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     V: sp.csc_array | None = None
     options: MethodOptions | None = None
+    magnitudes: tuple | None = None
 
 
 class Method:

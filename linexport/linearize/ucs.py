@@ -45,6 +45,9 @@ __all__ = ["PenaltyMatrices", "UCS", "UCSOptions", "penalty_ode"]
 PENALTY_MASS_RATIO_MAX = 1e12
 #: alpha="auto" makes the penalty mass this many times the mechanism's (measured best, see UCSOptions.resolved).
 ALPHA_RATIO = 1e7
+#: The penalty error bound is this multiple of |s(α) − s(2α)| (2 in the 1/α regime; measured: the pendulum at
+#: alpha = 1e-3 of "auto" needed more than 2).
+RICHARDSON_SAFETY = 4.0
 
 
 class PenaltyMatrices(NamedTuple):
@@ -155,6 +158,9 @@ class UCS(Method):
             C = gram(G, pm.Xi * pm.Theta) - T.f_qd
             M = T.M + penalty_mass
             F = T.f_u
+            absG = abs(G)
+            magnitudes = (abs(T.M) + gram(absG, pm.Xi), gram(absG, pm.Xi * pm.Theta) + abs(T.f_qd),
+                          abs(T.H) + gram(absG, pm.Xi * pm.Omega) + abs(T.f_q))
             ratio = float(abs(penalty_mass).max() / max(abs(T.M).max(), 1e-300)) if mech.m else 0.0
             residuals = {"penalty_force": float(np.linalg.norm(T.f - G.T @ lam, np.inf)),
                          "penalty_mass_ratio": ratio}
@@ -166,19 +172,21 @@ class UCS(Method):
             H3, K, C, M, F, _ = penalty_function(mech)(op.q, op.qd, op.qdd, op.u, mech.parameter_values, op.t, *pm)
             G = first_order_terms(mech, op.q, op.qd, op.u, op.t, np.zeros(mech.m)).phi_q
             residuals = {"H3": float(np.linalg.norm(H3, np.inf))}
+            magnitudes = None
         rank = len(independent_rows(to_dense(G), opts.rank_tol))
         return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
                            R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(G),
                            constraint_rows=tuple(range(mech.m)), constraint_rank=rank,
                            states=mech.coordinates, operating_point=op, residuals=MappingProxyType(residuals),
-                           notes=tuple(notes), times=MappingProxyType(times), options=opts)
+                           notes=tuple(notes), times=MappingProxyType(times), options=opts, magnitudes=magnitudes)
 
     def classifier(self, terms, dof):
         return Classifier.velocity_constraint(2 * dof, terms.Phi_q, terms.M.shape[0])
 
     def truncation_error(self, mech, terms, opts, spectrum):
         """The penalty error, O(1/α) (Section 5.1): with s(α) = s∞ + c/α + …, s(α) − s(2α) = c/(2α), so the
-        error of s(α) is 2 |s(α) − s(2α)| (Richardson), from a second linearization at 2α."""
+        error of s(α) is 2 |s(α) − s(2α)| (Richardson), from a second linearization at 2α — taken
+        :data:`RICHARDSON_SAFETY` times, as a soft penalty is not yet in the 1/α regime."""
         from . import linearize
 
         op = terms.operating_point
@@ -189,7 +197,7 @@ class UCS(Method):
         other = linearize(mech, op, self, eigs="all" if spectrum.k is None else spectrum.k,
                           sigma=spectrum.sigma or 0.0, bounds=False, **twice.as_dict())
         s2 = other.eigenvalues()
-        return np.array([2 * np.min(np.abs(s2 - s)) for s in spectrum.physical])
+        return np.array([RICHARDSON_SAFETY * np.min(np.abs(s2 - s)) for s in spectrum.physical])
 
 
 def _frozen(x) -> np.ndarray:

@@ -1,0 +1,195 @@
+"""``linexport stress``: a numerical-stability suite a user runs on their own mechanism.
+
+Every case linearizes the mechanism in a way whose answer is known to be the same (or is known
+exactly) and checks that the numbers agree **within their reported error bounds**; a case whose numbers
+disagree beyond them is a failure (exit status 1 on the command line).  A case that cannot be carried out
+(a clear linexport error, e.g. no equilibrium for a fuzzed parameter set) is reported as ``error`` and is
+not a failure if that error is one of linexport's own.
+
+Cases:
+
+* ``methods``: MCS, RCS and UCS give the same physical eigenvalues, within the sum of their bounds;
+* ``alpha``: UCS over the decades of α around ``"auto"``, each against MCS within its bound (the
+  U-shaped error curve is in the table);
+* ``redundant``: the mechanism with every constraint stated twice (a rank-deficient Φ_q everywhere) gives
+  the eigenvalues of the original, by every method;
+* ``perturbed``: the operating point moved by its own remaining Newton correction changes no
+  eigenvalue beyond its bound;
+* ``fuzz``: seeded random parameter values (each default times a log-uniform factor in [1/2, 2],
+  clipped to its documented range): equilibrium and MCS/RCS agreement within bounds, or a clear error;
+* ``singular`` (the gallery's four-bar): gravity tilted by t from Section 5.1's singular configuration,
+  where s1 = ±3.4310348293i for every t: the error stays within the bound as t → 0.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from .equilibrium import static_equilibrium
+from .errors import LinexportError
+from .linearize import linearize
+from .model import Mechanism, mechanism
+from .progress import progress_bar
+
+__all__ = ["stress", "format_stress"]
+
+#: Section 5.1's singular case: s1 for every tilt of gravity (to the 10 digits quoted in issue 10).
+SINGULAR_S1 = 3.4310348293
+
+
+def _row(case: str, detail: str, value: float, bound: float, ok: bool | None, seconds: float) -> dict:
+    verdict = "ok" if ok else ("error" if ok is None else "FAIL")
+    return {"case": case, "detail": detail, "difference": float(value), "bound": float(bound), "verdict": verdict,
+            "seconds": seconds}
+
+
+def _gap(a, b) -> tuple[float, np.ndarray]:
+    """Largest |a_i − nearest b| and the index into b of each nearest."""
+    idx = np.array([int(np.argmin(np.abs(b - v))) for v in a])
+    return float(np.max(np.abs(a - b[idx]))) if a.size else 0.0, idx
+
+
+def _agreement(lin, ref) -> tuple[float, float, bool]:
+    gap, idx = _gap(lin.eigenvalues(), ref.eigenvalues())
+    d = np.abs(lin.eigenvalues() - ref.eigenvalues()[idx])
+    bound = lin.eigenvalue_bounds + ref.eigenvalue_bounds[idx]
+    return gap, float(np.max(bound)), bool(np.all(d <= bound))
+
+
+def _eigs(mech: Mechanism) -> int | str:
+    return "all" if mech.n <= 400 else 4
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    try:
+        out = fn()
+    except LinexportError as exc:
+        return None, str(exc), time.perf_counter() - t0
+    return out, None, time.perf_counter() - t0
+
+
+def _redundant(mech: Mechanism) -> Mechanism:
+    g = mech.graph
+    return mechanism(f"{mech.name}_twice", q=g.q, qd=g.qd, M=g.M, f=g.f, phi=ca.vertcat(g.phi, g.phi),
+                     coordinates=mech.coordinates, q_guess=mech.q_guess, u=g.u if g.u.numel() else None,
+                     inputs=mech.inputs, p=g.p if g.p.numel() else None, parameters=mech.parameters, t=g.t,
+                     structure=mech.structure).with_parameters(**{p.name: v for p, v in
+                                                                   zip(mech.parameters, mech.parameter_values)})
+
+
+def stress(mech: Mechanism, *, samples: int = 5, seed: int = 0, show_progress: bool = False) -> dict:
+    """Run the suite on ``mech``; a JSON-ready dict with ``rows`` and ``failures`` (see the module text)."""
+    rows = []
+    eigs = _eigs(mech)
+    steps = 3 + 7 + 2 + samples + (4 if mech.name == "fourbar" else 0)
+    bar = progress_bar(steps, "stress", show_progress)
+
+    def step(name):
+        bar.set_postfix_str(name)
+        bar.update()
+
+    op, err, sec = _timed(lambda: static_equilibrium(mech))
+    if op is None:
+        bar.close()
+        return {"model": mech.name, "rows": [_row("equilibrium", err, math.nan, math.nan, None, sec)],
+                "failures": 0}
+    lins = {}
+    for meth in ("mcs", "rcs", "ucs"):
+        lins[meth], err, sec = _timed(lambda: linearize(mech, op, meth, eigs=eigs))
+        step(f"methods: {meth}")
+        if lins[meth] is None:
+            rows.append(_row("methods", f"{meth}: {err}", math.nan, math.nan, None, sec))
+    ref = lins.get("mcs")
+    for meth in ("rcs", "ucs"):
+        if ref is not None and lins.get(meth) is not None:
+            gap, bound, ok = _agreement(lins[meth], ref)
+            rows.append(_row("methods", f"{meth.upper()} vs MCS", gap, bound, ok, 0.0))
+    # alpha sweep around auto
+    if ref is not None and lins.get("ucs") is not None and mech.m:
+        auto = float(lins["ucs"].options["alpha"])
+        for factor in (1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3):
+            lin, err, sec = _timed(lambda: linearize(mech, op, "ucs", eigs=eigs, alpha=auto * factor))
+            step(f"alpha x{factor:g}")
+            if lin is None:
+                rows.append(_row("alpha", f"alpha = {auto * factor:.3g}: {err}", math.nan, math.nan, None, sec))
+                continue
+            gap, bound, ok = _agreement(lin, ref)
+            rows.append(_row("alpha", f"alpha = {auto * factor:.3g} (auto x {factor:g})", gap, bound, ok, sec))
+    # every constraint stated twice
+    if mech.m:
+        twice, err, sec = _timed(lambda: _redundant(mech))
+        op2, err2, _ = _timed(lambda: static_equilibrium(twice, op.q)) if twice is not None else (None, err, 0)
+        for meth in ("mcs", "rcs", "ucs"):
+            if op2 is None or ref is None:
+                rows.append(_row("redundant", f"{meth}: {err2}", math.nan, math.nan, None, sec))
+                continue
+            lin, err, sec = _timed(lambda: linearize(twice, op2, meth, eigs=eigs))
+            if lin is None:
+                rows.append(_row("redundant", f"{meth}: {err}", math.nan, math.nan, None, sec))
+                continue
+            gap, bound, ok = _agreement(lin, lins[meth] if lins.get(meth) is not None else ref)
+            rows.append(_row("redundant", f"{meth.upper()}, every constraint twice", gap, bound, ok, sec))
+        step("redundant")
+    # the operating point moved by its own correction
+    if ref is not None and op.correction is not None:
+        import dataclasses
+
+        moved = dataclasses.replace(op, q=op.q + op.correction)
+        lin, err, sec = _timed(lambda: linearize(mech, moved, "mcs", eigs=eigs))
+        if lin is None:
+            rows.append(_row("perturbed", err, math.nan, math.nan, None, sec))
+        else:
+            gap, bound, ok = _agreement(lin, ref)
+            rows.append(_row("perturbed", "q + its Newton correction, MCS", gap, bound, ok, sec))
+    step("perturbed")
+    # seeded parameter fuzzing
+    rng = np.random.default_rng(seed)
+    for i in range(samples):
+        values = {}
+        for p, v in zip(mech.parameters, mech.parameter_values):
+            x = v * 2.0 ** rng.uniform(-1.0, 1.0) if v != 0 else 0.0
+            lo = p.lower if math.isfinite(p.lower) else -math.inf
+            values[p.name] = float(min(max(x, lo), p.upper)) if not (p.positive and x <= p.lower) else v
+        detail = ", ".join(f"{k}={v:.4g}" for k, v in values.items())
+        try:
+            fuzzed = mech.with_parameters(**values)
+            op_f = static_equilibrium(fuzzed)
+            a = linearize(fuzzed, op_f, "mcs", eigs=eigs)
+            b = linearize(fuzzed, op_f, "rcs", eigs=eigs)
+            gap, bound, ok = _agreement(b, a)
+            rows.append(_row("fuzz", detail, gap, bound, ok, 0.0))
+        except LinexportError as exc:
+            rows.append(_row("fuzz", f"{detail}: {exc}", math.nan, math.nan, None, 0.0))
+        step(f"fuzz {i + 1}")
+    if mech.name == "fourbar" and "gx" in {p.name for p in mech.parameters}:
+        from .models import fourbar
+
+        for t in (1e-3, 1e-5, 1e-7, 1e-8):
+            base = fourbar.build(N=1, k=0.0, gx=9.81 * math.cos(t), gy=9.81 * math.sin(t), phi_guess=0.1)
+            lin, err, sec = _timed(lambda: linearize(base, static_equilibrium(base), "mcs"))
+            step(f"singular, t = {t:g}")
+            if lin is None:
+                rows.append(_row("singular", f"N = 1, tilt {t:g}: {err}", math.nan, math.nan, None, sec))
+                continue
+            s = lin.eigenvalues()
+            i = int(np.argmin(np.abs(np.abs(s) - SINGULAR_S1)))
+            e = abs(abs(s[i]) - SINGULAR_S1)
+            rows.append(_row("singular", f"gravity tilted by {t:g} (N = 1, s1 = {SINGULAR_S1}i)", e,
+                             float(lin.eigenvalue_bounds[i]) + 5e-11, e <= lin.eigenvalue_bounds[i] + 5e-11, sec))
+    bar.close()
+    return {"model": mech.name, "parameters": mech.parameter_dict, "rows": rows,
+            "failures": sum(r["verdict"] == "FAIL" for r in rows)}
+
+
+def format_stress(res: dict) -> str:
+    """The suite's table."""
+    out = [f"stress suite of {res['model']}: {len(res['rows'])} cases, {res['failures']} beyond their bounds",
+           f"{'case':<10} {'difference':>11} {'bound':>11}  {'verdict':<7} detail"]
+    for r in res["rows"]:
+        out.append(f"{r['case']:<10} {r['difference']:>11.2e} {r['bound']:>11.2e}  {r['verdict']:<7} {r['detail']}")
+    return "\n".join(out)

@@ -1,0 +1,34 @@
+"""The stress suite: every case agrees within its bounds on the gallery (a fast subset in CI)."""
+
+import json
+
+import pytest
+
+from linexport.cli import main
+from linexport.models import flexible_pendulum, fourbar
+from linexport.stress import format_stress, stress
+
+
+@pytest.mark.parametrize("mech", [fourbar.build(N=1), flexible_pendulum.build(n_p=4)], ids=["fourbar", "pendulum"])
+def test_gallery_passes_its_stress_suite(mech):
+    res = stress(mech, samples=2, seed=1)
+    cases = {r["case"] for r in res["rows"]}
+    assert {"methods", "alpha", "redundant", "perturbed", "fuzz"} <= cases
+    assert res["failures"] == 0
+    # the cases that ran are not vacuous: a difference and a finite bound each
+    ran = [r for r in res["rows"] if r["verdict"] == "ok"]
+    assert len(ran) >= 10 and all(r["bound"] < 1 for r in ran if r["case"] in ("methods", "redundant"))
+    assert "beyond their bounds" in format_stress(res)
+
+
+def test_singular_approach_is_covered_by_the_bounds():
+    res = stress(fourbar.build(N=1), samples=0)
+    rows = [r for r in res["rows"] if r["case"] == "singular"]
+    assert len(rows) == 4 and all(r["verdict"] == "ok" for r in rows)
+    assert rows[-1]["difference"] > 0.1  # at a tilt of 1e-8 the truth is far off, and the bound says so
+
+
+def test_cli_stress_json(capsys):
+    assert main(["stress", "fourbar", "--samples", "1", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["failures"] == 0 and doc["model"] == "fourbar"
