@@ -172,7 +172,7 @@ def _bounds(meth, mech, terms, opts, spec, general, dof) -> np.ndarray:
     pick = [int(np.argmin(np.abs(own.physical - s))) for s in spec.physical]
     V, W = own.right[:, pick], own.left[:, pick]
     if terms.magnitudes is not None:  # rounding of the sums the entries were formed from
-        absM, absC, absK = terms.magnitudes
+        absM, absC, absK = terms.magnitudes()
         absE, absA, _ = meth.pencil(dataclasses.replace(terms, M=absM, C=absC, K=absK, F=abs(terms.F),
                                                         Phi_q=abs(terms.Phi_q)))
         solver = error_bounds(A, E, spec.physical, V, W, abs(absA), abs(absE))

@@ -144,9 +144,10 @@ class MCS(Method):
             M = congruence(R, T.M)
             F = congruence(R, sp.identity(n, format="csc"), T.f_u)
             V = None  # at rest the velocities do not follow the configuration
-            absR = abs(R)
-            magnitudes = (congruence(absR, abs(T.M)), congruence(absR, abs(T.f_qd)),
-                          congruence(absR, abs(T.H) + abs(T.f_q)))
+            def magnitudes(R=R, T=T):
+                absR = abs(R)
+                return (congruence(absR, abs(T.M)), congruence(absR, abs(T.f_qd)),
+                        congruence(absR, abs(T.H) + abs(T.f_q)))
             residuals = {}
         Phi_r = T.phi_q[list(rows)] if r < m else T.phi_q
         residuals["projection"] = float(abs(Phi_r @ R).max()) if r else 0.0

@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass, field, fields
 from numbers import Real
 from types import MappingProxyType
-from typing import Mapping
+from typing import Callable, Mapping
 
 import numpy as np
 import scipy.linalg as sla
@@ -108,9 +108,10 @@ class MethodTerms:
         None where it vanishes (at rest, or where x = q).
     options : MethodOptions or None
         The options as used, where the method resolved some (UCS ``alpha="auto"``); None: as given.
-    magnitudes : tuple of csc_array or None
-        (|M|, |C|, |K|) of the terms each entry of M, C, K was summed from (for the rounding part of the
-        error bounds, where sums cancel); None: the entries' own magnitudes.
+    magnitudes : callable or None
+        Returns (|M|, |C|, |K|) of the terms each entry of M, C, K was summed from (for the rounding part
+        of the error bounds, where sums cancel; called only when bounds are asked for); None: the
+        entries' own magnitudes.
     """
 
     M: sp.csc_array
@@ -128,7 +129,7 @@ class MethodTerms:
     times: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     V: sp.csc_array | None = None
     options: MethodOptions | None = None
-    magnitudes: tuple | None = None
+    magnitudes: Callable[[], tuple] | None = None
 
 
 class Method:

@@ -63,10 +63,9 @@ class RCS(Method):
     def terms(self, mech, op, opts, general):
         T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
         K = T.H - T.f_q
-        absK = abs(T.H) + abs(T.f_q)
+        dMqdd = mass_acceleration_jacobian(mech, op.q, op.qdd) if general else None
         if general:
-            dMqdd = mass_acceleration_jacobian(mech, op.q, op.qdd)
-            K, absK = K + dMqdd, absK + abs(dMqdd)
+            K = K + dMqdd
         rows = independent_rows(to_dense(T.phi_q), opts.rank_tol)
         notes = ()
         if len(rows) < mech.m:
@@ -76,7 +75,9 @@ class RCS(Method):
         return MethodTerms(M=T.M, C=to_csc(-T.f_qd), K=to_csc(K), F=T.f_u,
                            R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(T.phi_q[list(rows)]),
                            constraint_rows=tuple(rows), constraint_rank=len(rows), states=mech.coordinates,
-                           operating_point=op, notes=notes, magnitudes=(abs(T.M), abs(T.f_qd), absK))
+                           operating_point=op, notes=notes,
+                           magnitudes=lambda: (abs(T.M), abs(T.f_qd),
+                                               abs(T.H) + abs(T.f_q) + (0 if dMqdd is None else abs(dMqdd))))
 
     def pencil(self, terms):
         """The descriptor of Eq. 9: E = diag(I, M, 0), A = [[0, I, 0], [−K, −C, −Φ_qᵀ], [−Φ_q, 0, 0]]."""

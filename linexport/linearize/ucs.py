@@ -158,9 +158,10 @@ class UCS(Method):
             C = gram(G, pm.Xi * pm.Theta) - T.f_qd
             M = T.M + penalty_mass
             F = T.f_u
-            absG = abs(G)
-            magnitudes = (abs(T.M) + gram(absG, pm.Xi), gram(absG, pm.Xi * pm.Theta) + abs(T.f_qd),
-                          abs(T.H) + gram(absG, pm.Xi * pm.Omega) + abs(T.f_q))
+            def magnitudes(T=T, G=G, pm=pm):
+                absG = abs(G)
+                return (abs(T.M) + gram(absG, pm.Xi), gram(absG, pm.Xi * pm.Theta) + abs(T.f_qd),
+                        abs(T.H) + gram(absG, pm.Xi * pm.Omega) + abs(T.f_q))
             ratio = float(abs(penalty_mass).max() / max(abs(T.M).max(), 1e-300)) if mech.m else 0.0
             residuals = {"penalty_force": float(np.linalg.norm(T.f - G.T @ lam, np.inf)),
                          "penalty_mass_ratio": ratio}
