@@ -198,3 +198,12 @@ def test_mx_model_nonlinear_fmu(tmp_path):
     res = simulate_fmu(str(path), output=["th1", "tip_deflection"])  # its DefaultExperiment: 10 s, tol 1e-12
     for key in ("th1", "tip_deflection"):
         assert np.max(np.abs(res[key] - res[key][0])) < 1e-9
+
+
+def test_relative_target_lands_where_asked(plant, tmp_path, monkeypatch):
+    """The build runs in a temporary directory; a relative file name must still mean the caller's directory
+    (it was written into the build directory and deleted with it)."""
+    _, sys = plant
+    monkeypatch.chdir(tmp_path)
+    assert main(["export", "fourbar", "-p", "N=1", "-o", "relative.fmu"]) == 0
+    assert (tmp_path / "relative.fmu").is_file() and validate_fmu(str(tmp_path / "relative.fmu")) == []

@@ -177,7 +177,7 @@ def export_fmu(system, path, *, overwrite: bool = False, absolute: bool = False,
 
 
 def _check_target(path, overwrite) -> pathlib.Path:
-    path = pathlib.Path(path)
+    path = pathlib.Path(path).absolute()  # the build runs in its own directory: a relative name would land there
     if path.suffix.lower() != ".fmu":
         raise ExportError(f"FMU export: expected a .fmu file name, received {path.name!r}")
     if path.exists() and not overwrite:
