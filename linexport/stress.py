@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 
 import casadi as ca
 import numpy as np
 
 from .equilibrium import static_equilibrium
-from .errors import LinexportError
+from .errors import LinexportError, LinexportWarning
 from .linearize import linearize
 from .model import Mechanism, mechanism
 from .progress import progress_bar
@@ -83,7 +84,17 @@ def _redundant(mech: Mechanism) -> Mechanism:
 
 
 def stress(mech: Mechanism, *, samples: int = 5, seed: int = 0, show_progress: bool = False) -> dict:
-    """Run the suite on ``mech``; a JSON-ready dict with ``rows`` and ``failures`` (see the module text)."""
+    """Run the suite on ``mech``; a JSON-ready dict with ``rows`` and ``failures`` (see the module text).
+
+    The cases probe loss of accuracy on purpose, so linexport's warnings are not issued while they run:
+    what they say is in the table (the bounds).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LinexportWarning)
+        return _stress(mech, samples, seed, show_progress)
+
+
+def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool) -> dict:
     rows = []
     eigs = _eigs(mech)
     steps = 3 + 7 + 2 + samples + (4 if mech.name == "fourbar" else 0)
