@@ -151,3 +151,70 @@ def test_killed_export_leaves_no_orphan_after_the_next(tmp_path):
     mech = fourbar.build(N=1)
     lx.export(lx.linearize(mech, None, "mcs").to_statespace(), tmp_path / "a.npz")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz"]
+
+
+def _mechanism(**changes):
+    q, qd = ca.SX.sym("q", 2), ca.SX.sym("qd", 2)
+    base = dict(q=q, qd=qd, M=ca.SX.eye(2), f=[0, -9.81], phi=[q[0] ** 2 + q[1] ** 2 - 1], coordinates=["x", "y"],
+                q_guess=[0.1, -0.9])
+    base.update({k: (v(q) if callable(v) else v) for k, v in changes.items()})
+    return lx.mechanism("probe", **base)
+
+
+MORE_CASES = [
+    ("parameter inf", lambda m, op, lin: m.with_parameters(k=float("inf")), lx.ParameterError, "finite"),
+    ("parameter text", lambda m, op, lin: m.with_parameters(k="stiff"), lx.ParameterError, "real number"),
+    ("unknown parameter", lambda m, op, lin: m.with_parameters(spring=1.0), lx.ParameterError, "no parameter"),
+    ("alpha text", lambda m, op, lin: lx.linearize(m, op, "ucs", alpha="big"), lx.MethodError, "alpha"),
+    ("alpha negative", lambda m, op, lin: lx.linearize(m, op, "ucs", alpha=-1.0), lx.MethodError, "alpha"),
+    ("rank_tol", lambda m, op, lin: lx.linearize(m, op, "rcs", rank_tol=2.0), lx.MethodError, "rank_tol"),
+    ("independent int", lambda m, op, lin: lx.linearize(m, op, "mcs", independent=5), lx.MethodError,
+     "coordinate names"),
+    ("basis", lambda m, op, lin: lx.linearize(m, op, "mcs", basis="svd"), lx.MethodError, "basis"),
+    ("on_singular", lambda m, op, lin: lx.linearize(m, op, "mcs", on_singular="maybe"), lx.MethodError,
+     "on_singular"),
+    ("huge N", lambda m, op, lin: fourbar.build(N=10**6), lx.ParameterError, "N must be an integer"),
+    ("zero elements", lambda m, op, lin: __import__("linexport.models.flexible_pendulum",
+                                                       fromlist=["build"]).build(n_p=0), lx.ParameterError, "n_p"),
+    ("singular mass", lambda m, op, lin: lx.linearize(_mechanism(M=ca.SX.zeros(2, 2))), lx.ConvergenceError,
+     "mass matrix is singular"),
+    ("unsatisfiable constraint", lambda m, op, lin: lx.static_equilibrium(
+        _mechanism(phi=lambda q: [q[0] ** 2 + 1])), lx.ConvergenceError, "static equilibrium"),
+    ("penalty alpha", lambda m, op, lin: lx.penalty_equilibrium(m, op, alpha=-1.0, omega=10.0),
+     lx.OperatingPointError, "positive"),
+    ("operating point size", lambda m, op, lin: lx.operating_point(m, [0.0, 1.0]), lx.OperatingPointError,
+     "expected 7 finite values"),
+    ("operating point off the constraints", lambda m, op, lin: lx.operating_point(m, op.q + 0.1),
+     lx.OperatingPointError, "violates the constraints"),
+    ("hostile FMU name", lambda m, op, lin: lx.export_fmu(lin.to_statespace(["phi"]), "x.fmu", name="$$$"),
+     lx.ExportError, "C identifier"),
+    ("FMU of a descriptor", lambda m, op, lin: lx.export_fmu(lin.to_descriptor(), "x.fmu"), lx.ExportError,
+     "StateSpace"),
+    ("export something else", lambda m, op, lin: lx.export("plant", "x.npz"), lx.ExportError, "StateSpace"),
+]
+
+
+@pytest.mark.parametrize("what, call, error, match", MORE_CASES, ids=[c[0] for c in MORE_CASES])
+def test_more_api_bad_input(plant, tmp_path, monkeypatch, what, call, error, match):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(error, match=match):
+        call(*plant)
+    assert list(tmp_path.iterdir()) == []  # nothing partial on disk
+
+
+def test_foreign_and_directory_targets(tmp_path, plant):
+    sys = plant[2].to_statespace(["phi"])
+    np.savez(tmp_path / "foreign.npz", A=np.eye(2))
+    with pytest.raises(lx.ExportError, match="not a linexport export"):
+        lx.load(tmp_path / "foreign.npz")
+    (tmp_path / "taken.npz").mkdir()
+    with pytest.raises(lx.ExportError):
+        lx.export(sys, tmp_path / "taken.npz", overwrite=True)
+    lx.export(sys, tmp_path / "once.npz")
+    with pytest.raises(lx.ExportError, match="exists"):
+        lx.export(sys, tmp_path / "once.npz")
+    with pytest.raises(lx.ExportError, match="no such file"):
+        lx.load(tmp_path / "taken.npz")  # a directory
+    (tmp_path / "plant.txt").write_text("A = 1")
+    with pytest.raises(lx.ExportError, match="expected a .mat or .npz"):
+        lx.load(tmp_path / "plant.txt")
