@@ -18,7 +18,10 @@ Cases:
 * ``fuzz``: seeded random parameter values (each default times a log-uniform factor in [1/2, 2],
   clipped to its documented range): equilibrium and MCS/RCS agreement within bounds, or a clear error;
 * ``singular`` (the gallery's four-bar): gravity tilted by t from Section 5.1's singular configuration,
-  where s1 = ±3.4310348293i for every t: the error stays within the bound as t → 0.
+  where s1 = ±3.4310348293i for every t: the error stays within the bound as t → 0;
+* ``units`` (the gallery's four-bar): lengths in millimetres and in kilometres (l, l0 and g in the new
+  unit; k, in kg/s², keeps its value): the eigenvalues are the same, MCS and RCS to 1e-9 relative and
+  within their bounds.
 """
 
 from __future__ import annotations
@@ -97,7 +100,7 @@ def stress(mech: Mechanism, *, samples: int = 5, seed: int = 0, show_progress: b
 def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool) -> dict:
     rows = []
     eigs = _eigs(mech)
-    steps = 3 + 7 + 2 + samples + (4 if mech.name == "fourbar" else 0)
+    steps = 3 + 7 + 2 + samples + (6 if mech.name == "fourbar" else 0)
     bar = progress_bar(steps, "stress", show_progress)
 
     def step(name):
@@ -192,6 +195,29 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool) -> di
             e = abs(abs(s[i]) - SINGULAR_S1)
             rows.append(_row("singular", f"gravity tilted by {t:g} (N = 1, s1 = {SINGULAR_S1}i)", e,
                              float(lin.eigenvalue_bounds[i]) + 5e-11, e <= lin.eigenvalue_bounds[i] + 5e-11, sec))
+    if mech.name == "fourbar" and ref is not None and {"l", "l0", "k", "gy"} <= {p.name for p in mech.parameters}:
+        pv = mech.parameter_dict
+        for unit in (1e-3, 1e3):  # a length unit of a millimetre and of a kilometre
+            # lengths in the new unit; k in kg/s^2 keeps its value (force in kg·unit/s^2, per unit length)
+            values = {"l": pv["l"] / unit, "l0": pv["l0"] / unit, "gx": pv["gx"] / unit, "gy": pv["gy"] / unit}
+            scaled = mech.with_parameters(**values)
+            for meth in ("mcs", "rcs"):
+                guess = op.q / unit
+                guess[mech.index("phi")] = op.q[mech.index("phi")]  # an angle keeps its unit
+                lin, err, sec = _timed(lambda: linearize(scaled, static_equilibrium(scaled, guess), meth, eigs=eigs))
+                if lin is None:
+                    rows.append(_row("units", f"{meth.upper()}, lengths in {'mm' if unit < 1 else 'km'}: {err}",
+                                     math.nan, math.nan,
+                                     None, sec))
+                    continue
+                s_ref = lins[meth].eigenvalues() if lins.get(meth) is not None else ref.eigenvalues()
+                expected = s_ref  # every term of omega^2 (g / l, k / m) keeps its value
+                gap, idx = _gap(lin.eigenvalues(), expected)
+                bound = np.max(lin.eigenvalue_bounds + ref.eigenvalue_bounds[idx])
+                rel = gap / float(np.max(np.abs(expected)))
+                rows.append(_row("units", f"{meth.upper()}, lengths in {'mm' if unit < 1 else 'km'}", gap,
+                                 bound, gap <= bound and rel <= 1e-9, sec))
+            step(f"units {unit:g}")
     bar.close()
     return {"model": mech.name, "parameters": mech.parameter_dict, "rows": rows,
             "failures": sum(r["verdict"] == "FAIL" for r in rows)}

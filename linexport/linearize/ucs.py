@@ -45,6 +45,8 @@ __all__ = ["PenaltyMatrices", "UCS", "UCSOptions", "penalty_ode"]
 PENALTY_MASS_RATIO_MAX = 1e12
 #: alpha="auto" makes the penalty mass this many times the mechanism's (measured best, see UCSOptions.resolved).
 ALPHA_RATIO = 1e7
+#: Largest penalty factor accepted: beyond it the penalty terms leave double precision's useful range.
+ALPHA_MAX = 1e15
 #: The penalty error bound is this multiple of |s(α) − s(2α)| (2 in the 1/α regime; measured: the pendulum at
 #: alpha = 1e-3 of "auto" needed more than 2).
 RICHARDSON_SAFETY = 4.0
@@ -91,7 +93,7 @@ class UCSOptions(MethodOptions):
     def __post_init__(self):
         super().__post_init__()
         # beyond these bounds the penalty terms leave double precision's useful range
-        for name, lo, hi, open_lo in (("alpha", 0.0, 1e15, True), ("omega", 0.0, 1e8, True), ("xi", 0.0, 1e6, False)):
+        for name, lo, hi, open_lo in (("alpha", 0.0, ALPHA_MAX, True), ("omega", 0.0, 1e8, True), ("xi", 0.0, 1e6, False)):
             if name == "alpha" and self.alpha == "auto":
                 continue
             object.__setattr__(self, name, check_number("UCS", name, getattr(self, name), lo, hi, open_lo))
@@ -113,7 +115,7 @@ class UCSOptions(MethodOptions):
         T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
         g = float(abs(T.phi_q).max()) if mech.m else 0.0
         alpha = ALPHA_RATIO * float(abs(T.M).max()) / g**2 if g > 0 else 1.0
-        return dataclasses.replace(self, alpha=float(min(max(alpha, 1e-300), 1e15)))
+        return dataclasses.replace(self, alpha=float(min(max(alpha, 1e-300), ALPHA_MAX)))
 
     def matrices(self, m: int) -> PenaltyMatrices:
         """The diagonals of Ξ, Θ and Ω for m constraints."""
@@ -191,14 +193,17 @@ class UCS(Method):
         from . import linearize
 
         op = terms.operating_point
-        twice = dataclasses.replace(opts, alpha=2 * opts.alpha)
+        # the comparison penalty: 2α, or α/2 at the top of alpha's range (s(α/2) − s(α) = c/α: twice the gap)
+        factor = 2.0 if 2 * opts.alpha <= ALPHA_MAX else 0.5
+        twice = dataclasses.replace(opts, alpha=factor * opts.alpha)
+        weight = RICHARDSON_SAFETY if factor == 2.0 else RICHARDSON_SAFETY / 2
         if op.kind == "penalty":  # from the constrained equilibrium next to it, as the first one was
             constrained = static_equilibrium(mech, op.q, u=op.u, t=op.t, rank_tol=opts.rank_tol)
             op = penalty_equilibrium(mech, constrained, alpha=twice.alpha, omega=twice.omega, rank_tol=opts.rank_tol)
         other = linearize(mech, op, self, eigs="all" if spectrum.k is None else spectrum.k,
                           sigma=spectrum.sigma or 0.0, bounds=False, **twice.as_dict())
         s2 = other.eigenvalues()
-        return np.array([RICHARDSON_SAFETY * np.min(np.abs(s2 - s)) for s in spectrum.physical])
+        return np.array([weight * np.min(np.abs(s2 - s)) for s in spectrum.physical])
 
 
 def _frozen(x) -> np.ndarray:
