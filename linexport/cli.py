@@ -96,7 +96,7 @@ def _linearize(args) -> dict:
     guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
     bar = progress_bar(1 + len(chosen), "linearize", terminal() and not args.json)
     bar.set_postfix_str("equilibrium")
-    op = static_equilibrium(mech, gallery.guess(args.model, mech, guess) if guess else None)
+    op = static_equilibrium(mech, gallery.guess(args.model, mech, guess))
     bar.update()
     doc = {
         "model": mech.name,
@@ -141,7 +141,7 @@ def _export(args) -> tuple[str, list]:
     params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
     mech = gallery.build(args.model, **params)
     guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
-    op = static_equilibrium(mech, gallery.guess(args.model, mech, guess) if guess else None)
+    op = static_equilibrium(mech, gallery.guess(args.model, mech, guess))
     given = _pairs(args.option, "--option")
     path = pathlib.Path(args.output)
     if args.nonlinear:

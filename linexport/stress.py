@@ -77,6 +77,13 @@ def _timed(fn):
     return out, None, time.perf_counter() - t0
 
 
+def _guess(mech: Mechanism):
+    """The gallery's own guess for its models (it follows their parameters, e.g. the four-bar's rod length)."""
+    from . import models
+
+    return models.guess(mech.name, mech, {}) if mech.name in models.available() else None
+
+
 def _redundant(mech: Mechanism) -> Mechanism:
     g = mech.graph
     return mechanism(f"{mech.name}_twice", q=g.q, qd=g.qd, M=g.M, f=g.f, phi=ca.vertcat(g.phi, g.phi),
@@ -172,7 +179,7 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool) -> di
         detail = ", ".join(f"{k}={v:.4g}" for k, v in values.items())
         try:
             fuzzed = mech.with_parameters(**values)
-            op_f = static_equilibrium(fuzzed)
+            op_f = static_equilibrium(fuzzed, _guess(fuzzed))
             a = linearize(fuzzed, op_f, "mcs", eigs=eigs)
             b = linearize(fuzzed, op_f, "rcs", eigs=eigs)
             gap, bound, ok = _agreement(b, a)

@@ -73,11 +73,11 @@ def configuration(N: int, phi: float, l: float = 1.0) -> np.ndarray:
 
 
 def guess(mech, values: dict) -> np.ndarray:
-    """A consistent guess: ``phi`` places every crank at that angle; other names override coordinates."""
+    """A consistent guess at the mechanism's current rod length: ``phi`` (default: the build's guess angle)
+    places every crank at that angle; other names override coordinates."""
     values = dict(values)
-    q = mech.guess(None)
-    if "phi" in values:
-        q = configuration(mech.structure["N"], float(values.pop("phi")), float(mech.parameter_dict["l"]))
+    phi = float(values.pop("phi")) if "phi" in values else float(mech.q_guess[-1])
+    q = configuration(mech.structure["N"], phi, float(mech.parameter_dict["l"]))
     for key, value in values.items():
         q[mech.index(key)] = float(value)
     return q

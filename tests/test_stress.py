@@ -34,3 +34,16 @@ def test_cli_stress_json(capsys):
     assert main(["stress", "fourbar", "--samples", "1", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["failures"] == 0 and doc["model"] == "fourbar"
+
+
+def test_gallery_guess_follows_the_rod_length():
+    """with_parameters(l=...) keeps the graph and its build-time guess; the gallery's guess places the linkage
+    at the current length, so an equilibrium at l = 0.4 m is found from it (from the stale guess it was not)."""
+    from linexport import models
+    import linexport as lx
+
+    mech = fourbar.build(N=1).with_parameters(l=0.4, l0=0.4 * 2**0.5)
+    q = models.guess("fourbar", mech, {})
+    assert abs((q[0] - 0.0) ** 2 + q[1] ** 2 - 0.4**2) < 1e-15  # B0 on the circle of radius l about A0
+    op = lx.static_equilibrium(mech, q)
+    assert op.residual < 1e-9
