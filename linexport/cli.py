@@ -355,6 +355,9 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("-p", "--param", action="append", metavar="NAME=VALUE", help="model parameter, repeatable")
     sp.add_argument("--samples", type=int, default=5, help="random parameter sets")
     sp.add_argument("--seed", type=int, default=0, help="seed of the random parameter sets")
+    sp.add_argument("--large", action="store_true",
+                    help="also the largest gallery sizes that fit this machine (four-bar N = 1000, pendulum "
+                         "n_p = 2000; about 20 s each)")
     sp.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
     bp = sub.add_parser(
@@ -407,7 +410,7 @@ def _run(args) -> int:
 
             params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
             res = stress(gallery.build(args.model, **params), samples=max(0, args.samples), seed=args.seed,
-                         show_progress=terminal() and not args.json)
+                         show_progress=terminal() and not args.json, large=args.large)
             print(json.dumps(res, indent=1)) if args.json else print(format_stress(res))
             if res["failures"]:
                 return 1

@@ -21,7 +21,10 @@ Cases:
   where s1 = ±3.4310348293i for every t: the error stays within the bound as t → 0;
 * ``units`` (the gallery's four-bar): lengths in millimetres and in kilometres (l, l0 and g in the new
   unit; k, in kg/s², keeps its value): the eigenvalues are the same, MCS and RCS to 1e-9 relative and
-  within their bounds.
+  within their bounds;
+* ``large`` (the gallery's models, with ``large=True``): the largest sizes measured to fit this 2-core,
+  24 GB machine in seconds (the four-bar at N = 1000, n = 2003; the pendulum at n_p = 2000, n = 12,012),
+  MCS against RCS within their bounds, with the time each took.
 """
 
 from __future__ import annotations
@@ -93,7 +96,12 @@ def _redundant(mech: Mechanism) -> Mechanism:
                                                                    zip(mech.parameters, mech.parameter_values)})
 
 
-def stress(mech: Mechanism, *, samples: int = 5, seed: int = 0, show_progress: bool = False) -> dict:
+#: The ``large`` case: gallery model -> (structural option, size, eigs).
+LARGEST = {"fourbar": ("N", 1000, 1), "flexible_pendulum": ("n_p", 2000, 4)}
+
+
+def stress(mech: Mechanism, *, samples: int = 5, seed: int = 0, show_progress: bool = False,
+           large: bool = False) -> dict:
     """Run the suite on ``mech``; a JSON-ready dict with ``rows`` and ``failures`` (see the module text).
 
     The cases probe loss of accuracy on purpose, so linexport's warnings are not issued while they run:
@@ -101,13 +109,13 @@ def stress(mech: Mechanism, *, samples: int = 5, seed: int = 0, show_progress: b
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LinexportWarning)
-        return _stress(mech, samples, seed, show_progress)
+        return _stress(mech, samples, seed, show_progress, large)
 
 
-def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool) -> dict:
+def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large: bool) -> dict:
     rows = []
     eigs = _eigs(mech)
-    steps = 3 + 7 + 2 + samples + (6 if mech.name == "fourbar" else 0)
+    steps = 3 + 7 + 2 + samples + (6 if mech.name == "fourbar" else 0) + (1 if large else 0)
     bar = progress_bar(steps, "stress", show_progress)
 
     def step(name):
@@ -225,6 +233,21 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool) -> di
                 rows.append(_row("units", f"{meth.upper()}, lengths in {'mm' if unit < 1 else 'km'}", gap,
                                  bound, gap <= bound and rel <= 1e-9, sec))
             step(f"units {unit:g}")
+    if large and mech.name in LARGEST:
+        from . import models
+
+        key, size, k = LARGEST[mech.name]
+        t0 = time.perf_counter()
+        try:
+            big = models.build(mech.name, **{key: size})
+            op_b = static_equilibrium(big)
+            a, b = linearize(big, op_b, "mcs", eigs=k), linearize(big, op_b, "rcs", eigs=k)
+            gap, bound, ok = _agreement(b, a)
+            rows.append(_row("large", f"{key} = {size} (n = {big.n}): RCS vs MCS, {k} modes", gap, bound, ok,
+                             time.perf_counter() - t0))
+        except LinexportError as exc:
+            rows.append(_row("large", f"{key} = {size}: {exc}", math.nan, math.nan, None, time.perf_counter() - t0))
+        step("large")
     bar.close()
     return {"model": mech.name, "parameters": mech.parameter_dict, "rows": rows,
             "failures": sum(r["verdict"] == "FAIL" for r in rows)}

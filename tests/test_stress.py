@@ -47,3 +47,13 @@ def test_gallery_guess_follows_the_rod_length():
     assert abs((q[0] - 0.0) ** 2 + q[1] ** 2 - 0.4**2) < 1e-15  # B0 on the circle of radius l about A0
     op = lx.static_equilibrium(mech, q)
     assert op.residual < 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mech", [fourbar.build(N=1), flexible_pendulum.build(n_p=4)], ids=["fourbar", "pendulum"])
+def test_largest_sizes(mech):
+    """The four-bar at N = 1000 (n = 2003) and the pendulum at n_p = 2000 (n = 12,012): MCS and RCS agree within
+    their bounds (16 s and 5 s on this machine)."""
+    res = stress(mech, samples=0, large=True)
+    (row,) = [r for r in res["rows"] if r["case"] == "large"]
+    assert row["verdict"] == "ok" and res["failures"] == 0
