@@ -22,6 +22,9 @@ Cases:
 * ``units`` (the gallery's four-bar): lengths in millimetres and in kilometres (l, l0 and g in the new
   unit; k, in kg/s², keeps its value): the eigenvalues are the same, MCS and RCS to 1e-9 relative and
   within their bounds;
+* ``bar`` (the gallery's four-bar): a redundant bar, a third crank of length l from (l/2, 0) to the middle
+  of the coupler B0 B1 — implied by the other rods at every configuration (Grübler's count drops by one,
+  the mobility does not) — changes no eigenvalue, by every method;
 * ``large`` (the gallery's models, with ``large=True``): the largest sizes measured to fit this 2-core,
   24 GB machine in seconds (the four-bar at N = 1000, n = 2003; the pendulum at n_p = 2000, n = 12,012),
   MCS against RCS within their bounds, with the time each took.
@@ -87,9 +90,11 @@ def _guess(mech: Mechanism):
     return models.guess(mech.name, mech, {}) if mech.name in models.available() else None
 
 
-def _redundant(mech: Mechanism) -> Mechanism:
+def _redundant(mech: Mechanism, extra=None) -> Mechanism:
+    """The mechanism with its constraints and ``extra`` ones (default: every constraint again)."""
     g = mech.graph
-    return mechanism(f"{mech.name}_twice", q=g.q, qd=g.qd, M=g.M, f=g.f, phi=ca.vertcat(g.phi, g.phi),
+    extra = g.phi if extra is None else extra
+    return mechanism(f"{mech.name}_redundant", q=g.q, qd=g.qd, M=g.M, f=g.f, phi=ca.vertcat(g.phi, extra),
                      coordinates=mech.coordinates, q_guess=mech.q_guess, u=g.u if g.u.numel() else None,
                      inputs=mech.inputs, p=g.p if g.p.numel() else None, parameters=mech.parameters, t=g.t,
                      structure=mech.structure).with_parameters(**{p.name: v for p, v in
@@ -115,7 +120,7 @@ def stress(mech: Mechanism, *, samples: int = 5, seed: int = 0, show_progress: b
 def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large: bool) -> dict:
     rows = []
     eigs = _eigs(mech)
-    steps = 3 + 7 + 2 + samples + (6 if mech.name == "fourbar" else 0) + (1 if large else 0)
+    steps = 3 + 7 + 2 + samples + (7 if mech.name == "fourbar" else 0) + (1 if large else 0)
     bar = progress_bar(steps, "stress", show_progress)
 
     def step(name):
@@ -233,6 +238,22 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
                 rows.append(_row("units", f"{meth.upper()}, lengths in {'mm' if unit < 1 else 'km'}", gap,
                                  bound, gap <= bound and rel <= 1e-9, sec))
             step(f"units {unit:g}")
+    if mech.name == "fourbar" and ref is not None:
+        g = mech.graph
+        l = g.p[[p.name for p in mech.parameters].index("l")]
+        middle = 0.5 * (g.q[0:2] + g.q[2:4]) - ca.vertcat(0.5 * l, 0)
+        barred, err, sec = _timed(lambda: _redundant(mech, ca.sumsqr(middle) - l**2))
+        op3, err, _ = _timed(lambda: static_equilibrium(barred, op.q)) if barred is not None else (None, err, 0)
+        for meth in ("mcs", "rcs", "ucs"):
+            lin, err2, sec = _timed(lambda: linearize(barred, op3, meth, eigs=eigs)) if op3 is not None \
+                else (None, err, 0.0)
+            if lin is None or lins.get(meth) is None:
+                rows.append(_row("bar", f"{meth}: {err2}", math.nan, math.nan, None, sec))
+                continue
+            gap, bound, ok = _agreement(lin, lins[meth])
+            rows.append(_row("bar", f"{meth.upper()}, a redundant third crank on the coupler", gap, bound,
+                             ok and lin.dof == lins[meth].dof, sec))
+        step("redundant bar")
     if large and mech.name in LARGEST:
         from . import models
 

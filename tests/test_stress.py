@@ -15,7 +15,7 @@ def test_gallery_passes_its_stress_suite(mech):
     cases = {r["case"] for r in res["rows"]}
     assert {"methods", "alpha", "redundant", "perturbed", "fuzz"} <= cases
     if mech.name == "fourbar":
-        assert {"singular", "units"} <= cases
+        assert {"singular", "units", "bar"} <= cases
     assert res["failures"] == 0
     # the cases that ran are not vacuous: a difference and a finite bound each
     ran = [r for r in res["rows"] if r["verdict"] == "ok"]
