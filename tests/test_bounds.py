@@ -50,6 +50,8 @@ def test_bounds_grow_near_a_singular_configuration(t):
         s, bound = lin.eigenvalues(), lin.eigenvalue_bounds
         i = int(np.argmin(np.abs(np.abs(s) - 3.4310348293)))
         assert abs(abs(s[i]) - 3.4310348293) <= bound[i] + 5e-11
+    # the three methods decide the same degrees of freedom (UCS decided 2 at its penalty equilibrium at 1e-8)
+    assert {lx.linearize(mech, op, m, bounds=False).dof for m in ("mcs", "rcs", "ucs")} == {1}
 
 
 def test_bounds_in_json_and_skippable(capsys):

@@ -141,6 +141,9 @@ class UCS(Method):
             raise MethodError("this operating point is the penalty equilibrium of other penalty parameters "
                               f"(alpha={op.options.get('alpha')}, omega={op.options.get('omega')}); pass the "
                               "constrained equilibrium, or the same alpha and omega")
+        # the rank (the degrees of freedom) is decided where MCS and RCS decide it: at the constrained point,
+        # not at the penalty equilibrium 1/alpha away, where a nearly singular Phi_q may have crossed rank_tol
+        rank_point = op
         if op.static and opts.penalty_equilibrium and op.kind != "penalty":
             op = penalty_equilibrium(mech, op, alpha=opts.alpha, omega=opts.omega, rank_tol=opts.rank_tol)
             times["penalty_equilibrium"] = op.seconds
@@ -176,7 +179,9 @@ class UCS(Method):
             G = first_order_terms(mech, op.q, op.qd, op.u, op.t, np.zeros(mech.m)).phi_q
             residuals = {"H3": float(np.linalg.norm(H3, np.inf))}
             magnitudes = None
-        rank = len(independent_rows(to_dense(G), opts.rank_tol))
+        G_rank = G if rank_point is op else first_order_terms(mech, rank_point.q, rank_point.qd, rank_point.u,
+                                                                rank_point.t, rank_point.lam).phi_q
+        rank = len(independent_rows(to_dense(G_rank), opts.rank_tol))
         return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
                            R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(G),
                            constraint_rows=tuple(range(mech.m)), constraint_rank=rank,
