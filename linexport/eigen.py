@@ -17,9 +17,8 @@ Steps, in order:
 2. **Solver** (``solver="auto"``):
 
    * ``"qz"``: LAPACK's QZ (ggev) of the whole pencil, with right and/or
-     left eigenvectors when needed; for the whole spectrum (``k=None``), for
-     pencils too small for ARPACK, and for k modes with left vectors up to
-     :data:`DENSE_PAIRS_MAX` rows (one QZ gives both sides at once);
+     left eigenvectors when needed; for the whole spectrum (``k=None``) and for
+     pencils too small for ARPACK;
    * ``"shift-invert"``: ARPACK (implicitly restarted Arnoldi,
      scipy.sparse.linalg.eigs) on (A − σE)⁻¹E with a SuperLU factorisation of
      A − σE, for k modes nearest σ; infinite eigenvalues map to 0 and cannot
@@ -81,7 +80,7 @@ __all__ = [
 
 #: Largest pencil whose whole spectrum is computed by dense QZ.
 DENSE_EIG_MAX = 6000
-#: Largest pencil for which k modes with left eigenvectors come from dense QZ (``solver="auto"``).
+#: Largest pencil for which a modal ROM takes its k modes with both eigenvectors from one dense QZ.
 DENSE_PAIRS_MAX = 2000
 #: Without a known count, a QZ pair with chordal value |β|/hypot(α, β) at or below this is infinite
 #: (|s| ≳ 1e10 after equilibration: QZ leaves β = O(eps) for a true infinite eigenvalue).
@@ -178,9 +177,6 @@ class Spectrum:
         Right (A v = s E v) and left (wᴴA = s wᴴE) eigenvectors of the
         physical eigenvalues, columns in the same order, in the pencil's own
         (unscaled) coordinates; None unless asked for.
-    bounds : ndarray or None
-        An absolute error bound for each physical eigenvalue, same order
-        (:func:`error_bounds`); None unless asked for.
     """
 
     physical: np.ndarray
@@ -194,7 +190,6 @@ class Spectrum:
     sigma: complex | None = None
     right: np.ndarray | None = None
     left: np.ndarray | None = None
-    bounds: np.ndarray | None = None
 
 
 def error_bounds(A, E, s: np.ndarray, V: np.ndarray, W: np.ndarray, absA=None, absE=None) -> np.ndarray:
@@ -429,11 +424,8 @@ def _classify(s, chord, V, cls: Classifier, c, partial: bool):
     return np.arange(s.size), np.zeros(0, int), np.inf, np.zeros(s.size)
 
 
-def _spectrum(s, keep, drop, sep, measure, cls, solver, k, sigma, V, W, r, c, right, left, bounds=None):
-    """The Spectrum of the physical eigenvalues ``s[keep]`` (k modes nearest sigma if k), sorted.
-
-    ``bounds`` = (As, Es): the equilibrated pencil, for :func:`error_bounds` (V, W then scaled vectors).
-    """
+def _spectrum(s, keep, drop, sep, measure, cls, solver, k, sigma, V, W, r, c, right, left):
+    """The Spectrum of the physical eigenvalues ``s[keep]`` (k modes nearest sigma if k), sorted."""
     phys = keep
     if not np.all(np.isfinite(s[phys])):
         raise ConvergenceError("infinite or undefined eigenvalues among the physical ones: the mass matrix is "
@@ -447,14 +439,13 @@ def _spectrum(s, keep, drop, sep, measure, cls, solver, k, sigma, V, W, r, c, ri
     phys = phys[sort_order(s[phys])]
     spurious = s[drop][sort_order(s[drop])]
     criterion = "shift-invert" if cls.kind == "infinite" and solver == "shift-invert" else cls.criterion
-    errs = None if bounds is None else error_bounds(*bounds, s[phys], V[:, phys], W[:, phys])
     return Spectrum(s[phys], spurious, cls.n_infinite, criterion, sep, measure[phys], solver, k,
                     None if k is None else sigma,
-                    c[:, None] * V[:, phys] if right else None, r[:, None] * W[:, phys] if left else None, errs)
+                    c[:, None] * V[:, phys] if right else None, r[:, None] * W[:, phys] if left else None)
 
 
 def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: complex = 0.0, *,
-               right: bool = False, left: bool = False, solver: str = "auto", bounds: bool = False) -> Spectrum:
+               right: bool = False, left: bool = False, solver: str = "auto") -> Spectrum:
     """Physical eigenvalues (and eigenvectors if asked) of the pencil (A, E), spurious ones set apart.
 
     Parameters
@@ -468,10 +459,8 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
     sigma : complex
         Shift (default 0: the modes of smallest |s|).
     right, left : bool
-        Return right and/or left eigenvectors of the physical eigenvalues.
-    bounds : bool
-        Also an error bound per physical eigenvalue (:func:`error_bounds`; needs both
-        eigenvectors, so it costs a QZ with vectors or a second, transposed Arnoldi run).
+        Return right and/or left eigenvectors of the physical eigenvalues (with both,
+        :func:`error_bounds` gives their error bounds).
     solver : {"auto", "qz", "shift-invert"}
         See the module text for the automatic choice.
 
@@ -510,18 +499,16 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         nev = min(nev, finite_cap)
     requested = solver
     if solver == "auto":
-        solver = "qz" if (k is None or nev >= N - 2 or (left and N <= DENSE_PAIRS_MAX)) else "shift-invert"
+        solver = "qz" if (k is None or nev >= N - 2) else "shift-invert"
     if solver == "shift-invert" and k is None:
         raise MethodError("solver='shift-invert' computes k modes: pass eigs=k")
     As, Es, r, c = equilibrate_pencil(A, E, dense=solver == "qz")
     if solver == "qz":
-        alpha, beta, V, W = _qz(As, Es, right=right or bounds or cls.kind == "velocity-constraint",
-                                left=left or bounds, k=k)
+        alpha, beta, V, W = _qz(As, Es, right=right or cls.kind == "velocity-constraint", left=left, k=k)
         with np.errstate(divide="ignore", invalid="ignore"):
             s = alpha / beta
         keep, drop, sep, measure = _classify(s, chordal(alpha, beta), V, cls, c, partial=False)
-        return _spectrum(s, keep, drop, sep, measure, cls, "qz", k, sigma, V, W, r, c, right, left,
-                         (As, Es) if bounds else None)
+        return _spectrum(s, keep, drop, sep, measure, cls, "qz", k, sigma, V, W, r, c, right, left)
     # shift-invert: grow the number of eigenpairs until k physical modes are among them
     while nev < N - 2:
         s, V = _arnoldi(As, Es, nev, sigma)
@@ -529,12 +516,10 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         if nearest_modes(s[keep], k, sigma) is not None:
             spec = _spectrum(s, keep, drop, sep, measure, cls, "shift-invert", k, sigma, V, None, r, c, True,
                              False)
-            if not (left or bounds):
+            if not left:
                 return spec if right else dataclasses.replace(spec, right=None)
             W = _left_by_arnoldi(As, Es, spec.physical, nev, sigma)
-            errs = error_bounds(As, Es, spec.physical, spec.right / c[:, None], W) if bounds else None
-            return dataclasses.replace(spec, left=r[:, None] * W if left else None,
-                                       right=spec.right if right else None, bounds=errs)
+            return dataclasses.replace(spec, left=r[:, None] * W, right=spec.right if right else None)
         if finite_cap is not None and nev >= finite_cap:
             raise MethodError(f"{k} modes requested, the model has {count_modes(s[keep])} (a mode is a conjugate "
                               "pair or one real eigenvalue)")
@@ -544,4 +529,4 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         warnings.warn(f"solver='shift-invert': {k} modes need more eigenpairs than ARPACK can give for a pencil "
                       f"of size {N}; dense QZ was used (the result's solver says 'qz')", FallbackWarning,
                       stacklevel=2)
-    return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz", bounds=bounds)
+    return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")

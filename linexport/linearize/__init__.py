@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from types import MappingProxyType
 
 import numpy as np
 
 from ..eigen import eigenpairs, error_bounds
 from ..equilibrium import OperatingPoint, static_equilibrium
-from ..errors import AccuracyWarning, LinexportError, MethodError, note
+from ..errors import AccuracyWarning, LinexportError, LinexportWarning, MethodError, note
 from ..model import Mechanism
 from ..terms import output_terms
 from .mcs import MCS, MCSOptions
@@ -124,7 +125,9 @@ def linearize(
     if eigs is not None:
         t1 = time.perf_counter()
         E, A, _ = meth.pencil(terms)
-        spec = eigenpairs(A, E, meth.classifier(terms, dof), None if eigs == "all" else int(eigs), sigma)
+        # with bounds, one solution gives the eigenvalues and both eigenvectors (the bounds need them)
+        spec = eigenpairs(A, E, meth.classifier(terms, dof), None if eigs == "all" else int(eigs), sigma,
+                          right=bounds, left=bounds)
         times["eigen"] = time.perf_counter() - t1
         if spec.separation < SEPARATION_MIN:
             notes.append(note("separation", f"spurious and physical eigenvalues are not clearly separated "
@@ -133,7 +136,10 @@ def linearize(
     errs = None
     if spec is not None and bounds:
         t2 = time.perf_counter()
-        errs = _bounds(meth, mech, terms, opts, spec, formulas == "general" or not lop.static, dof)
+        with warnings.catch_warnings():  # its re-evaluations repeat what the result's notes already say
+            warnings.simplefilter("ignore", LinexportWarning)
+            errs = _bounds(meth, mech, terms, opts, spec, A, E, formulas == "general" or not lop.static)
+        spec = dataclasses.replace(spec, right=None, left=None)
         times["bounds"] = time.perf_counter() - t2
         worst = float(np.max(errs / np.maximum(np.abs(spec.physical), 1e-300))) if errs.size else 0.0
         if worst > BOUND_WARN:
@@ -158,7 +164,7 @@ def _match(reference: np.ndarray, values: np.ndarray) -> np.ndarray:
     return np.array([np.min(np.abs(values - s)) for s in reference])
 
 
-def _bounds(meth, mech, terms, opts, spec, general, dof) -> np.ndarray:
+def _bounds(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
     """The three parts of ``eigenvalue_bounds`` (see :func:`linearize`), added.
 
     The operating point's possible error (its Newton correction, and ± its least determined displacement)
@@ -166,11 +172,7 @@ def _bounds(meth, mech, terms, opts, spec, general, dof) -> np.ndarray:
     the pencil when q moves by it (:data:`PROPAGATION_SAFETY` times that, for the nonlinearity near singular
     configurations); a change of structure (rank) within that error makes the bound infinite.
     """
-    E, A, _ = meth.pencil(terms)
-    own = eigenpairs(A, E, meth.classifier(terms, dof), spec.k, spec.sigma or 0.0, right=True, left=True,
-                     solver=spec.solver)
-    pick = [int(np.argmin(np.abs(own.physical - s))) for s in spec.physical]
-    V, W = own.right[:, pick], own.left[:, pick]
+    V, W = spec.right, spec.left
     if terms.magnitudes is not None:  # rounding of the sums the entries were formed from
         absM, absC, absK = terms.magnitudes()
         absE, absA, _ = meth.pencil(dataclasses.replace(terms, M=absM, C=absC, K=absK, F=abs(terms.F),

@@ -25,7 +25,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..eigen import PAIR_TOL, REAL_TOL, Classifier, eigenpairs
+from ..eigen import DENSE_PAIRS_MAX, PAIR_TOL, REAL_TOL, Classifier, eigenpairs
 from ..errors import MethodError
 from ..matrices import to_csc, to_dense
 from .statespace import Realization
@@ -49,8 +49,8 @@ def modal_realization(E, A, B, C, D, k: int, classifier: Classifier | None = Non
     static_correction : bool
         Add the truncated modes' static contribution to the feedthrough.
     solver : {"auto", "qz", "shift-invert"}
-        As in :func:`linexport.eigen.eigenpairs` (with left vectors, "auto" is QZ up to
-        :data:`linexport.eigen.DENSE_PAIRS_MAX` states).
+        As in :func:`linexport.eigen.eigenpairs`, except that "auto" is QZ up to
+        :data:`linexport.eigen.DENSE_PAIRS_MAX` states.
 
     Returns
     -------
@@ -62,6 +62,8 @@ def modal_realization(E, A, B, C, D, k: int, classifier: Classifier | None = Non
     A, E = to_csc(A), to_csc(E)
     B, C, D = (np.asarray(to_dense(x), dtype=float) for x in (B, C, D))
     cls = classifier if classifier is not None else Classifier.infinite(None)
+    if solver == "auto" and A.shape[0] <= DENSE_PAIRS_MAX:
+        solver = "qz"  # a small model: one QZ gives both sides at once
     spec = eigenpairs(A, E, cls, int(k), sigma, right=True, left=True, solver=solver)
     s, Vx, Wx = spec.physical, spec.right, spec.left
     blocks_A, rows_B, cols_C, names, done = [], [], [], [], set()
