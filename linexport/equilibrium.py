@@ -171,16 +171,20 @@ def _inputs(mech: Mechanism, u) -> np.ndarray:
 
 #: Residual components below this many ulps of |J|·|x| are rounding noise (the floor of the stopping test).
 FLOOR_ULPS = 8.0
+#: The rounding a computed equilibrium's residual carries beyond the |r| it shows, in ulps of |J| |x|
+#: (:func:`least_determined`); smaller than the stopping floor, which keeps a margin for Newton.  With 8
+#: the error bounds were 27-337 times the true errors on the paper's four-bar cases, with 2 they are 9-135.
+UNCERTAINTY_ULPS = 2.0
 
 
-def rounding_floor(J, x: np.ndarray) -> np.ndarray:
-    """Componentwise rounding floor of a residual r(x) with Jacobian J: FLOOR_ULPS · eps · (|J| |x|).
+def rounding_floor(J, x: np.ndarray, ulps: float = FLOOR_ULPS) -> np.ndarray:
+    """Componentwise rounding floor of a residual r(x) with Jacobian J: ``ulps`` · eps · (|J| |x|).
 
     A residual cannot be evaluated more accurately than the change a rounding
     of x (eps·|x| per component) makes in it; for the penalty equilibrium this
     is α ω² times the rounding of Φ, which grows with α.
     """
-    return FLOOR_ULPS * np.finfo(float).eps * (abs(J) @ np.abs(x))
+    return ulps * np.finfo(float).eps * (abs(J) @ np.abs(x))
 
 
 class _NewtonFailure(Exception):
@@ -270,7 +274,8 @@ SCALE_FLOOR = 1e-3
 
 def least_determined(J, res: np.ndarray, x: np.ndarray, nq: int) -> np.ndarray | None:
     """The displacement of the first ``nq`` unknowns along J's smallest singular direction that a residual
-    of |r| + rounding floor allows (in the equilibrated J: (‖D_r(|r| + floor)‖ / σ_min) D_c v_min).
+    of |r| + rounding allows (in the equilibrated J: (‖D_r(|r| + ρ)‖ / σ_min) D_c v_min, with ρ the
+    :func:`rounding_floor` of :data:`UNCERTAINTY_ULPS`).
 
     A well-conditioned equilibrium gets a displacement of the order of eps; near a singular configuration
     it grows as 1/σ_min.  Systems above :data:`~linexport.matrices.DENSE_MAX` rows (an SVD is too costly)
@@ -281,7 +286,7 @@ def least_determined(J, res: np.ndarray, x: np.ndarray, nq: int) -> np.ndarray |
     r, c = equilibrate(J)
     Js = r[:, None] * to_dense(J) * c[None, :]
     _, sv, Vt = np.linalg.svd(Js)
-    width = np.linalg.norm(r * (np.abs(res) + rounding_floor(J, x)))
+    width = np.linalg.norm(r * (np.abs(res) + rounding_floor(J, x, UNCERTAINTY_ULPS)))
     if not sv[-1] > 0:
         return None  # exactly singular: the minimum-norm solution is the one meant (Section 5.1)
     direction = c * Vt[-1]

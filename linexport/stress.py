@@ -18,7 +18,7 @@ Cases:
 * ``fuzz``: seeded random parameter values (each default times a log-uniform factor in [1/2, 2],
   clipped to its documented range): equilibrium and MCS/RCS agreement within bounds, or a clear error;
 * ``singular`` (the gallery's four-bar): gravity tilted by t from Section 5.1's singular configuration,
-  where s1 = ±3.4310348293i for every t: the error stays within the bound as t → 0;
+  where s1 = ±i√11.772 for every t (closed form below): the error stays within the bound as t → 0;
 * ``units`` (the gallery's four-bar): lengths in millimetres and in kilometres (l, l0 and g in the new
   unit; k, in kg/s², keeps its value): the eigenvalues are the same, MCS and RCS to 1e-9 relative and
   within their bounds;
@@ -47,8 +47,9 @@ from .progress import progress_bar
 
 __all__ = ["stress", "format_stress"]
 
-#: Section 5.1's singular case: s1 for every tilt of gravity (to the 10 digits quoted in issue 10).
-SINGULAR_S1 = 3.4310348293
+#: Section 5.1's singular case, N = 1, k = 0: |s1| for every tilt t of gravity.  With V(φ) = −g m l (3N+1)/2
+#: cos(φ − t) and I = m l² ((N+1)/3 + N) (the parallelogram's energies), s1² = −g (3N+1)/2 / (l ((N+1)/3 + N)).
+SINGULAR_S1 = math.sqrt(9.81 * 2.0 / (2.0 / 3.0 + 1.0))
 
 
 def _row(case: str, detail: str, value: float, bound: float, ok: bool | None, seconds: float) -> dict:
@@ -213,8 +214,8 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
             s = lin.eigenvalues()
             i = int(np.argmin(np.abs(np.abs(s) - SINGULAR_S1)))
             e = abs(abs(s[i]) - SINGULAR_S1)
-            rows.append(_row("singular", f"gravity tilted by {t:g} (N = 1, s1 = {SINGULAR_S1}i)", e,
-                             float(lin.eigenvalue_bounds[i]) + 5e-11, e <= lin.eigenvalue_bounds[i] + 5e-11, sec))
+            rows.append(_row("singular", f"gravity tilted by {t:g} (N = 1, s1 = {SINGULAR_S1:.10f}i)", e,
+                             float(lin.eigenvalue_bounds[i]), e <= lin.eigenvalue_bounds[i], sec))
     if mech.name == "fourbar" and ref is not None and {"l", "l0", "k", "gy"} <= {p.name for p in mech.parameters}:
         pv = mech.parameter_dict
         for unit in (1e-3, 1e3):  # a length unit of a millimetre and of a kilometre

@@ -22,8 +22,11 @@ import numpy as np
 __all__ = ["fourbar"]
 
 
-def fourbar(N, g=9.81, m=1.0, l=1.0, k=25.0, l0=math.sqrt(2.0), c=0.0, bracket=(1.6, 3.0)):
-    """(phi0, the two roots s of the linearized equation) of the N-loop four-bar, to double precision."""
+def fourbar(N, g=9.81, m=1.0, l=1.0, k=25.0, l0=math.sqrt(2.0), c=0.0, bracket=(1.6, 3.0), at=None):
+    """(phi0, the two roots s of the linearized equation) of the N-loop four-bar, to double precision.
+
+    ``at``: linearize at rest at this angle instead of phi0 (a frozen linearization away from equilibrium:
+    at rest, with I constant, the perturbation obeys I dphi'' = -V''(phi) dphi whatever the coordinates)."""
     with mpmath.workdps(40):
         g, m, l, k, l0, c = (mpmath.mpf(v) for v in (g, m, l, k, l0, c))
         I = m * l**2 * (mpmath.mpf(N + 1) / 3 + N)
@@ -37,7 +40,7 @@ def fourbar(N, g=9.81, m=1.0, l=1.0, k=25.0, l0=math.sqrt(2.0), c=0.0, bracket=(
             L, dL, _ = lengths(phi)
             return w * mpmath.cos(phi) + N * k * (L - l0) * dL
 
-        phi0 = mpmath.findroot(dV, bracket, solver="anderson")
+        phi0 = mpmath.findroot(dV, bracket, solver="anderson") if at is None else mpmath.mpf(at)
         L, dL, ddL = lengths(phi0)
         stiffness = -w * mpmath.sin(phi0) + N * k * (dL**2 + (L - l0) * ddL)
         damping = N * c * dL**2

@@ -26,8 +26,10 @@ def test_bounds_cover_the_closed_form(N, c, method):
     err, bound = errors(lin, closed_form(N, c=c)[1]), lin.eigenvalue_bounds
     assert bound.shape == lin.eigenvalues().shape
     assert np.all(err <= bound)
-    # not vacuous: exact methods to a few hundred ulps, UCS within 30 times its (penalty) error
-    assert np.all(bound <= (1e-12 if method != "ucs" else 30 * np.maximum(err, 1e-7)))
+    # not vacuous: within ~100x of the truth (the issue's measure; the truth taken as at least one ulp of s),
+    # measured 9-135x for MCS and RCS, 12-22x for UCS
+    ulp = np.finfo(float).eps * np.abs(lin.eigenvalues())
+    assert np.all(bound <= 150 * np.maximum(err, ulp))
 
 
 def test_equilibrium_is_polished_to_double_precision():
@@ -41,15 +43,17 @@ def test_equilibrium_is_polished_to_double_precision():
 @pytest.mark.parametrize("t", [1e-5, 1e-7, 3e-8, 1e-8])
 def test_bounds_grow_near_a_singular_configuration(t):
     """Gravity tilted by t from the singular case of Section 5.1: the equilibrium phi0 = t is ill-posed as
-    t -> 0 (its residual allows an error ~ 1e-16 / t) and the spectrum is very sensitive to it; the exact
-    s1 = +-3.4310348293i (the issue's value, 10 digits) for every t.  The bound covers the error at every t."""
+    t -> 0 (its residual allows an error ~ 1e-16 / t) and the spectrum is very sensitive to it.  Closed
+    form: V(phi) = -g m l (3N + 1)/2 cos(phi - t), I = m l^2 ((N + 1)/3 + N), so s1 = +-i sqrt(11.772) for
+    N = 1 at every t.  The bound covers the error at every t."""
+    exact = np.sqrt(9.81 * 2 / (2 / 3 + 1))
     mech = fourbar.build(N=1, k=0.0, gx=9.81 * np.cos(t), gy=9.81 * np.sin(t), phi_guess=0.1)
     op = lx.static_equilibrium(mech)
     for method in ("mcs", "rcs"):
         lin = lx.linearize(mech, op, method)
         s, bound = lin.eigenvalues(), lin.eigenvalue_bounds
-        i = int(np.argmin(np.abs(np.abs(s) - 3.4310348293)))
-        assert abs(abs(s[i]) - 3.4310348293) <= bound[i] + 5e-11
+        err = np.min(np.abs(s[:, None] - np.array([1j, -1j])[None, :] * exact), axis=1)
+        assert np.all(err <= bound)
     # the three methods decide the same degrees of freedom (UCS decided 2 at its penalty equilibrium at 1e-8)
     assert {lx.linearize(mech, op, m, bounds=False).dof for m in ("mcs", "rcs", "ucs")} == {1}
 
@@ -130,3 +134,22 @@ def test_default_xi_omega_are_near_the_best(units):
     best = min(error(xi=x, omega=w) for x, w in itertools.product((0.1, 0.5, 1.0, 2.0, 10.0),
                                                                   (1.0, 3.0, 10.0, 30.0, 100.0, 1000.0)))
     assert error() <= 10 * best
+
+
+def test_ucs_bound_covers_the_stabilisation_error_away_from_equilibrium():
+    """The four-bar at rest 0.2 rad from its equilibrium (not an equilibrium of the penalty ODE): UCS's frozen
+    spectrum tends to the constrained one only as omega grows (0.021 off at omega = 10, whatever alpha: the
+    issue's case 3), so its bound must include that; MCS and RCS match the closed form at rest."""
+    mech = fourbar.build(N=1)
+    phi = lx.static_equilibrium(mech).q[-1] + 0.2
+    op = lx.operating_point(mech, fourbar.configuration(1, phi), np.zeros(5))
+    exact = closed_form(1, at=phi)[1]
+    for method in ("mcs", "rcs"):
+        lin = lx.linearize(mech, op, method)
+        assert np.all(errors(lin, exact) <= lin.eigenvalue_bounds) and np.all(lin.eigenvalue_bounds < 1e-12)
+    for omega in (10.0, 100.0, 1000.0):
+        with pytest.warns(lx.AccuracyWarning):
+            lin = lx.linearize(mech, op, "ucs", omega=omega)
+        err = errors(lin, exact)
+        assert np.all(err <= lin.eigenvalue_bounds) and np.all(lin.eigenvalue_bounds < 300 * err)
+        assert "accuracy" in {n.kind for n in lin.notes}

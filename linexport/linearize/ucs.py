@@ -50,6 +50,8 @@ ALPHA_MAX = 1e15
 #: The penalty error bound is this multiple of |s(α) − s(2α)| (2 in the 1/α regime; measured: the pendulum at
 #: alpha = 1e-3 of "auto" needed more than 2).
 RICHARDSON_SAFETY = 4.0
+#: Largest stabilisation frequency ω accepted [rad/s].
+OMEGA_MAX = 1e8
 
 
 class PenaltyMatrices(NamedTuple):
@@ -93,7 +95,7 @@ class UCSOptions(MethodOptions):
     def __post_init__(self):
         super().__post_init__()
         # beyond these bounds the penalty terms leave double precision's useful range
-        for name, lo, hi, open_lo in (("alpha", 0.0, ALPHA_MAX, True), ("omega", 0.0, 1e8, True), ("xi", 0.0, 1e6, False)):
+        for name, lo, hi, open_lo in (("alpha", 0.0, ALPHA_MAX, True), ("omega", 0.0, OMEGA_MAX, True), ("xi", 0.0, 1e6, False)):
             if name == "alpha" and self.alpha == "auto":
                 continue
             object.__setattr__(self, name, check_number("UCS", name, getattr(self, name), lo, hi, open_lo))
@@ -192,11 +194,16 @@ class UCS(Method):
         return Classifier.velocity_constraint(2 * dof, terms.Phi_q, terms.M.shape[0])
 
     def truncation_error(self, mech, terms, opts, spectrum):
-        """The penalty error, O(1/α) (Section 5.1): with s(α) = s∞ + c/α + …, s(α) − s(2α) = c/(2α), so the
-        error of s(α) is 2 |s(α) − s(2α)| (Richardson), from a second linearization at 2α — taken
-        :data:`RICHARDSON_SAFETY` times, as a soft penalty is not yet in the 1/α regime."""
-        from . import linearize
+        """The penalty error, O(1/α) (Section 5.1), and away from the penalty formulation's equilibrium the
+        stabilisation's error, each estimated by Richardson from a second linearization.
 
+        With s(α) = s∞ + c/α + …, s(α) − s(2α) = c/(2α), so the error of s(α) is 2 |s(α) − s(2α)|, taken
+        :data:`RICHARDSON_SAFETY` times, as a soft penalty is not yet in the 1/α regime.  At a point that
+        is not an equilibrium of Eq. 12 (a moving state, or the constrained point itself) the penalty forces
+        do not vanish, and the frozen spectrum also depends on the stabilisation: it tends to the
+        constrained one as ω grows (measured on the four-bar turned 0.2 rad from equilibrium: as 1/ω² at
+        rest, as 1/ω at φ̇ = 0.5 rad/s; 0.021 and 0.15 off at ω = 10), so |s(ω) − s(2ω)| is added likewise.
+        """
         op = terms.operating_point
         # the comparison penalty: 2α, or α/2 at the top of alpha's range (s(α/2) − s(α) = c/α: twice the gap)
         factor = 2.0 if 2 * opts.alpha <= ALPHA_MAX else 0.5
@@ -204,9 +211,20 @@ class UCS(Method):
         weight = RICHARDSON_SAFETY if factor == 2.0 else RICHARDSON_SAFETY / 2
         if op.kind == "penalty":  # from the constrained equilibrium next to it, as the first one was
             constrained = static_equilibrium(mech, op.q, u=op.u, t=op.t, rank_tol=opts.rank_tol)
-            op = penalty_equilibrium(mech, constrained, alpha=twice.alpha, omega=twice.omega, rank_tol=opts.rank_tol)
+            error = self._gap(mech, penalty_equilibrium(mech, constrained, alpha=twice.alpha, omega=twice.omega,
+                                                        rank_tol=opts.rank_tol), twice, spectrum, weight)
+            return error
+        error = self._gap(mech, op, twice, spectrum, weight)
+        factor = 2.0 if 2 * opts.omega <= OMEGA_MAX else 0.5
+        stiffer = dataclasses.replace(opts, omega=factor * opts.omega)
+        return error + self._gap(mech, op, stiffer, spectrum, RICHARDSON_SAFETY if factor == 2.0 else RICHARDSON_SAFETY / 2)
+
+    def _gap(self, mech, op, opts, spectrum, weight) -> np.ndarray:
+        """``weight`` · the distance of each physical eigenvalue to the nearest of a linearization with ``opts``."""
+        from . import linearize
+
         other = linearize(mech, op, self, eigs="all" if spectrum.k is None else spectrum.k,
-                          sigma=spectrum.sigma or 0.0, bounds=False, **twice.as_dict())
+                          sigma=spectrum.sigma or 0.0, bounds=False, **opts.as_dict())
         s2 = other.eigenvalues()
         return np.array([weight * np.min(np.abs(s2 - s)) for s in spectrum.physical])
 
