@@ -22,7 +22,12 @@ Steps, in order:
    * ``"shift-invert"``: ARPACK (implicitly restarted Arnoldi,
      scipy.sparse.linalg.eigs) on (A − σE)⁻¹E with a SuperLU factorisation of
      A − σE, for k modes nearest σ; infinite eigenvalues map to 0 and cannot
-     enter; left eigenvectors from the transposed pencil.
+     enter; left eigenvectors from the transposed pencil.  Also for the whole
+     physical spectrum (``k=None``) when the classifier knows it is small: a
+     pencil of at least :data:`SHIFT_INVERT_MIN` with at most 1/:data:`SHIFT_INVERT_RATIO`
+     of its size physical (the four-bar has 2 physical eigenvalues at every N,
+     its RCS pencil 6N + 8); where A is singular there (σ = 0 an eigenvalue), QZ,
+     with a :class:`~linexport.FallbackWarning`.
 
 3. **Classification** (:class:`Classifier`):
 
@@ -67,6 +72,8 @@ __all__ = [
     "DENSE_EIG_MAX",
     "DENSE_PAIRS_MAX",
     "REAL_TOL",
+    "SHIFT_INVERT_MIN",
+    "SHIFT_INVERT_RATIO",
     "VIOLATION_GAP",
     "VIOLATION_TOL",
     "Classifier",
@@ -93,6 +100,11 @@ VIOLATION_GAP = 100.0
 VIOLATION_TOL = 1e-3
 #: |Im s| ≤ REAL_TOL · max(|s|, 1): a real eigenvalue (a mode of its own).
 REAL_TOL = 1e-9
+#: Smallest pencil whose whole physical spectrum may be computed by shift-invert (QZ of a pencil of 300 takes
+#: about 30 ms here, the sparse factorisation and Arnoldi a few).
+SHIFT_INVERT_MIN = 300
+#: ... when at most this fraction (1/ratio) of the pencil's eigenvalues are physical.
+SHIFT_INVERT_RATIO = 8
 #: Rounding of the pencil's entries assumed by the error bounds, in ulps of its norm (:func:`error_bounds`).
 BOUND_ULPS = 16.0
 
@@ -491,17 +503,26 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
     N = A.shape[0]
     cls = classifier
     extra = 2 * cls.phi_q.shape[0] + 4 if cls.kind == "velocity-constraint" else 2
-    nev = None if k is None else 2 * k + extra
     # a descriptor pencil has only n_physical finite eigenvalues: asking ARPACK for more makes it hunt in the
     # nilpotent cluster at nu = 0 (the infinite ones), where it does not converge (the four-bar, N = 20)
     finite_cap = cls.n_physical if cls.kind == "infinite" and cls.n_physical is not None else None
+    whole = k is None and cls.kind != "none" and cls.n_physical is not None  # all physical, their count known
+    if k is None:
+        nev = None if not whole else (cls.n_physical if finite_cap is not None else
+                                      cls.n_physical + min(extra, cls.n_physical + 8))
+    else:
+        nev = 2 * k + extra
     if nev is not None and finite_cap is not None:
         nev = min(nev, finite_cap)
     requested = solver
     if solver == "auto":
-        solver = "qz" if (k is None or nev >= N - 2) else "shift-invert"
-    if solver == "shift-invert" and k is None:
-        raise MethodError("solver='shift-invert' computes k modes: pass eigs=k")
+        if k is None:
+            solver = "shift-invert" if (whole and N >= SHIFT_INVERT_MIN and nev * SHIFT_INVERT_RATIO <= N) else "qz"
+        else:
+            solver = "qz" if nev >= N - 2 else "shift-invert"
+    if solver == "shift-invert" and k is None and not whole:
+        raise MethodError("solver='shift-invert' computes k modes, or the whole physical spectrum where its size "
+                          "is known (RCS, UCS): pass eigs=k")
     As, Es, r, c = equilibrate_pencil(A, E, dense=solver == "qz")
     if solver == "qz":
         alpha, beta, V, W = _qz(As, Es, right=right or cls.kind == "velocity-constraint", left=left, k=k)
@@ -509,11 +530,21 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
             s = alpha / beta
         keep, drop, sep, measure = _classify(s, chordal(alpha, beta), V, cls, c, partial=False)
         return _spectrum(s, keep, drop, sep, measure, cls, "qz", k, sigma, V, W, r, c, right, left)
-    # shift-invert: grow the number of eigenpairs until k physical modes are among them
+    # shift-invert: grow the number of eigenpairs until k physical modes (or all physical ones) are among them
     while nev < N - 2:
-        s, V = _arnoldi(As, Es, nev, sigma)
+        try:
+            s, V = _arnoldi(As, Es, nev, sigma)
+        except ConvergenceError as exc:
+            if requested == "auto" and k is None and N <= DENSE_EIG_MAX:
+                warnings.warn(f"the physical spectrum by shift-invert failed ({exc}); dense QZ was used",
+                              FallbackWarning, stacklevel=2)
+                return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")
+            raise
         keep, drop, sep, measure = _classify(s, None, V, cls, c, partial=True)
-        if nearest_modes(s[keep], k, sigma) is not None:
+        if whole and keep.size > cls.n_physical and cls.kind == "velocity-constraint":
+            keep, drop = keep[np.argsort(measure[keep], kind="stable")[:cls.n_physical]], \
+                np.concatenate([drop, keep[np.argsort(measure[keep], kind="stable")[cls.n_physical:]]])
+        if (keep.size == cls.n_physical) if whole else (nearest_modes(s[keep], k, sigma) is not None):
             spec = _spectrum(s, keep, drop, sep, measure, cls, "shift-invert", k, sigma, V, None, r, c, True,
                              False)
             if not left:
@@ -521,12 +552,15 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
             W = _left_by_arnoldi(As, Es, spec.physical, nev, sigma)
             return dataclasses.replace(spec, left=r[:, None] * W, right=spec.right if right else None)
         if finite_cap is not None and nev >= finite_cap:
+            if whole:
+                raise ConvergenceError(f"shift-invert found {keep.size} of the {cls.n_physical} finite eigenvalues "
+                                       "of the pencil; use solver='qz'")
             raise MethodError(f"{k} modes requested, the model has {count_modes(s[keep])} (a mode is a conjugate "
                               "pair or one real eigenvalue)")
         nev = 2 * nev if finite_cap is None else min(2 * nev, finite_cap)
     # ARPACK needs nev < N - 2: the whole spectrum is cheaper
     if requested == "shift-invert":
-        warnings.warn(f"solver='shift-invert': {k} modes need more eigenpairs than ARPACK can give for a pencil "
+        warnings.warn(f"solver='shift-invert': {'all physical' if k is None else k} modes need more eigenpairs than ARPACK can give for a pencil "
                       f"of size {N}; dense QZ was used (the result's solver says 'qz')", FallbackWarning,
                       stacklevel=2)
     return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")

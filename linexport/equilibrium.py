@@ -32,8 +32,11 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 import scipy.linalg as sla
 
-from .errors import ConvergenceError, OperatingPointError
-from .matrices import block, equilibrate, factorize, gram, solve_or_lstsq, to_dense, use_dense
+import scipy.sparse as sp
+
+from .errors import ConvergenceError, OperatingPointError, SingularConfigurationError
+from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, solve_or_lstsq,
+                       sparse_pivots, to_csc, to_dense, use_dense)
 from .terms import constraint_rates, first_order_terms, penalty_first_order_terms
 from .model import Mechanism
 
@@ -42,6 +45,12 @@ __all__ = ["OperatingPoint", "static_equilibrium", "penalty_equilibrium", "opera
 
 def _frozen(x) -> np.ndarray:
     a = np.array(x, dtype=float).reshape(-1)
+    a.flags.writeable = False
+    return a
+
+
+def _frozen_rows(x, n: int) -> np.ndarray:
+    a = np.array(x, dtype=float).reshape(-1, n)
     a.flags.writeable = False
     return a
 
@@ -84,10 +93,13 @@ class OperatingPoint:
     correction : ndarray or None
         An estimate of the remaining error of q: the Newton correction −J⁻¹r at the solution (None for a
         given state, which is exact by definition).  The eigenvalue bounds propagate it.
-    uncertainty : ndarray or None
-        How far q can be off along the Newton matrix's least determined direction: its smallest singular
-        vector times (residual + rounding floor) / σ_min, in the equilibrated units (large near a singular
-        configuration, where the equilibrium is ill-posed).  Also propagated by the eigenvalue bounds.
+    uncertainty : ndarray (k, n) or None
+        How far q can be off along the Newton matrix's least determined directions: row j is the singular
+        vector of σ_j times (residual + rounding) / σ_j, in the equilibrated units, for every σ_j within
+        :data:`UNCERTAIN_SPREAD` of the smallest (at most :data:`UNCERTAIN_DIRECTIONS`): large near a
+        singular configuration, where the equilibrium is ill-posed, and one row per loop that can fold
+        there.  Each row is propagated by the eigenvalue bounds, their effects added in quadrature (the
+        residual's components along the directions are bounded jointly).
     """
 
     q: np.ndarray
@@ -128,19 +140,46 @@ class OperatingPoint:
 
 
 def constraint_rank(phi_q, rank_tol: float) -> int:
-    """Numerical rank of Φ_q: singular values above ``rank_tol`` times the largest."""
+    """Numerical rank of Φ_q: singular values above ``rank_tol`` times the largest (up to
+    :data:`~linexport.matrices.DENSE_MAX` rows; a larger Φ_q is certified of full row rank by sparse
+    pivoting, :func:`~linexport.matrices.sparse_pivots`, or a SingularConfigurationError says it is not)."""
     if phi_q.shape[0] == 0:
         return 0
-    s = sla.svdvals(to_dense(phi_q))
+    G = to_csc(phi_q)
+    if not use_dense(G.shape[0]):
+        cols = np.flatnonzero(np.diff(G.indptr))
+        try:
+            if cols.size < G.shape[0]:
+                raise SparsePivotError(f"only {cols.size} coordinates are involved")
+            sparse_pivots(G[:, cols], rank_tol)
+        except SparsePivotError as exc:
+            raise SingularConfigurationError(
+                f"the sparse {G.shape[0]}x{G.shape[1]} constraint Jacobian is rank deficient or nearly so ({exc}); "
+                f"its rank needs a dense SVD, beyond {DENSE_MAX} rows") from None
+        return G.shape[0]
+    s = sla.svdvals(to_dense(G[:, np.flatnonzero(np.diff(G.indptr))]))  # the columns it involves
     return int(np.sum(s > rank_tol * s[0])) if s.size and s[0] > 0 else 0
 
 
 def min_norm_multipliers(phi_q, rhs: np.ndarray, rank_tol: float) -> np.ndarray:
-    """λ of minimum norm among the least-squares solutions of Φ_qᵀλ = rhs."""
-    if phi_q.shape[0] == 0:
+    """λ of minimum norm among the least-squares solutions of Φ_qᵀλ = rhs.
+
+    Up to :data:`~linexport.matrices.DENSE_MAX` rows by LAPACK's gelsd; larger ones from the augmented
+    system [[γI, Φ_qᵀ], [Φ_q, 0]] [r; λ] = [rhs; 0] (SuperLU; γ = max|Φ_q| for its scaling), whose
+    solution has Φ_q r = 0, so that Φ_qᵀλ is the projection of rhs on the range of Φ_qᵀ.
+    """
+    m, n = phi_q.shape
+    if m == 0:
         return np.zeros(0)
-    lam, *_ = sla.lstsq(to_dense(phi_q).T, rhs, cond=rank_tol, lapack_driver="gelsd")
-    return lam
+    G = to_csc(phi_q)
+    if use_dense(m):
+        cols = np.flatnonzero(np.diff(G.indptr))
+        lam, *_ = sla.lstsq(to_dense(G[:, cols]).T, np.asarray(rhs, dtype=float)[cols], cond=rank_tol,
+                            lapack_driver="gelsd")
+        return lam  # rows of rhs outside the involved columns stay residual whatever λ
+    gamma = float(abs(G).max()) or 1.0
+    K = sp.block_array([[gamma * sp.identity(n, format="csc"), G.T], [G, None]], format="csc")
+    return factorize(K, rank_tol)(np.concatenate([np.asarray(rhs, dtype=float), np.zeros(m)]))[n:]
 
 
 def _inputs(mech: Mechanism, u) -> np.ndarray:
@@ -173,7 +212,7 @@ def _inputs(mech: Mechanism, u) -> np.ndarray:
 FLOOR_ULPS = 8.0
 #: The rounding a computed equilibrium's residual carries beyond the |r| it shows, in ulps of |J| |x|
 #: (:func:`least_determined`); smaller than the stopping floor, which keeps a margin for Newton.  With 8
-#: the error bounds were 27-337 times the true errors on the paper's four-bar cases, with 2 they are 9-135.
+#: the error bounds were 27-337 times the true errors on the paper's four-bar cases, with 2 they are 26-141.
 UNCERTAINTY_ULPS = 2.0
 
 
@@ -272,13 +311,22 @@ def _newton(
 SCALE_FLOOR = 1e-3
 
 
-def least_determined(J, res: np.ndarray, x: np.ndarray, nq: int) -> np.ndarray | None:
-    """The displacement of the first ``nq`` unknowns along J's smallest singular direction that a residual
-    of |r| + rounding allows (in the equilibrated J: (‖D_r(|r| + ρ)‖ / σ_min) D_c v_min, with ρ the
-    :func:`rounding_floor` of :data:`UNCERTAINTY_ULPS`).
+#: Singular directions of the Newton matrix within this factor of the smallest singular value enter the
+#: operating point's uncertainty (the four-bar with N loops near its singular configuration has N nearly
+#: undetermined directions, one fold per loop; with one of them the bounds missed the error 300-fold).
+UNCERTAIN_SPREAD = 1000.0
+#: ... at most this many.
+UNCERTAIN_DIRECTIONS = 16
 
-    A well-conditioned equilibrium gets a displacement of the order of eps; near a singular configuration
-    it grows as 1/σ_min.  Systems above :data:`~linexport.matrices.DENSE_MAX` rows (an SVD is too costly)
+
+def least_determined(J, res: np.ndarray, x: np.ndarray, nq: int) -> np.ndarray | None:
+    """The displacements of the first ``nq`` unknowns along J's least determined singular directions that a
+    residual of |r| + rounding allows: in the equilibrated J, row j is (‖D_r(|r| + ρ)‖ / σ_j) D_c v_j, with ρ
+    the :func:`rounding_floor` of :data:`UNCERTAINTY_ULPS`, for the σ_j within :data:`UNCERTAIN_SPREAD` of
+    σ_min (at most :data:`UNCERTAIN_DIRECTIONS`, smallest first).
+
+    A well-conditioned equilibrium gets displacements of the order of eps; near a singular configuration
+    they grow as 1/σ_j.  Systems above :data:`~linexport.matrices.DENSE_MAX` rows (an SVD is too costly)
     return None.
     """
     if not use_dense(J.shape[0]) or J.shape[0] == 0:
@@ -289,8 +337,8 @@ def least_determined(J, res: np.ndarray, x: np.ndarray, nq: int) -> np.ndarray |
     width = np.linalg.norm(r * (np.abs(res) + rounding_floor(J, x, UNCERTAINTY_ULPS)))
     if not sv[-1] > 0:
         return None  # exactly singular: the minimum-norm solution is the one meant (Section 5.1)
-    direction = c * Vt[-1]
-    return (width / sv[-1]) * direction[:nq]
+    near = np.flatnonzero(sv <= UNCERTAIN_SPREAD * sv[-1])[::-1][:UNCERTAIN_DIRECTIONS]
+    return (width / sv[near])[:, None] * (c[None, :] * Vt[near])[:, :nq]
 
 
 def equation_scales(T, q: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -352,7 +400,7 @@ def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank
         seconds=time.perf_counter() - start, coordinates=mech.coordinates, parameter_values=mech.parameter_values,
         options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol, **dict(extra or {})},
         correction=None if correction is None else _frozen(correction),
-        uncertainty=None if uncertainty is None else _frozen(uncertainty),
+        uncertainty=None if uncertainty is None else _frozen_rows(uncertainty, len(q)),
     )
 
 

@@ -25,7 +25,7 @@ from .errors import ConvergenceError, FallbackWarning
 
 __all__ = ["DENSE_MAX", "use_dense", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
            "first_order_pencil", "block", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
-           "Factorization", "factorize"]
+           "Factorization", "factorize", "sparse_pivots", "SparsePivotError"]
 
 #: Largest matrix dimension solved with dense LAPACK rather than SuperLU.
 DENSE_MAX = 800
@@ -288,6 +288,46 @@ def factorize(J, rcond_min: float = 1e-12) -> Factorization:
     (:class:`~linexport.ConvergenceError` if it did not reach a least-squares solution).
     """
     return Factorization(J, rcond_min)
+
+
+class SparsePivotError(RuntimeError):
+    """Internal to the matrix layer's callers: Gaussian elimination met a pivot below the rank tolerance."""
+
+
+#: The sparse pivoting appends this many dense random columns at most (n × (n − m) entries).
+SPARSE_PIVOT_FILL = 50_000_000
+
+
+def sparse_pivots(G, rank_tol: float) -> np.ndarray:
+    r"""Dependent columns of a sparse G (m × n, m < n, full row rank): those Gaussian elimination with
+    partial pivoting on Gᵀ picks as pivot rows — coordinate partitioning as Wehage & Haug do it, here
+    with SuperLU.
+
+    SuperLU factors a square matrix, so Gᵀ (equilibrated) is completed by n − m random dense columns;
+    with SuperLU's natural (left-looking) column order, the pivots of the first m columns — the choice of
+    the dependent coordinates — do not depend on the completion.  Raises :class:`SparsePivotError` if a
+    pivot falls below ``rank_tol`` times the largest (G is rank deficient, or nearly), and
+    :class:`~linexport.ConvergenceError` if the completion would exceed :data:`SPARSE_PIVOT_FILL` entries.
+    """
+    G = to_csc(G)
+    m, n = G.shape
+    if (n - m) * n > SPARSE_PIVOT_FILL:
+        raise ConvergenceError(f"coordinate partitioning of a sparse {m}x{n} constraint Jacobian would need a "
+                               f"{n}x{n - m} dense completion; pass the independent coordinates explicitly")
+    r, c = equilibrate(G)
+    Gs = sp.csc_array(sp.diags_array(r) @ G @ sp.diags_array(c))
+    Z = np.random.default_rng(0).standard_normal((n, n - m))  # fixed seed: the same choice on every call
+    S = sp.hstack([Gs.T, sp.csc_array(Z)], format="csc")
+    try:
+        lu = spla.splu(S, permc_spec="NATURAL", diag_pivot_thresh=1.0, options=dict(SymmetricMode=False))
+    except RuntimeError as exc:  # an exactly zero pivot
+        raise SparsePivotError(str(exc)) from None
+    if not np.array_equal(lu.perm_c, np.arange(n)):  # the argument above needs the natural order
+        raise SparsePivotError("SuperLU reordered the columns")
+    pivots = np.abs(lu.U.diagonal()[:m])
+    if not np.all(np.isfinite(pivots)) or pivots.min() <= rank_tol * pivots.max():
+        raise SparsePivotError(f"pivot {pivots.min():.3e} of {pivots.max():.3e}")
+    return np.sort(np.flatnonzero(lu.perm_r < m))  # Pr A: row k of A moves to position perm_r[k]
 
 
 def solve_or_lstsq(J, rhs: np.ndarray, rcond_min: float = 1e-12) -> np.ndarray:

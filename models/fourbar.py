@@ -52,7 +52,7 @@ from ..errors import ParameterError
 
 NAME = "fourbar"
 DESCRIPTION = "N-loop four-bar linkage with diagonal springs (paper Section 4.1)"
-STRUCTURE = {"N": (int, 1, "number of loops, 1..2000 (n = 2N+3, m = 2N+2)")}
+STRUCTURE = {"N": (int, 1, "number of loops, 1..20000 (n = 2N+3, m = 2N+2)")}
 PARAMETERS = (
     Parameter("l", 1.0, "rod length [m]", lower=0.0, positive=True),
     Parameter("mass", 1.0, "rod mass, uniformly distributed [kg]", lower=0.0, positive=True),
@@ -100,8 +100,8 @@ def build(N: int = 1, phi_guess: float = 2.0, **params: float):
     -------
     linexport.Mechanism
     """
-    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1 or N > 2000:
-        raise ParameterError(f"four-bar: N must be an integer in 1..2000, received {N!r}")
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1 or N > 20000:
+        raise ParameterError(f"four-bar: N must be an integer in 1..20000, received {N!r}")
     N = int(N)
     n = 2 * N + 3
     q = ca.SX.sym("q", n)
@@ -116,28 +116,32 @@ def build(N: int = 1, phi_guess: float = 2.0, **params: float):
     A = [ca.vertcat(i * l, 0) for i in range(N + 1)]
     phi = q[n - 1]
 
-    M = ca.SX.zeros(n, n)
     f = ca.SX.zeros(n, 1)
-    I2 = ca.SX.eye(2)
+    entries: dict[tuple[int, int], ca.SX] = {}  # M assembled sparse: a dense SX of n^2 zeros costs O(n^2)
 
     def block(i, j, value):
-        M[2 * i : 2 * i + 2, 2 * j : 2 * j + 2] += value * I2
+        for a in range(2):
+            key = (2 * i + a, 2 * j + a)
+            entries[key] = entries[key] + value if key in entries else value
 
+    m3, m6, weight = m / 3, m / 6, m / 2 * g  # one node each, shared by every body
     for i in range(N + 1):  # cranks A_i B_i
-        block(i, i, m / 3)
-        f[2 * i : 2 * i + 2] += m / 2 * g
+        block(i, i, m3)
+        f[2 * i : 2 * i + 2] += weight
     for i in range(1, N + 1):  # couplers B_{i-1} B_i
-        block(i - 1, i - 1, m / 3)
-        block(i, i, m / 3)
-        block(i - 1, i, m / 6)
-        block(i, i - 1, m / 6)
-        f[2 * (i - 1) : 2 * i] += m / 2 * g
-        f[2 * i : 2 * i + 2] += m / 2 * g
+        block(i - 1, i - 1, m3)
+        block(i, i, m3)
+        block(i - 1, i, m6)
+        block(i, i - 1, m6)
+        f[2 * (i - 1) : 2 * i] += weight
+        f[2 * i : 2 * i + 2] += weight
     for i in range(1, N + 1):  # spring-damper B_i -- A_{i-1}
         d = B[i] - A[i - 1]
         L = ca.norm_2(d)
         Ldot = ca.dot(d, Bd[i]) / L
         f[2 * i : 2 * i + 2] += -(k * (L - l0) + c * Ldot) * d / L
+    keys = sorted(entries, key=lambda rc: (rc[1], rc[0]))
+    M = ca.SX(ca.Sparsity.triplet(n, n, [r for r, _ in keys], [c for _, c in keys]), ca.vertcat(*(entries[k] for k in keys)))
     # crank torque on A_0 B_0
     f[0:2] += u / l**2 * ca.vertcat(-B[0][1], B[0][0] - A[0][0])
 

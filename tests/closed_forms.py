@@ -26,7 +26,8 @@ def fourbar(N, g=9.81, m=1.0, l=1.0, k=25.0, l0=math.sqrt(2.0), c=0.0, bracket=(
     """(phi0, the two roots s of the linearized equation) of the N-loop four-bar, to double precision.
 
     ``at``: linearize at rest at this angle instead of phi0 (a frozen linearization away from equilibrium:
-    at rest, with I constant, the perturbation obeys I dphi'' = -V''(phi) dphi whatever the coordinates)."""
+    at rest, with I constant, the perturbation of phi obeys I dphi'' = -V''(phi) dphi; in another coordinate
+    h(phi) the accelerating point adds h'' phi'' dphi, so this is the spectrum in phi)."""
     with mpmath.workdps(40):
         g, m, l, k, l0, c = (mpmath.mpf(v) for v in (g, m, l, k, l0, c))
         I = m * l**2 * (mpmath.mpf(N + 1) / 3 + N)

@@ -27,7 +27,7 @@ def test_bounds_cover_the_closed_form(N, c, method):
     assert bound.shape == lin.eigenvalues().shape
     assert np.all(err <= bound)
     # not vacuous: within ~100x of the truth (the issue's measure; the truth taken as at least one ulp of s),
-    # measured 9-135x for MCS and RCS, 12-22x for UCS
+    # measured 26-141x for MCS and RCS, 12-22x for UCS
     ulp = np.finfo(float).eps * np.abs(lin.eigenvalues())
     assert np.all(bound <= 150 * np.maximum(err, ulp))
 
@@ -56,6 +56,34 @@ def test_bounds_grow_near_a_singular_configuration(t):
         assert np.all(err <= bound)
     # the three methods decide the same degrees of freedom (UCS decided 2 at its penalty equilibrium at 1e-8)
     assert {lx.linearize(mech, op, m, bounds=False).dof for m in ("mcs", "rcs", "ucs")} == {1}
+
+
+@pytest.mark.parametrize("N, t", [(2, 1e-3), (2, 5e-4), (2, 3e-5), (2, 3e-6), (3, 2e-5), (4, 1e-4)])
+def test_bounds_near_a_singular_configuration_with_several_loops(N, t):
+    """N loops can each fold near the singular configuration: the equilibrium has N nearly undetermined
+    directions, and a bound propagating only the least determined one missed the error 5-300-fold (an
+    independent review's cases).  Closed form as above: s1^2 = -g (3N + 1)/2 / ((N + 1)/3 + N)."""
+    mech = fourbar.build(N=N, k=0.0, gx=9.81 * np.cos(t), gy=9.81 * np.sin(t), phi_guess=0.1)
+    op = lx.static_equilibrium(mech)
+    assert op.uncertainty.shape[0] >= N
+    exact = np.sqrt(9.81 * (3 * N + 1) / 2 / ((N + 1) / 3 + N))
+    for method in ("mcs", "rcs"):
+        lin = lx.linearize(mech, op, method)
+        s, bound = lin.eigenvalues(), lin.eigenvalue_bounds
+        assert s.size == 2 and lin.notes == ()
+        assert np.all(np.abs(np.abs(s) - exact) <= bound)
+
+
+def test_ucs_flags_a_singular_configuration_as_mcs_and_rcs_do():
+    """At a tilt of 1e-9 the rank of Phi_q is not decided by the equilibrium's own error: MCS and RCS said so
+    (a note, infinite bounds); UCS reported a second mode, 1.0 off, with bounds of 8e-7 and no note."""
+    mech = fourbar.build(N=1, k=0.0, gx=9.81 * np.cos(1e-9), gy=9.81 * np.sin(1e-9), phi_guess=0.1)
+    op = lx.static_equilibrium(mech)
+    for method in ("mcs", "rcs", "ucs"):
+        with pytest.warns(lx.AccuracyWarning):
+            lin = lx.linearize(mech, op, method)
+        assert "singular-configuration" in {n.kind for n in lin.notes}
+        assert np.all(np.isinf(lin.eigenvalue_bounds))
 
 
 def test_bounds_in_json_and_skippable(capsys):

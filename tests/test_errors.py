@@ -11,7 +11,7 @@ from linexport.models import fourbar
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"N": 0}, "N must be an integer in 1..2000"),
+        ({"N": 0}, "N must be an integer in 1..20000"),
         ({"N": 2.5}, "N must be an integer"),
         ({"mass": -1.0}, r"parameter 'mass': expected a value in \(0.0, inf\]"),
         ({"l": 0.0}, "parameter 'l'"),

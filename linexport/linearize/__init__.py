@@ -167,8 +167,8 @@ def _match(reference: np.ndarray, values: np.ndarray) -> np.ndarray:
 def _bounds(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
     """The three parts of ``eigenvalue_bounds`` (see :func:`linearize`), added.
 
-    The operating point's possible error (its Newton correction, and ± its least determined displacement)
-    is propagated to first order with the eigenvectors, δs = wᴴ(δA − s δE)v / wᴴEv, δA and δE the change of
+    The operating point's possible error (its Newton correction, and ± each least determined displacement,
+    their effects added in quadrature) is propagated to first order with the eigenvectors, δs = wᴴ(δA − s δE)v / wᴴEv, δA and δE the change of
     the pencil when q moves by it (:data:`PROPAGATION_SAFETY` times that, for the nonlinearity near singular
     configurations); a change of structure (rank) within that error makes the bound infinite.
     """
@@ -183,24 +183,31 @@ def _bounds(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
     Wc = np.conj(W)
     denom = np.abs(np.sum(Wc * (E @ V), axis=0))
     op = terms.operating_point
-    shifts = [] if op.correction is None else [op.correction]
-    if op.uncertainty is not None:  # both ways along the least determined direction
-        shifts += [op.uncertainty, -op.uncertainty]
-    propagated = np.zeros(spec.physical.size)
-    for shift in shifts:
-        if not np.any(shift):
-            continue
+
+    def change(shift) -> np.ndarray:
+        """First-order change of the physical eigenvalues when q moves by ``shift``."""
         try:
             other = meth.terms(mech, dataclasses.replace(op, q=op.q + shift), opts, general)
         except LinexportError:
             other = None
         if other is None or other.constraint_rank != terms.constraint_rank:
-            change = np.full(spec.physical.size, np.inf)  # the structure changes within the point's own error
-        else:
-            E2, A2, _ = meth.pencil(other)
-            dA, dE = A2 - A, E2 - E
-            with np.errstate(divide="ignore", invalid="ignore"):
-                change = np.abs(np.sum(Wc * (dA @ V - (dE @ V) * spec.physical[None, :]), axis=0)) / denom
-        propagated = np.maximum(propagated, PROPAGATION_SAFETY * change)
+            return np.full(spec.physical.size, np.inf)  # the structure changes within the point's own error
+        E2, A2, _ = meth.pencil(other)
+        dA, dE = A2 - A, E2 - E
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.abs(np.sum(Wc * (dA @ V - (dE @ V) * spec.physical[None, :]), axis=0)) / denom
+
+    propagated = np.zeros(spec.physical.size)
+    if op.correction is not None and np.any(op.correction):
+        propagated = change(op.correction)
+    if op.uncertainty is not None:
+        # each least determined direction both ways; the residual's components along them are bounded
+        # jointly (their squares sum to at most the residual's), so the worst case adds them in quadrature
+        along = np.zeros(spec.physical.size)
+        for d in op.uncertainty:
+            if np.any(d):
+                along += np.maximum(change(d), change(-d)) ** 2
+        propagated = np.maximum(propagated, np.sqrt(along))
+    propagated = PROPAGATION_SAFETY * propagated
     truncation = meth.truncation_error(mech, terms, opts, spec)
     return solver + propagated + (0.0 if truncation is None else truncation)

@@ -98,7 +98,7 @@ class MCS(Method):
 
     def terms(self, mech, op, opts, general):
         T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
-        G = to_dense(T.phi_q)
+        G = T.phi_q
         n, m = mech.n, mech.m
         notes = []
         if opts.basis == "nullspace":
@@ -109,7 +109,7 @@ class MCS(Method):
                 raise MethodError(f"MCS basis='nullspace' forms a dense {n}x{n} basis; for {n} coordinates use "
                                   "basis='partition' (sparse)")
             rows = independent_rows(G, opts.rank_tol)
-            R = sp.csc_array(sla.null_space(G[list(rows)]) if rows else np.eye(n))
+            R = sp.csc_array(sla.null_space(to_dense(G)[list(rows)]) if rows else np.eye(n))
             names = tuple(f"z{i}" for i in range(R.shape[1]))
         else:
             part = partition(G, mech.coordinates, opts.independent, opts.on_singular, opts.rank_tol)

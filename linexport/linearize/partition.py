@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..errors import MethodError, SingularConfigurationError
+from ..errors import ConvergenceError, MethodError, SingularConfigurationError
+from ..matrices import SparsePivotError, factorize, sparse_pivots, to_csc, to_dense, use_dense
 
 __all__ = ["Partition", "independent_rows", "partition"]
 
@@ -29,6 +30,10 @@ class Partition:
     reselected: bool
 
 
+#: A Φ_q whose involved columns hold at most this many entries is partitioned densely (pivoted QR).
+DENSE_ENTRIES = 4_000_000
+
+
 def _pivoted_rank(A: np.ndarray, rank_tol: float) -> tuple[int, np.ndarray]:
     if A.size == 0:
         return 0, np.arange(A.shape[1])
@@ -38,14 +43,60 @@ def _pivoted_rank(A: np.ndarray, rank_tol: float) -> tuple[int, np.ndarray]:
     return r, piv
 
 
-def independent_rows(phi_q: np.ndarray, rank_tol: float) -> tuple[int, ...]:
+class _Columns:
+    """Φ_q restricted to the coordinates it involves (a coordinate no constraint touches is independent
+    whatever the choice): dense when small, else sparse (SuperLU)."""
+
+    def __init__(self, phi_q):
+        G = to_csc(phi_q)
+        self.m, self.n = G.shape
+        self.involved = np.flatnonzero(np.diff(G.indptr))
+        self.sparse = G[:, self.involved] if self.involved.size < self.n else G
+        self.dense = None
+        if use_dense(self.m) and self.m * self.involved.size <= DENSE_ENTRIES:
+            self.dense = to_dense(self.sparse)
+
+    def full(self, local) -> list[int]:
+        return [int(self.involved[i]) for i in local]
+
+
+def _sparse_rows_and_dependents(cols: _Columns, rank_tol: float) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """All rows (full rank) and the dependent coordinates by sparse pivoting; rank deficiency is an error
+    (the rank-revealing QR needs a dense Φ_q)."""
+    if cols.involved.size < cols.m:
+        raise SingularConfigurationError(f"the {cols.m} constraints involve only {cols.involved.size} coordinates")
+    try:
+        dep = sparse_pivots(cols.sparse, rank_tol)
+    except SparsePivotError as exc:
+        raise SingularConfigurationError(
+            f"the sparse {cols.m}x{cols.n} constraint Jacobian is rank deficient or nearly so ({exc}); its "
+            f"rank-revealing QR needs it dense, which is beyond {DENSE_ENTRIES} entries") from None
+    return tuple(range(cols.m)), tuple(sorted(cols.full(dep)))
+
+
+def independent_rows(phi_q, rank_tol: float) -> tuple[int, ...]:
     """Indices (ascending) of a maximal set of linearly independent rows of Φ_q."""
-    r, piv = _pivoted_rank(phi_q.T, rank_tol)
+    cols = _Columns(phi_q)
+    if cols.dense is None:
+        return _sparse_rows_and_dependents(cols, rank_tol)[0]
+    r, piv = _pivoted_rank(cols.dense.T, rank_tol)
     return tuple(sorted(int(i) for i in piv[:r]))
 
 
+def _regular(cols: _Columns, rows, dep_full, rank_tol) -> bool:
+    """Whether Φ_q[rows, dep] (square) is regular."""
+    if cols.dense is not None:
+        local = [int(np.searchsorted(cols.involved, j)) for j in dep_full]
+        return _pivoted_rank(cols.dense[np.ix_(list(rows), local)], rank_tol)[0] == len(rows)
+    try:
+        f = factorize(to_csc(cols.sparse)[list(rows)][:, [int(np.searchsorted(cols.involved, j)) for j in dep_full]])
+    except ConvergenceError:
+        return False
+    return not f.singular
+
+
 def partition(
-    phi_q: np.ndarray,
+    phi_q,
     coordinates: tuple[str, ...],
     independent: tuple[str, ...] | None,
     on_singular: str,
@@ -55,13 +106,16 @@ def partition(
 
     Parameters
     ----------
-    phi_q : ndarray (m, n)
-        Constraint Jacobian at the operating point.
+    phi_q : sparse or dense (m, n)
+        Constraint Jacobian at the operating point.  Only the columns it involves are searched; up to
+        :data:`DENSE_ENTRIES` entries of those by pivoted QR (rank revealing), larger ones by Gaussian
+        elimination with partial pivoting in SuperLU (:func:`~linexport.matrices.sparse_pivots`), which
+        needs Φ_q of full row rank.
     coordinates : tuple of str
         Coordinate names.
     independent : tuple of str or None
         The user's independent coordinates (the paper picks φ), or None for
-        the automatic choice (the columns left over by pivoted QR).
+        the automatic choice (the columns left over by the pivoting).
     on_singular : {"reselect", "raise"}
         What to do when the user's choice is not valid here (the dependent
         block is singular, or the number of degrees of freedom has grown at a
@@ -70,14 +124,25 @@ def partition(
     rank_tol : float
         Relative tolerance of the rank decisions.
     """
-    m, n = phi_q.shape
-    rows = independent_rows(phi_q, rank_tol)
-    G = phi_q[list(rows)]
+    cols = _Columns(phi_q)
+    m, n = cols.m, cols.n
+    if cols.dense is None:
+        rows, auto_dep = _sparse_rows_and_dependents(cols, rank_tol)
+    else:
+        r, piv = _pivoted_rank(cols.dense.T, rank_tol)
+        rows = tuple(sorted(int(i) for i in piv[:r]))
+        _, piv = _pivoted_rank(cols.dense[list(rows)], rank_tol)
+        auto_dep = tuple(sorted(cols.full(piv[:r])))
     r = len(rows)
+
+    def split(dep) -> Partition:
+        dep = tuple(sorted(dep))
+        chosen = set(dep)
+        return Partition(rows, dep, tuple(i for i in range(n) if i not in chosen), reselected)
+
+    reselected = False
     if independent is None:
-        _, piv = _pivoted_rank(G, rank_tol)
-        dep = tuple(sorted(int(i) for i in piv[:r]))
-        return Partition(rows, dep, tuple(i for i in range(n) if i not in dep), False)
+        return split(auto_dep)
     user = []
     for name in independent:
         if name not in coordinates:
@@ -86,11 +151,11 @@ def partition(
         user.append(coordinates.index(name))
     if len(set(user)) != len(user):
         raise MethodError(f"independent coordinates must be distinct, received {independent}")
-    rest = [i for i in range(n) if i not in user]
+    taken = set(user)
+    rest = [i for i in range(n) if i not in taken]
     if len(user) == n - r:
-        dep = tuple(rest)
-        if r == 0 or _pivoted_rank(G[:, rest], rank_tol)[0] == r:
-            return Partition(rows, dep, tuple(sorted(user)), False)
+        if r == 0 or (set(rest) <= set(cols.involved.tolist()) and _regular(cols, rows, rest, rank_tol)):
+            return split(rest)
         problem = f"the dependent block is singular with {', '.join(independent)} independent"
     elif len(user) == n - m or r < m:
         problem = (f"the constraint Jacobian has rank {r} < {m} (a singular configuration): "
@@ -99,11 +164,11 @@ def partition(
         raise MethodError(f"expected {n - r} independent coordinates, received {len(user)}: {independent}")
     if on_singular == "raise":
         raise SingularConfigurationError(problem + "; pass on_singular='reselect' to choose them anew")
+    reselected = True
     # keep the user's coordinates independent where possible: pick dependents among the others first
-    rr, piv = _pivoted_rank(G[:, rest], rank_tol)
-    if rr == r:
-        dep = tuple(sorted(rest[int(i)] for i in piv[:r]))
-    else:
-        _, piv = _pivoted_rank(G, rank_tol)
-        dep = tuple(sorted(int(i) for i in piv[:r]))
-    return Partition(rows, dep, tuple(i for i in range(n) if i not in dep), True)
+    if cols.dense is not None:
+        rest_local = [int(np.searchsorted(cols.involved, j)) for j in rest if j in set(cols.involved.tolist())]
+        rr, piv = _pivoted_rank(cols.dense[np.ix_(list(rows), rest_local)], rank_tol)
+        if rr == r:
+            return split(cols.full([rest_local[int(i)] for i in piv[:r]]))
+    return split(auto_dep)

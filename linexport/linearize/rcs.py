@@ -66,7 +66,7 @@ class RCS(Method):
         dMqdd = mass_acceleration_jacobian(mech, op.q, op.qdd) if general else None
         if general:
             K = K + dMqdd
-        rows = independent_rows(to_dense(T.phi_q), opts.rank_tol)
+        rows = independent_rows(T.phi_q, opts.rank_tol)
         notes = ()
         if len(rows) < mech.m:
             notes = (note("singular-configuration",

@@ -183,7 +183,10 @@ class UCS(Method):
             magnitudes = None
         G_rank = G if rank_point is op else first_order_terms(mech, rank_point.q, rank_point.qd, rank_point.u,
                                                                 rank_point.t, rank_point.lam).phi_q
-        rank = len(independent_rows(to_dense(G_rank), opts.rank_tol))
+        rank = len(independent_rows(G_rank, opts.rank_tol))
+        if rank < mech.m:
+            notes.append(note("singular-configuration", f"singular configuration: Φ_q has rank {rank} < m = "
+                              f"{mech.m}; degrees of freedom {mech.n - rank} instead of {mech.n - mech.m}"))
         return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
                            R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(G),
                            constraint_rows=tuple(range(mech.m)), constraint_rank=rank,
@@ -211,6 +214,8 @@ class UCS(Method):
         weight = RICHARDSON_SAFETY if factor == 2.0 else RICHARDSON_SAFETY / 2
         if op.kind == "penalty":  # from the constrained equilibrium next to it, as the first one was
             constrained = static_equilibrium(mech, op.q, u=op.u, t=op.t, rank_tol=opts.rank_tol)
+            if not _rank_settled(mech, constrained, terms.constraint_rank, opts.rank_tol):
+                return np.full(spectrum.physical.size, np.inf)  # as MCS's and RCS's bounds say there
             error = self._gap(mech, penalty_equilibrium(mech, constrained, alpha=twice.alpha, omega=twice.omega,
                                                         rank_tol=opts.rank_tol), twice, spectrum, weight)
             return error
@@ -227,6 +232,18 @@ class UCS(Method):
                           sigma=spectrum.sigma or 0.0, bounds=False, **opts.as_dict())
         s2 = other.eigenvalues()
         return np.array([weight * np.min(np.abs(s2 - s)) for s in spectrum.physical])
+
+
+def _rank_settled(mech, op, rank: int, rank_tol: float) -> bool:
+    """Whether Φ_q keeps ``rank`` wherever the constrained equilibrium's own error may put q (its least
+    determined displacements, both ways): near a singular configuration the degrees of freedom are not
+    decided by the data."""
+    for d in () if op.uncertainty is None else op.uncertainty:
+        for q in (op.q + d, op.q - d):
+            G = first_order_terms(mech, q, op.qd, op.u, op.t, op.lam).phi_q
+            if len(independent_rows(G, rank_tol)) != rank:
+                return False
+    return True
 
 
 def _frozen(x) -> np.ndarray:
