@@ -29,6 +29,11 @@ Steps, in order:
      its RCS pencil 6N + 8); where A is singular there (σ = 0 an eigenvalue), QZ,
      with a :class:`~linexport.FallbackWarning`.
 
+   * ``"eigh"`` / ``"eigsh"`` (:func:`symmetric_eigenpairs`): an undamped
+     second-order pencil with symmetric M and K (MCS at a static point of a
+     conservative model) is K x = μ M x, s = ±i√μ — LAPACK's symmetric-definite
+     solver (dense), or ARPACK's symmetric Lanczos in shift-invert mode
+     (sparse, k modes), on a problem half the size, each pair from one x.
 3. **Classification** (:class:`Classifier`):
 
    * ``"none"`` (MCS, Eq. 6): every eigenvalue is physical (and must be finite);
@@ -79,6 +84,8 @@ __all__ = [
     "Classifier",
     "Spectrum",
     "eigenpairs",
+    "symmetric_eigenpairs",
+    "is_symmetric_undamped",
     "equilibrate_pencil",
     "finite_mask",
     "nearest_modes",
@@ -181,7 +188,7 @@ class Spectrum:
         physical eigenvalue (larger is clearer; ``inf`` when nothing was set apart).
     measure : ndarray
         The criterion's value for each physical eigenvalue, same order.
-    solver : {"qz", "shift-invert"}
+    solver : {"qz", "shift-invert", "eigh", "eigsh"}
         The solver used.
     k, sigma
         Modes requested and shift (None, None for the whole spectrum).
@@ -377,10 +384,15 @@ def _arnoldi(A, E, nev: int, sigma: complex):
     N = A.shape[0]
     op = spla.LinearOperator(A.shape, matvec=lambda x: lu.solve(np.asarray(E @ x, dtype=dtype)), dtype=dtype)
     v0 = np.ones(N, dtype=dtype) / np.sqrt(N)  # a fixed start: the same eigenpairs on every run
-    try:
-        nu, V = spla.eigs(op, k=nev, which="LM", tol=0, v0=v0, ncv=min(N, max(2 * nev + 1, 30)))
-    except spla.ArpackNoConvergence as exc:
-        raise ConvergenceError(f"ARPACK did not converge for {nev} eigenpairs near {sigma} ({exc})") from None
+    ncv = min(N, max(2 * nev + 1, 30))
+    while True:
+        try:
+            nu, V = spla.eigs(op, k=nev, which="LM", tol=0, v0=v0, ncv=ncv)
+            break
+        except (spla.ArpackNoConvergence, spla.ArpackError) as exc:
+            if ncv >= min(N, 4 * nev + 60):  # "no shifts could be applied": a wider subspace, once or twice
+                raise ConvergenceError(f"ARPACK did not converge for {nev} eigenpairs near {sigma} ({exc})") from None
+            ncv = min(N, 2 * ncv)
     keep = np.abs(nu) > 1e3 * np.finfo(float).eps * np.max(np.abs(nu))  # ν = 0: infinite eigenvalues
     s, V = sigma + 1.0 / nu[keep], V[:, keep]
     if np.iscomplexobj(sigma) and np.imag(sigma) != 0:  # a real pencil: complete the conjugates
@@ -391,6 +403,40 @@ def _arnoldi(A, E, nev: int, sigma: complex):
             s = np.concatenate([s, np.conj(s[missing])])
             V = np.concatenate([V, np.conj(V[:, missing])], axis=1)
     return s, V
+
+
+#: Up to this many physical eigenvalues, left eigenvectors come from inverse iteration (one sparse LU each;
+#: conjugates share one), beyond it from an Arnoldi solution of the transposed pencil.
+LEFT_BY_INVERSE_MAX = 8
+
+
+def _left_by_inverse_iteration(As, Es, s):
+    """Left eigenvectors of (As, Es) for the eigenvalues s: two steps of inverse iteration on
+    (A − s̃E)ᴴ, s̃ = s (1 + 1e-10) (wᴴA = s wᴴE ⟺ (A − sE)ᴴ w = 0); a real pencil's conjugate
+    eigenvalue takes the conjugate vector.  Robust where ARPACK on the transposed pencil found no shifts
+    (UCS of the four-bar at N = 1000: 30 s, then a failure)."""
+    N = As.shape[0]
+    out = np.empty((N, s.size), dtype=complex)
+    done: dict[int, int] = {}
+    rng = np.random.default_rng(0)
+    for j, v in enumerate(s):
+        partner = next((i for i in done if abs(s[i] - np.conj(v)) <= PAIR_TOL * max(abs(v), 1.0)), None)
+        if partner is not None and v.imag != 0:
+            out[:, j] = np.conj(out[:, partner])
+            continue
+        shift = v * (1 + 1e-10) + 1e-12 * (1 + 1j)
+        H = sp.csc_array((As - shift * Es).conj().T)
+        try:
+            lu = spla.splu(H)
+        except RuntimeError as exc:
+            raise ConvergenceError(f"no left eigenvector for s = {v:.6g} ({exc})") from None
+        w = rng.standard_normal(N) + 0j
+        for _ in range(2):
+            w = lu.solve(w)
+            w /= np.linalg.norm(w)
+        out[:, j] = w
+        done[j] = j
+    return out
 
 
 def _left_by_arnoldi(As, Es, s, nev, sigma):
@@ -456,6 +502,19 @@ def _spectrum(s, keep, drop, sep, measure, cls, solver, k, sigma, V, W, r, c, ri
                     c[:, None] * V[:, phys] if right else None, r[:, None] * W[:, phys] if left else None)
 
 
+def _checked_request(k, sigma) -> complex:
+    """``sigma`` as a complex number, after checking it and the number of modes ``k``."""
+    try:
+        sigma = complex(sigma)
+    except (TypeError, ValueError):
+        raise MethodError(f"sigma: expected a number, received {sigma!r}") from None
+    if not np.isfinite(sigma):
+        raise MethodError(f"sigma: expected a finite number, received {sigma!r}")
+    if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1):
+        raise MethodError(f"eigs: expected a positive number of modes, received {k!r}")
+    return sigma
+
+
 def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: complex = 0.0, *,
                right: bool = False, left: bool = False, solver: str = "auto") -> Spectrum:
     """Physical eigenvalues (and eigenvectors if asked) of the pencil (A, E), spurious ones set apart.
@@ -492,14 +551,7 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         raise MethodError(f"classifier: expected a linexport.Classifier, received {type(classifier).__name__}")
     if solver not in _SOLVERS:
         raise MethodError(f"solver: expected one of {', '.join(_SOLVERS)}, received {solver!r}")
-    try:
-        sigma = complex(sigma)
-    except (TypeError, ValueError):
-        raise MethodError(f"sigma: expected a number, received {sigma!r}") from None
-    if not np.isfinite(sigma):
-        raise MethodError(f"sigma: expected a finite number, received {sigma!r}")
-    if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1):
-        raise MethodError(f"eigs: expected a positive number of modes, received {k!r}")
+    sigma = _checked_request(k, sigma)
     N = A.shape[0]
     cls = classifier
     extra = 2 * cls.phi_q.shape[0] + 4 if cls.kind == "velocity-constraint" else 2
@@ -549,7 +601,8 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
                              False)
             if not left:
                 return spec if right else dataclasses.replace(spec, right=None)
-            W = _left_by_arnoldi(As, Es, spec.physical, nev, sigma)
+            W = (_left_by_inverse_iteration(As, Es, spec.physical) if spec.physical.size <= LEFT_BY_INVERSE_MAX
+                 else _left_by_arnoldi(As, Es, spec.physical, nev, sigma))
             return dataclasses.replace(spec, left=r[:, None] * W, right=spec.right if right else None)
         if finite_cap is not None and nev >= finite_cap:
             if whole:
@@ -564,3 +617,69 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
                       f"of size {N}; dense QZ was used (the result's solver says 'qz')", FallbackWarning,
                       stacklevel=2)
     return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")
+
+
+#: K, M count as symmetric when |K − Kᵀ| ≤ SYMMETRY_TOL · max|K| entrywise (likewise M).
+SYMMETRY_TOL = 1e-13
+
+
+def is_symmetric_undamped(M, C, K) -> bool:
+    """Whether M ẍ + C ẋ + K x is undamped (C = 0) with symmetric M and K, so that
+    :func:`symmetric_eigenpairs` applies."""
+    M, C, K = to_csc(M), to_csc(C), to_csc(K)
+    if C.count_nonzero():
+        return False
+    for X in (M, K):
+        big = abs(X).max() if X.nnz else 0.0
+        if X.nnz and abs(X - X.T).max() > SYMMETRY_TOL * big:
+            return False
+    return True
+
+
+def symmetric_eigenpairs(K, M, k: int | None = None, sigma: complex = 0.0, *, right: bool = False,
+                         left: bool = False) -> Spectrum | None:
+    r"""Eigenvalues of the undamped pencil M ẍ + K x = 0 from K x = μ M x: s = ±i√μ (±√(−μ) for μ < 0).
+
+    The whole spectrum by LAPACK's symmetric-definite ``eigh`` (up to
+    :data:`DENSE_EIG_MAX` coordinates), k modes by ARPACK's Lanczos in shift-invert mode (``eigsh``, shift
+    μ = −σ² for σ on the imaginary axis).  The first-order vectors of E ẋ = A x (E = diag(I, M),
+    A = [[0, I], [−K, 0]]) are v = [x; s x] and w = [s̄ M x; x].  Returns None where it does not apply
+    (M not positive definite, a shift off the imaginary axis, ARPACK not converging): the caller then
+    uses :func:`eigenpairs`.
+    """
+    M, K = to_csc(M), to_csc(K)
+    n = M.shape[0]
+    sigma = _checked_request(k, sigma)
+    if sigma.real != 0.0:
+        return None
+    shift = sigma.imag ** 2  # μ at the shift: s = ±iω ↔ μ = ω²
+    Ks, Ms = (K + K.T) / 2, (M + M.T) / 2
+    try:
+        if k is None or 2 * n <= DENSE_EIG_MAX and n <= 2 * (k + 4):
+            if n > DENSE_EIG_MAX:
+                return None
+            with one_blas_thread():
+                mu, X = sla.eigh(to_dense(Ks), to_dense(Ms), check_finite=False)
+            solver = "eigh"
+        else:
+            nk = min(n - 1, k + 4)
+            mu, X = spla.eigsh(sp.csc_array(Ks), k=nk, M=sp.csc_array(Ms), sigma=shift, which="LM",
+                               v0=np.ones(n) / np.sqrt(n), tol=0)
+            solver = "eigsh"
+    except (np.linalg.LinAlgError, spla.ArpackNoConvergence, RuntimeError, ValueError):
+        return None
+    root = np.sqrt(np.abs(mu))
+    s = np.concatenate([np.where(mu >= 0, 1j * root, root), np.where(mu >= 0, -1j * root, -root)])
+    Xs = np.concatenate([X, X], axis=1)
+    if k is not None:
+        idx = nearest_modes(s, k, sigma)
+        if idx is None:
+            return None
+    else:
+        idx = np.arange(s.size)
+    idx = idx[sort_order(s[idx])]
+    s, Xs = s[idx], Xs[:, idx]
+    V = np.vstack([Xs, Xs * s[None, :]]) if right else None
+    W = np.vstack([(Ms @ Xs) * np.conj(s)[None, :], Xs.astype(complex)]) if left else None
+    return Spectrum(s, np.zeros(0, complex), 0, "none", np.inf, np.zeros(s.size), solver, k,
+                    None if k is None else sigma, V, W)

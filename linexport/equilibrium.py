@@ -35,8 +35,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .errors import ConvergenceError, OperatingPointError, SingularConfigurationError
-from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, solve_or_lstsq,
-                       sparse_pivots, to_csc, to_dense, use_dense)
+from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, one_blas_thread,
+                       solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
 from .terms import constraint_rates, first_order_terms, penalty_first_order_terms
 from .model import Mechanism
 
@@ -157,7 +157,8 @@ def constraint_rank(phi_q, rank_tol: float) -> int:
                 f"the sparse {G.shape[0]}x{G.shape[1]} constraint Jacobian is rank deficient or nearly so ({exc}); "
                 f"its rank needs a dense SVD, beyond {DENSE_MAX} rows") from None
         return G.shape[0]
-    s = sla.svdvals(to_dense(G[:, np.flatnonzero(np.diff(G.indptr))]))  # the columns it involves
+    with one_blas_thread():
+        s = sla.svdvals(to_dense(G[:, np.flatnonzero(np.diff(G.indptr))]))  # the columns it involves
     return int(np.sum(s > rank_tol * s[0])) if s.size and s[0] > 0 else 0
 
 
@@ -174,8 +175,9 @@ def min_norm_multipliers(phi_q, rhs: np.ndarray, rank_tol: float) -> np.ndarray:
     G = to_csc(phi_q)
     if use_dense(m):
         cols = np.flatnonzero(np.diff(G.indptr))
-        lam, *_ = sla.lstsq(to_dense(G[:, cols]).T, np.asarray(rhs, dtype=float)[cols], cond=rank_tol,
-                            lapack_driver="gelsd")
+        with one_blas_thread():
+            lam, *_ = sla.lstsq(to_dense(G[:, cols]).T, np.asarray(rhs, dtype=float)[cols], cond=rank_tol,
+                                lapack_driver="gelsd")
         return lam  # rows of rhs outside the involved columns stay residual whatever λ
     gamma = float(abs(G).max()) or 1.0
     K = sp.block_array([[gamma * sp.identity(n, format="csc"), G.T], [G, None]], format="csc")
@@ -333,7 +335,8 @@ def least_determined(J, res: np.ndarray, x: np.ndarray, nq: int) -> np.ndarray |
         return None
     r, c = equilibrate(J)
     Js = r[:, None] * to_dense(J) * c[None, :]
-    _, sv, Vt = np.linalg.svd(Js)
+    with one_blas_thread():
+        _, sv, Vt = np.linalg.svd(Js)
     width = np.linalg.norm(r * (np.abs(res) + rounding_floor(J, x, UNCERTAINTY_ULPS)))
     if not sv[-1] > 0:
         return None  # exactly singular: the minimum-norm solution is the one meant (Section 5.1)

@@ -104,7 +104,10 @@ def test_partial_equals_full_spectrum(p50):
     for method in ("mcs", "rcs", "ucs"):
         full = lx.linearize(mech, op, method)
         part = lx.linearize(mech, op, method, eigs=3)
-        assert part.spectrum.physical.size == 6 and part.spectrum.solver == "shift-invert"
+        assert part.spectrum.physical.size == 6
+        # MCS's pencil is undamped and symmetric: Lanczos on K x = mu M x, the others shift-invert Arnoldi
+        assert part.spectrum.solver == ("eigsh" if method == "mcs" else "shift-invert")
+        assert full.spectrum.solver == ("eigh" if method == "mcs" else "qz")
         gap = np.abs(part.eigenvalues() - full.eigenvalues()[:6])
         assert np.all(gap <= part.eigenvalue_bounds + full.eigenvalue_bounds[:6])
         if method != "ucs":  # the exact methods also agree to 1e-8 (UCS at alpha="auto" has rounding ~1e-7)

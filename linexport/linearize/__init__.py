@@ -18,7 +18,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..eigen import eigenpairs, error_bounds
+from ..eigen import eigenpairs, error_bounds, is_symmetric_undamped, symmetric_eigenpairs
 from ..equilibrium import OperatingPoint, static_equilibrium
 from ..errors import AccuracyWarning, LinexportError, LinexportWarning, MethodError, note
 from ..model import Mechanism
@@ -44,6 +44,7 @@ BOUND_WARN = 1e-4
 #: the true error was 0.21, twice the change, 0.09, of a first-order shift).
 PROPAGATION_SAFETY = 4.0
 _FORMULAS = ("auto", "general")
+_SOLVERS = ("auto", "qz", "shift-invert", "eigh")
 
 
 def linearize(
@@ -55,6 +56,7 @@ def linearize(
     sigma: complex = 0.0,
     formulas: str = "auto",
     bounds: bool = True,
+    solver: str = "auto",
     **options,
 ) -> Linearization:
     """Linearize ``mech`` about ``op`` with a registered method (the paper's three by default).
@@ -80,6 +82,13 @@ def linearize(
         (Eqs. 16–18), which skip every term that vanishes at rest; elsewhere the
         general ones (Eqs. 5, 10, 15).  ``"general"``: the general formulas
         everywhere (they must agree at rest; a check, and slower).
+    solver : {"auto", "qz", "shift-invert", "eigh"}
+        The eigen-solver (the result's ``spectrum.solver`` says which ran).  ``"auto"``: for an undamped
+        second-order pencil with symmetric M and K (MCS, static, conservative) the symmetric solver on
+        K x = μ M x (``"eigh"`` dense for the whole spectrum, ``"eigsh"`` sparse for k modes); otherwise
+        dense QZ for the whole spectrum of small pencils, shift-invert for k modes and for the whole
+        physical spectrum where it is small beside the pencil (RCS and UCS of the four-bar: 2 of
+        6N + 8), see :mod:`linexport.eigen`.  ``"eigh"`` where it does not apply is an error.
     bounds : bool
         Compute an error bound for every physical eigenvalue (``eigenvalue_bounds``): the eigen-solver's
         own error from both eigenvectors (:func:`linexport.eigen.error_bounds`), the propagation of the
@@ -103,6 +112,8 @@ def linearize(
         raise MethodError(f"eigs: expected 'all', a number of modes or None, received {eigs!r}")
     if formulas not in _FORMULAS:
         raise MethodError(f"formulas: expected 'auto' or 'general', received {formulas!r}")
+    if solver not in _SOLVERS:
+        raise MethodError(f"solver: expected one of {', '.join(_SOLVERS)}, received {solver!r}")
     opts = meth.options(**options)
     if op is None:
         op = static_equilibrium(mech, rank_tol=opts.rank_tol)
@@ -125,9 +136,19 @@ def linearize(
     if eigs is not None:
         t1 = time.perf_counter()
         E, A, _ = meth.pencil(terms)
-        # with bounds, one solution gives the eigenvalues and both eigenvectors (the bounds need them)
-        spec = eigenpairs(A, E, meth.classifier(terms, dof), None if eigs == "all" else int(eigs), sigma,
-                          right=bounds, left=bounds)
+        cls = meth.classifier(terms, dof)
+        k = None if eigs == "all" else int(eigs)
+        spec = None
+        if solver in ("auto", "eigh") and cls.kind == "none" and type(meth).pencil is Method.pencil \
+                and is_symmetric_undamped(terms.M, terms.C, terms.K):
+            spec = symmetric_eigenpairs(terms.K, terms.M, k, sigma, right=bounds, left=bounds)
+        if spec is None and solver == "eigh":
+            raise MethodError("solver='eigh' needs an undamped second-order pencil with symmetric M and K "
+                              f"(MCS at a static point of a conservative model); this {meth.name.upper()} pencil "
+                              "is not one, or its M is not positive definite: use solver='auto'")
+        if spec is None:
+            # with bounds, one solution gives the eigenvalues and both eigenvectors (the bounds need them)
+            spec = eigenpairs(A, E, cls, k, sigma, right=bounds, left=bounds, solver=solver)
         times["eigen"] = time.perf_counter() - t1
         if spec.separation < SEPARATION_MIN:
             notes.append(note("separation", f"spurious and physical eigenvalues are not clearly separated "

@@ -38,7 +38,7 @@ import scipy.sparse as sp
 
 from ..eigen import DENSE_EIG_MAX
 from ..errors import FallbackWarning, MethodError, note
-from ..matrices import congruence, partition_basis, solve, to_csc, to_dense
+from ..matrices import congruence, one_blas_thread, partition_basis, solve, to_csc, to_dense
 from ..terms import first_order_terms, projected_function
 from .method import Method, MethodOptions, MethodTerms, register_method
 from .partition import independent_rows, partition
@@ -109,7 +109,8 @@ class MCS(Method):
                 raise MethodError(f"MCS basis='nullspace' forms a dense {n}x{n} basis; for {n} coordinates use "
                                   "basis='partition' (sparse)")
             rows = independent_rows(G, opts.rank_tol)
-            R = sp.csc_array(sla.null_space(to_dense(G)[list(rows)]) if rows else np.eye(n))
+            with one_blas_thread():
+                R = sp.csc_array(sla.null_space(to_dense(G)[list(rows)]) if rows else np.eye(n))
             names = tuple(f"z{i}" for i in range(R.shape[1]))
         else:
             part = partition(G, mech.coordinates, opts.independent, opts.on_singular, opts.rank_tol)

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import ConvergenceError, MethodError, SingularConfigurationError
-from ..matrices import SparsePivotError, factorize, sparse_pivots, to_csc, to_dense, use_dense
+from ..matrices import SparsePivotError, factorize, one_blas_thread, sparse_pivots, to_csc, to_dense, use_dense
 
 __all__ = ["Partition", "independent_rows", "partition"]
 
@@ -37,7 +37,8 @@ DENSE_ENTRIES = 4_000_000
 def _pivoted_rank(A: np.ndarray, rank_tol: float) -> tuple[int, np.ndarray]:
     if A.size == 0:
         return 0, np.arange(A.shape[1])
-    _, R, piv = sla.qr(A, mode="economic", pivoting=True)
+    with one_blas_thread():  # the matrix layer's thread policy: 40x slower with two on a busy machine
+        _, R, piv = sla.qr(A, mode="economic", pivoting=True)
     d = np.abs(np.diag(R))
     r = int(np.sum(d > rank_tol * d[0])) if d.size and d[0] > 0 else 0
     return r, piv
