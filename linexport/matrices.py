@@ -207,6 +207,10 @@ def solve(A, B) -> np.ndarray:
     return X
 
 
+#: A sparse LU whose condition estimate is beyond 1/eps is still used where its backward error on a probe
+#: is below this many ulps (:class:`Factorization`).
+PROBE_ULPS = 1e3
+
 #: LSMR stopping codes that mean a solution (1: Ax = b to atol/btol; 2: least squares to atol).
 _LSMR_SOLVED = (1, 2)
 
@@ -223,16 +227,35 @@ class Factorization:
         self.row_scale, self.column_scale = equilibrate(J)
         r, c = self.row_scale, self.column_scale
         self._lu = self._svd = self._lsmr = None
+        #: LU kept though its condition estimate is beyond 1/eps (backward stable on a probe): sparse only
+        self.ill_conditioned = False
         if not use_dense(J.shape[0]):
             Js = sp.csc_array(sp.diags_array(r) @ to_csc(J) @ sp.diags_array(c))
             try:
                 lu = spla.splu(Js)
-                # LAPACK's rcond test, for SuperLU: Hager-Higham's 1-norm estimate of the inverse
+                # LAPACK's rcond test, for SuperLU: Hager-Higham's 1-norm estimate of the inverse (its random
+                # start vectors drawn from a fixed seed, so that the decision is the same on every run)
                 inverse = spla.LinearOperator(Js.shape, matvec=lu.solve, rmatvec=lambda x: lu.solve(x, trans="T"),
                                               dtype=float)
-                rcond = 1.0 / (spla.norm(Js, 1) * spla.onenormest(inverse))
+                state = np.random.get_state()
+                try:
+                    np.random.seed(0)
+                    rcond = 1.0 / (spla.norm(Js, 1) * spla.onenormest(inverse))
+                finally:
+                    np.random.set_state(state)
                 if np.isfinite(rcond) and rcond > np.finfo(float).eps:
                     self._lu = ("sparse", lu)
+                elif np.isfinite(rcond) and rcond > 0:
+                    # stiff to about 1/eps (a fine beam mesh: axial beside bending stiffness, the pendulum's
+                    # equilibrium at n_p = 5000 has rcond 1.6e-16): LU is kept where it is backward stable on
+                    # a probe, so its steps are exact for a matrix within rounding of J (Newton's test judges
+                    # them by their residual); the caller can read ``ill_conditioned``
+                    b = Js @ np.ones(Js.shape[0])
+                    x = lu.solve(b)
+                    backward = np.max(np.abs(Js @ x - b)) / (spla.norm(Js, np.inf) * np.max(np.abs(x)) + np.max(np.abs(b)))
+                    if np.isfinite(backward) and backward <= PROBE_ULPS * np.finfo(float).eps:
+                        self._lu = ("sparse", lu)
+                        self.ill_conditioned = True
             except RuntimeError:
                 pass
             if self._lu is None:
