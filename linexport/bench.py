@@ -1,11 +1,20 @@
-"""Benchmarks: run time against error for the three methods, side by side in one run.
+"""Benchmarks: run time against error, linexport's methods and the peers in one run, and scaling in n.
 
-``linexport bench`` times ``linearize`` (derivative terms + eigen-solution,
-equilibrium excluded, as in the paper's Table 1) for the four-bar at the
-paper's N, with OpenBLAS at its default thread count and limited to one
-thread (threadpoolctl), and reports each method's eigenvalue error against
-MCS.  Medians of ``repeats`` runs after one warm-up call; the machine is
-shared and noisy, so compare ratios measured in the same run.
+``linexport bench`` measures, on this machine and in one run (the machine is shared and noisy: compare
+medians and ratios measured together):
+
+1. **Time against error** on the four-bar at the paper's sizes: every method × eigen path × relevant
+   option (MCS's symmetric solver and QZ, RCS's QZ and shift-invert, UCS over α), and the peers of
+   :mod:`linexport.peers` where installed (python-control's finite differences over step sizes and two
+   penalties, SymPy's Lagrangian linearizer, Exudyn's eigen-analysis).  Time: the median of ``repeats``
+   calls of ``linearize`` without error bounds (terms + eigen-solution, equilibrium excluded, as the
+   paper's Table 1), with default BLAS threads and with one (threadpoolctl).  Error: the largest
+   distance of a reported physical eigenvalue to the closed form (mpmath,
+   :mod:`linexport.models.fourbar_closed_form`), relative to |s|; for linexport also its error bound.
+2. **Scaling**, each size in a fresh process (for its peak memory): the four-bar up to N = 1000
+   (10,000 with ``large``), whole physical spectrum, and the flexible pendulum's 8 lowest modes up to
+   n_p = 2000 (10,000 with ``large``), with error bounds; build, equilibrium and each method, and the
+   log–log slopes of time against n.
 """
 
 from __future__ import annotations
@@ -23,14 +32,30 @@ import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from .equilibrium import static_equilibrium
+from .errors import ConvergenceError, LinexportError
 from .linearize import METHODS, linearize
-from .errors import ConvergenceError
+from .peers import FD_STEPS, SYMPY_MAX, available_peers, control_fd
 from .progress import progress_bar
-from .reproduce import FOURBAR_OPTIONS, PAPER_TABLE1, PENDULUM_OPTIONS, time_linearize
 
-__all__ = ["bench", "format_bench", "machine", "pendulum_case"]
+__all__ = ["bench", "format_bench", "plot_bench", "machine", "scaling_case", "CASES", "FOURBAR_SIZES"]
 
-PENDULUM_SIZES = (10, 25, 50, 75, 100, 500, 2000)
+#: The paper's Table 1 sizes, with its MATLAB times (ms) of MCS, RCS, UCS (i7-4790K).
+FOURBAR_SIZES = {1: (0.115, 0.108, 0.185), 5: (0.188, 0.356, 0.548), 10: (0.313, 0.954, 1.684),
+                 20: (0.752, 4.517, 6.152)}
+#: linexport's cases: name -> (method, linearize options).
+CASES = {
+    "MCS": ("mcs", {}),
+    "MCS qz": ("mcs", {"solver": "qz"}),
+    "RCS": ("rcs", {}),
+    "RCS shift-invert": ("rcs", {"solver": "shift-invert"}),
+    "UCS": ("ucs", {}),
+    "UCS a=1e4": ("ucs", {"alpha": 1e4}),
+    "UCS a=1e8": ("ucs", {"alpha": 1e8}),
+}
+SCALING_FOURBAR = (10, 100, 1000)
+SCALING_FOURBAR_LARGE = (10000,)
+SCALING_PENDULUM = (50, 500, 2000)
+SCALING_PENDULUM_LARGE = (5000, 10000)
 
 
 def machine() -> dict:
@@ -49,119 +74,252 @@ def machine() -> dict:
             "date": time.strftime("%Y-%m-%d")}
 
 
-def pendulum_case(n_p: int, repeats: int = 3, modes: int = 8) -> dict:
-    """One flexible-pendulum size, meant to run in a fresh process (its peak memory is reported)."""
-    from .models import flexible_pendulum
+def _median_time(fun, repeats: int) -> float:
+    fun()  # the first call builds and caches the compiled functions
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fun()
+        samples.append(time.perf_counter() - t0)
+    return statistics.median(samples)
+
+
+def _error(s: np.ndarray, exact: np.ndarray) -> float:
+    """Largest distance of an exact eigenvalue to the nearest reported one, relative to |s| (a reported
+    spectrum missing an eigenvalue, or with a spurious one nearer, is charged its distance)."""
+    s = np.asarray(s, dtype=complex)
+    if s.size == 0:
+        return float("inf")
+    return float(max(np.min(np.abs(s - e)) / abs(e) for e in exact))
+
+
+def _linexport_rows(N: int, repeats: int) -> list[dict]:
+    from .models import fourbar
+    from .models.fourbar_closed_form import fourbar as closed_form
+
+    mech = fourbar.build(N=N)
+    op = static_equilibrium(mech)
+    exact = closed_form(N)[1]
+    rows = []
+    for name, (meth, opts) in CASES.items():
+        point = linearize(mech, op, meth, eigs=None, **{k: v for k, v in opts.items() if k != "solver"})
+        point = point.operating_point  # UCS: its penalty equilibrium, computed once (excluded, as the paper)
+
+        def run(point=point, meth=meth, opts=opts):
+            return linearize(mech, point, meth, bounds=False, **opts)
+
+        try:
+            ms = 1e3 * _median_time(run, repeats)
+            with threadpool_limits(1):
+                ms1 = 1e3 * _median_time(run, repeats)
+            lin = linearize(mech, point, meth, **opts)
+        except LinexportError as exc:
+            rows.append({"N": N, "case": name, "kind": "linexport", "error_message": str(exc)})
+            continue
+        bound = float(np.max(lin.eigenvalue_bounds / np.abs(lin.eigenvalues())))
+        rows.append({"N": N, "case": name, "kind": "linexport", "solver": lin.spectrum.solver, "ms": ms,
+                     "ms_1thread": ms1, "error": _error(lin.eigenvalues(), exact), "bound": bound,
+                     "paper_ms": FOURBAR_SIZES[N][METHODS.index(meth)] if name in ("MCS", "RCS", "UCS") else None})
+    return rows
+
+
+def _peer_rows(N: int, repeats: int, peers: tuple[str, ...]) -> list[dict]:
+    from .models import fourbar
+    from .models.fourbar_closed_form import fourbar as closed_form
+
+    mech = fourbar.build(N=N)
+    exact = closed_form(N)[1]
+    rows = []
+
+    def add(name, result):
+        rows.append({"N": N, "case": name, "kind": "peer", "ms": 1e3 * result.seconds, "ms_1thread": None,
+                     "error": _error(result.eigenvalues, exact), "bound": None, "detail": result.detail})
+
+    if "control" in peers:
+        for alpha in (1e4, "auto"):
+            for eps in FD_STEPS:
+                add(f"control FD eps={eps:g} a={alpha if alpha == 'auto' else f'{alpha:g}'}",
+                    control_fd(mech, eps, repeats=repeats, alpha=alpha))
+    if "sympy" in peers and N <= SYMPY_MAX:
+        from .peers import sympy_fourbar
+
+        add("SymPy Lagrange", sympy_fourbar(N))
+    if "exudyn" in peers:
+        from .peers import exudyn_fourbar
+
+        add("Exudyn eigen", exudyn_fourbar(N, repeats=repeats))
+    return rows
+
+
+def scaling_case(model: str, size: int) -> dict:
+    """One size, meant to run in a fresh process (its peak memory is reported): build, equilibrium, and
+    each method with error bounds (four-bar: whole physical spectrum; pendulum: 8 lowest modes)."""
+    from .models import flexible_pendulum, fourbar
 
     t0 = time.perf_counter()
-    mech = flexible_pendulum.build(n_p=n_p)
+    mech = fourbar.build(N=size) if model == "fourbar" else flexible_pendulum.build(n_p=size)
     build = time.perf_counter() - t0
+    t0 = time.perf_counter()
     op = static_equilibrium(mech)  # includes compiling the derivative functions on first use
-    out = {"n_p": n_p, "n": mech.n, "build_s": build, "equilibrium_s": op.seconds, "methods": {}}
+    out = {"model": model, "size": size, "n": mech.n, "build_s": build, "equilibrium_s": time.perf_counter() - t0,
+           "methods": {}}
+    eigs = "all" if model == "fourbar" else 8
     for meth in METHODS:
-        opts = PENDULUM_OPTIONS[meth]
-        samples, lin = [], None
-        for _ in range(repeats):
-            t1 = time.perf_counter()
-            lin = linearize(mech, op, meth, eigs=modes, bounds=False, **opts)
-            samples.append(time.perf_counter() - t1)
+        t0 = time.perf_counter()
+        try:
+            lin = linearize(mech, op, meth, eigs=eigs)
+        except LinexportError as exc:
+            out["methods"][meth] = {"error_message": str(exc), "seconds": time.perf_counter() - t0}
+            continue
         s = lin.eigenvalues()
-        out["methods"][meth] = {"first_s": samples[0], "median_s": statistics.median(samples),
-                                "times": dict(lin.times), "s1": abs(s[np.argmin(np.abs(s))].imag)}
+        out["methods"][meth] = {"seconds": time.perf_counter() - t0, "solver": lin.spectrum.solver,
+                                "s1": float(abs(s[np.argmin(np.abs(s))])),
+                                "bound_s1": float(lin.eigenvalue_bounds[np.argmin(np.abs(s))]),
+                                "times": dict(lin.times)}
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
 
 
-def _blas_threads_dense(n_p: int = 25, repeats: int = 5) -> dict:
-    """Dense QZ of the whole pendulum spectrum with default BLAS threads and with one thread."""
-    from .models import flexible_pendulum
-
-    mech = flexible_pendulum.build(n_p=n_p)
-    op = static_equilibrium(mech)
-
-    def run():
-        samples = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            linearize(mech, op, "rcs", bounds=False)
-            samples.append(time.perf_counter() - t0)
-        return statistics.median(samples)
-
-    default = run()
-    with threadpool_limits(1):
-        one = run()
-    return {"n_p": n_p, "pencil": 2 * mech.n + mech.m, "default_s": default, "one_thread_s": one}
+def _slope(ns, ts) -> float | None:
+    ns, ts = np.asarray(ns, float), np.asarray(ts, float)
+    ok = np.isfinite(ts) & (ts > 0)
+    if ok.sum() < 2:
+        return None
+    return float(np.polyfit(np.log(ns[ok]), np.log(ts[ok]), 1)[0])
 
 
-def bench(repeats: int = 21, pendulum_sizes=PENDULUM_SIZES, show_progress: bool = False) -> dict:
-    """Time and error of every method on the four-bar of Table 1, and the flexible pendulum's scaling.
+def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progress: bool = False,
+          fourbar_sizes=tuple(FOURBAR_SIZES), scaling=None) -> dict:
+    """Time against error on the four-bar (linexport and the peers), and the scaling in n.
 
+    ``peers``: all installed peers (True), none (False) or those named.  ``fourbar_sizes``: the N of the
+    time-against-error part (the paper's by default); ``scaling``: the
+    (model, size) pairs of the scaling part (default: the module's lists, with ``large`` the largest too).
     ``show_progress`` draws a progress bar on stderr (the command line does on a terminal).
     """
-    from .models import fourbar
-
-    bar = progress_bar(len(PAPER_TABLE1) + len(pendulum_sizes) + 1, "bench", show_progress)
+    found = (available_peers() if peers else ()) if isinstance(peers, bool) else \
+        tuple(p for p in available_peers() if p in peers)
+    if scaling is None:
+        sizes = [("fourbar", N) for N in SCALING_FOURBAR + (SCALING_FOURBAR_LARGE if large else ())]
+        sizes += [("flexible_pendulum", n) for n in SCALING_PENDULUM + (SCALING_PENDULUM_LARGE if large else ())]
+    else:
+        sizes = list(scaling)
+    bar = progress_bar(2 * len(fourbar_sizes) + len(sizes), "bench", show_progress)
     rows = []
-    for N in PAPER_TABLE1:
-        bar.set_postfix_str(f"four-bar N = {N}")
-        mech = fourbar.build(N=N)
-        op = static_equilibrium(mech)
-        ref = linearize(mech, op, "mcs", bounds=False, **FOURBAR_OPTIONS["mcs"]).eigenvalues()
-        row = {"N": N, "n": mech.n, "ms": {}, "ms_1thread": {}, "error": {}}
-        for meth in METHODS:
-            opts = FOURBAR_OPTIONS[meth]
-            row["ms"][meth] = 1e3 * time_linearize(mech, op, meth, repeats, **opts)
-            with threadpool_limits(1):
-                row["ms_1thread"][meth] = 1e3 * time_linearize(mech, op, meth, repeats, **opts)
-            s = linearize(mech, op, meth, bounds=False, **opts).eigenvalues()
-            row["error"][meth] = float(np.max(np.abs(s - ref)))
-        t0 = time.perf_counter()
-        fourbar.build(N=N)
-        row["build_ms"] = 1e3 * (time.perf_counter() - t0)
-        row["equilibrium_ms"] = 1e3 * op.seconds
-        row["paper_ms"] = dict(zip(METHODS, PAPER_TABLE1[N][3]))
-        rows.append(row)
+    for N in fourbar_sizes:
+        bar.set_postfix_str(f"four-bar N = {N}, linexport")
+        rows += _linexport_rows(N, repeats)
         bar.update()
-    pend = []
-    for n_p in pendulum_sizes:  # each size in a fresh process, for its peak memory
-        bar.set_postfix_str(f"pendulum n_p = {n_p}")
-        proc = subprocess.run([sys.executable, "-m", "linexport.bench", str(n_p)], capture_output=True, text=True,
-                              timeout=1800)
+        bar.set_postfix_str(f"four-bar N = {N}, peers")
+        rows += _peer_rows(N, max(1, min(repeats, 5)), found)
+        bar.update()
+    scaling = []
+    for model, size in sizes:
+        bar.set_postfix_str(f"{model} {size}")
+        proc = subprocess.run([sys.executable, "-m", "linexport.bench", model, str(size)], capture_output=True,
+                              text=True, timeout=3600)
         if proc.returncode != 0:
-            raise ConvergenceError(f"pendulum benchmark n_p={n_p} failed: {proc.stderr.strip().splitlines()[-1:]}")
-        pend.append(json.loads(proc.stdout))
+            raise ConvergenceError(f"scaling case {model} {size} failed: {proc.stderr.strip().splitlines()[-1:]}")
+        scaling.append(json.loads(proc.stdout))
         bar.update()
-    bar.set_postfix_str("BLAS threads")
-    threads = _blas_threads_dense(repeats=max(1, min(5, repeats)))
     bar.close()
-    return {"machine": machine(), "repeats": repeats, "fourbar": rows, "pendulum": pend, "blas_threads": threads}
+    slopes = {}
+    for model in ("fourbar", "flexible_pendulum"):
+        cases = [c for c in scaling if c["model"] == model]
+        ns = [c["n"] for c in cases]
+        slopes[model] = {"build": _slope(ns, [c["build_s"] for c in cases]),
+                         "equilibrium": _slope(ns, [c["equilibrium_s"] for c in cases]),
+                         **{m: _slope(ns, [c["methods"][m].get("seconds", np.nan) if "solver" in c["methods"][m]
+                                           else np.nan for c in cases]) for m in METHODS}}
+    return {"machine": machine(), "repeats": repeats, "peers": list(found), "accuracy": rows, "scaling": scaling,
+            "slopes": slopes}
+
+
+def _fmt(x, spec: str) -> str:
+    return "—" if x is None else format(x, spec)
 
 
 def format_bench(res: dict) -> str:
     """Text tables of :func:`bench`'s result."""
     m = res["machine"]
     out = [f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {'; '.join(m['blas'])}, {m['date']}",
-           f"four-bar, linearize + eigenvalues (median of {res['repeats']}, ms): "
-           "default BLAS threads / 1 thread / paper (MATLAB, i7-4790K)",
-           f"{'N':>3} {'n':>3}  " + "  ".join(f"{k.upper():^22}" for k in METHODS)
-           + f"  {'|RCS-MCS|':>9} {'|UCS-MCS|':>9} {'build':>7} {'equil.':>7}"]
-    for r in res["fourbar"]:
-        cells = "  ".join(f"{r['ms'][k]:6.3f} /{r['ms_1thread'][k]:6.3f} /{r['paper_ms'][k]:6.3f}" for k in METHODS)
-        out.append(f"{r['N']:>3} {r['n']:>3}  {cells}  {r['error']['rcs']:9.1e} {r['error']['ucs']:9.1e} "
-                   f"{r['build_ms']:7.1f} {r['equilibrium_ms']:7.2f}")
-    out += ["", "flexible pendulum, 8 lowest modes (eigs=8, sparse shift-invert), each size in a fresh process:",
-            f"{'n_p':>5} {'n':>6} {'build s':>8} {'equil. s':>9} {'MCS s':>7} {'RCS s':>7} {'UCS s':>7} "
-            f"{'peak MB':>8}  s1 (MCS / RCS / UCS)"]
-    for r in res["pendulum"]:
-        m = r["methods"]
-        out.append(f"{r['n_p']:>5} {r['n']:>6} {r['build_s']:8.3f} {r['equilibrium_s']:9.3f} "
-                   + " ".join(f"{m[k]['median_s']:7.3f}" for k in METHODS)
-                   + f" {r['peak_rss_mb']:8.0f}  " + " / ".join(f"{m[k]['s1']:.7f}" for k in METHODS))
-    b = res["blas_threads"]
-    out.append(f"dense QZ of the whole RCS spectrum, n_p = {b['n_p']} (pencil {b['pencil']}): "
-               f"{b['default_s']:.3f} s default threads, {b['one_thread_s']:.3f} s one thread")
+           f"peers found: {', '.join(res['peers']) or 'none'}", "",
+           f"four-bar: time (median of {res['repeats']}, ms; default BLAS threads / one thread) against the error "
+           "of the physical eigenvalues (relative, vs the closed form) and linexport's error bound",
+           f"{'N':>3}  {'case':<30} {'solver':<13} {'ms':>8} {'1 thread':>8} {'paper':>7} {'error':>8} {'bound':>8}"]
+    for r in res["accuracy"]:
+        if "error_message" in r:
+            out.append(f"{r['N']:>3}  {r['case']:<30} failed: {r['error_message']}")
+            continue
+        out.append(f"{r['N']:>3}  {r['case']:<30} {r.get('solver', r['kind']):<13} {r['ms']:8.3f} "
+                   f"{_fmt(r['ms_1thread'], '8.3f'):>8} {_fmt(r.get('paper_ms'), '7.3f'):>7} {r['error']:8.1e} "
+                   f"{_fmt(r['bound'], '8.1e'):>8}")
+    out += ["", "scaling (each size in a fresh process; with error bounds; four-bar: whole physical spectrum, "
+                "pendulum: 8 lowest modes), seconds:",
+            f"{'model':<18} {'size':>6} {'n':>6} {'build':>7} {'equil.':>7} {'MCS':>7} {'RCS':>7} {'UCS':>7} "
+            f"{'peak MB':>8}  s1 ± bound (MCS / RCS / UCS)"]
+    for c in res["scaling"]:
+        ms = c["methods"]
+        cells = " ".join(f"{ms[k]['seconds']:7.3f}" if "solver" in ms[k] else f"{'fail':>7}" for k in METHODS)
+        s1 = " / ".join(f"{ms[k]['s1']:.6f}±{ms[k]['bound_s1']:.0e}" if "solver" in ms[k] else "—" for k in METHODS)
+        out.append(f"{c['model']:<18} {c['size']:>6} {c['n']:>6} {c['build_s']:7.3f} {c['equilibrium_s']:7.3f} "
+                   f"{cells} {c['peak_rss_mb']:8.0f}  {s1}")
+    for model, sl in res["slopes"].items():
+        out.append(f"log-log slopes of time against n, {model}: "
+                   + ", ".join(f"{k} {_fmt(v, '.2f')}" for k, v in sl.items()))
     return "\n".join(out)
 
 
-if __name__ == "__main__":  # one pendulum case, JSON on stdout (used by bench)
-    print(json.dumps(pendulum_case(int(sys.argv[1]))))
+def plot_bench(res: dict, directory) -> list[str]:
+    """Two figures in ``directory``: ``bench_pareto.png`` (time against error per N, linexport's cases and
+    the peers) and ``bench_scaling.png`` (log–log time against n with the fitted slopes).  Needs matplotlib."""
+    import pathlib
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directory = pathlib.Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    rows = [r for r in res["accuracy"] if "error_message" not in r]
+    sizes = sorted({r["N"] for r in rows})
+    fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 4), sharey=True, squeeze=False)
+    floor = 1e-17
+    for ax, N in zip(axes[0], sizes):
+        for r in (r for r in rows if r["N"] == N):
+            peer = r["kind"] == "peer"
+            ax.scatter(r["ms"], max(r["error"], floor), marker="x" if peer else "o", s=36)
+            ax.annotate(r["case"], (r["ms"], max(r["error"], floor)), fontsize=6, xytext=(3, 2),
+                        textcoords="offset points")
+        ax.set_xscale("log"), ax.set_yscale("log")
+        ax.set_title(f"four-bar N = {N}"), ax.set_xlabel("time [ms]")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].set_ylabel("relative eigenvalue error (o linexport, x peers)")
+    fig.suptitle(f"time against error, {res['machine']['date']}, {res['machine']['cpu']}", fontsize=8)
+    fig.tight_layout()
+    pareto = directory / "bench_pareto.png"
+    fig.savefig(pareto, dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), squeeze=False)
+    for ax, model in zip(axes[0], ("fourbar", "flexible_pendulum")):
+        cases = [c for c in res["scaling"] if c["model"] == model]
+        ns = [c["n"] for c in cases]
+        series = {"build": [c["build_s"] for c in cases], "equilibrium": [c["equilibrium_s"] for c in cases]}
+        for k in METHODS:
+            series[k.upper()] = [c["methods"][k]["seconds"] if "solver" in c["methods"][k] else np.nan for c in cases]
+        for name, ts in series.items():
+            slope = res["slopes"][model].get(name.lower())
+            ax.loglog(ns, ts, "o-", label=f"{name} (slope {_fmt(slope, '.2f')})")
+        ax.set_title(model), ax.set_xlabel("n (coordinates)"), ax.set_ylabel("time [s]")
+        ax.grid(True, which="both", alpha=0.3), ax.legend(fontsize=7)
+    fig.tight_layout()
+    scaling = directory / "bench_scaling.png"
+    fig.savefig(scaling, dpi=120)
+    plt.close(fig)
+    return [str(pareto), str(scaling)]
+
+
+if __name__ == "__main__":  # one scaling case, JSON on stdout (used by bench)
+    print(json.dumps(scaling_case(sys.argv[1], int(sys.argv[2]))))

@@ -10,8 +10,8 @@ Commands
     and ``results``, one entry per method.
 ``linexport reproduce [--json]``
     The paper's Tables 1-5 and the singular case beside ours.
-``linexport bench [--json]``
-    Timings of the three methods (see ``linexport.bench``).
+``linexport bench [--large] [--plot DIR] [--json]``
+    Run time against error, with the peers, and the scaling in n (see ``linexport.bench``).
 
 Errors print one line on stderr and exit with status 1 (2 for usage errors,
 3 for an unexpected internal error, which is a bug to report).
@@ -361,12 +361,20 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
     bp = sub.add_parser(
-        "bench", formatter_class=_Help, help="time the three methods against the paper and against BLAS threads",
-        description="Time linearize (terms + eigen-solution) for the four-bar of Table 1 with default and "
-                    "one BLAS thread, and the flexible pendulum up to n_p = 2000 in fresh processes.",
-        epilog=_examples("linexport bench", "linexport bench --repeats 5", "linexport bench --json > bench.json"))
+        "bench", formatter_class=_Help, help="run time against error, with the peers, and the scaling in n",
+        description="Time linearize (terms + eigen-solution) for the four-bar at the paper's sizes, every "
+                    "method and eigen path, with default and one BLAS thread, against the error of its "
+                    "eigenvalues (closed form, mpmath); the installed peers (python-control's finite "
+                    "differences, SymPy, Exudyn) in the same run; and build, equilibrium and each method "
+                    "against n (four-bar to N = 1000, pendulum to n_p = 2000; --large: 10,000) in fresh "
+                    "processes, with log-log slopes.",
+        epilog=_examples("linexport bench", "linexport bench --repeats 5 --plot figures",
+                         "linexport bench --large --json > bench.json"))
     bp.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
     bp.add_argument("--repeats", type=int, default=21, help="timing repeats (the median is shown)")
+    bp.add_argument("--large", action="store_true", help="also four-bar N = 10,000 and pendulum n_p = 5000, 10,000")
+    bp.add_argument("--no-peers", action="store_true", help="skip the peers")
+    bp.add_argument("--plot", metavar="DIR", help="write bench_pareto.png and bench_scaling.png to DIR (matplotlib)")
     return ap
 
 
@@ -417,7 +425,12 @@ def _run(args) -> int:
         elif args.command == "bench":
             from .bench import bench, format_bench
 
-            res = bench(repeats=max(1, args.repeats), show_progress=terminal() and not args.json)
+            res = bench(repeats=max(1, args.repeats), large=args.large, peers=not args.no_peers,
+                        show_progress=terminal() and not args.json)
+            if args.plot:
+                from .bench import plot_bench
+
+                res["plots"] = plot_bench(res, args.plot)
             print(json.dumps(res, indent=1)) if args.json else print(format_bench(res))
     except BrokenPipeError:
         raise

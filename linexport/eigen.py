@@ -69,7 +69,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import ConvergenceError, FallbackWarning, MethodError
-from .matrices import equilibrate, one_blas_thread, to_csc, to_dense
+from .matrices import DENSE_MAX, equilibrate, one_blas_thread, to_csc, to_dense
 
 __all__ = [
     "CHORDAL_INFINITE",
@@ -626,12 +626,13 @@ SYMMETRY_TOL = 1e-13
 def is_symmetric_undamped(M, C, K) -> bool:
     """Whether M ẍ + C ẋ + K x is undamped (C = 0) with symmetric M and K, so that
     :func:`symmetric_eigenpairs` applies."""
-    M, C, K = to_csc(M), to_csc(C), to_csc(K)
-    if C.count_nonzero():
+    if to_csc(C).count_nonzero():
         return False
+    small = M.shape[0] <= DENSE_MAX  # dense tests: a sparse transpose and difference cost 100 µs each
     for X in (M, K):
-        big = abs(X).max() if X.nnz else 0.0
-        if X.nnz and abs(X - X.T).max() > SYMMETRY_TOL * big:
+        X = to_dense(X) if small else to_csc(X)
+        big = abs(X).max() if X.size else 0.0
+        if X.size and abs(X - X.T).max() > SYMMETRY_TOL * big:
             return False
     return True
 
@@ -647,19 +648,20 @@ def symmetric_eigenpairs(K, M, k: int | None = None, sigma: complex = 0.0, *, ri
     (M not positive definite, a shift off the imaginary axis, ARPACK not converging): the caller then
     uses :func:`eigenpairs`.
     """
-    M, K = to_csc(M), to_csc(K)
     n = M.shape[0]
     sigma = _checked_request(k, sigma)
     if sigma.real != 0.0:
         return None
     shift = sigma.imag ** 2  # μ at the shift: s = ±iω ↔ μ = ω²
-    Ks, Ms = (K + K.T) / 2, (M + M.T) / 2
+    dense = k is None or (2 * n <= DENSE_EIG_MAX and n <= 2 * (k + 4))
+    if dense and n > DENSE_EIG_MAX:
+        return None
+    Ks, Ms = (to_dense(K), to_dense(M)) if dense else (to_csc(K), to_csc(M))
+    Ks, Ms = (Ks + Ks.T) / 2, (Ms + Ms.T) / 2
     try:
-        if k is None or 2 * n <= DENSE_EIG_MAX and n <= 2 * (k + 4):
-            if n > DENSE_EIG_MAX:
-                return None
+        if dense:
             with one_blas_thread():
-                mu, X = sla.eigh(to_dense(Ks), to_dense(Ms), check_finite=False)
+                mu, X = sla.eigh(Ks, Ms, check_finite=False)
             solver = "eigh"
         else:
             nk = min(n - 1, k + 4)

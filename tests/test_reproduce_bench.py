@@ -56,18 +56,30 @@ def test_report_text(report):
     assert not any(line.endswith("  !") for line in text.splitlines())
 
 
-def test_bench_small():
-    res = bench(repeats=1, pendulum_sizes=(10,))
-    assert [r["N"] for r in res["fourbar"]] == sorted(PAPER_TABLE1)
-    for r in res["fourbar"]:
-        assert r["error"]["rcs"] < 1e-12 and r["error"]["ucs"] < 3e-6
-        assert all(v > 0 for v in (*r["ms"].values(), *r["ms_1thread"].values()))
-    (p,) = res["pendulum"]
-    assert p["n"] == 72 and p["peak_rss_mb"] > 0
-    s1 = [m["s1"] for m in p["methods"].values()]
+def test_bench_small(tmp_path):
+    res = bench(repeats=1, fourbar_sizes=(1,), scaling=(("fourbar", 10), ("flexible_pendulum", 10)),
+                peers=("control",))
+    rows = {r["case"]: r for r in res["accuracy"]}
+    # linexport's exact methods to rounding, UCS to its penalty error, each within its own bound
+    for name in ("MCS", "MCS qz", "RCS", "RCS shift-invert"):
+        assert rows[name]["error"] < 1e-14 and rows[name]["error"] <= rows[name]["bound"]
+    assert 1e-9 < rows["UCS"]["error"] <= rows["UCS"]["bound"] < 1e-5
+    assert rows["MCS"]["solver"] == "eigh" and rows["RCS shift-invert"]["solver"] == "shift-invert"
+    # the finite-difference peer is measured in the same run, and is far less accurate
+    fd = [r for r in res["accuracy"] if r["case"].startswith("control FD")]
+    assert len(fd) == 6 and min(r["error"] for r in fd) > 1e3 * rows["MCS"]["error"]
+    assert all(r["ms"] > 0 for r in res["accuracy"])
+    pend = [c for c in res["scaling"] if c["model"] == "flexible_pendulum"][0]
+    assert pend["n"] == 72 and pend["peak_rss_mb"] > 0
+    s1 = [m["s1"] for m in pend["methods"].values()]
     np.testing.assert_allclose(s1, 1.3357, atol=5e-5)  # Table 3's s1 (n_p = 10 is coarser than 50)
     text = format_bench(res)
-    assert "machine:" in text and "flexible pendulum" in text
+    assert "machine:" in text and "control FD" in text and "scaling" in text
+    pytest.importorskip("matplotlib")
+    from linexport.bench import plot_bench
+
+    files = plot_bench(res, tmp_path)
+    assert all((tmp_path / f).stat().st_size > 1000 for f in ("bench_pareto.png", "bench_scaling.png"))
 
 
 def test_cli_reproduce_json(capsys, monkeypatch):
