@@ -637,8 +637,14 @@ def is_symmetric_undamped(M, C, K) -> bool:
     return True
 
 
+#: ``eigh`` (dense) is taken automatically only where max|μ| / min|μ| is at most this: its error in μ is
+#: about eps·max|μ| (normwise), so with a wide spread the low modes lose digits that equilibrated QZ keeps
+#: (the pendulum at n_p = 50, spread 1e14: s1 off by 2.6e-8 with eigh, 1e-11 with QZ).
+EIGH_SPREAD_MAX = 1e6
+
+
 def symmetric_eigenpairs(K, M, k: int | None = None, sigma: complex = 0.0, *, right: bool = False,
-                         left: bool = False) -> Spectrum | None:
+                         left: bool = False, spread_max: float | None = EIGH_SPREAD_MAX) -> Spectrum | None:
     r"""Eigenvalues of the undamped pencil M ẍ + K x = 0 from K x = μ M x: s = ±i√μ (±√(−μ) for μ < 0).
 
     The whole spectrum by LAPACK's symmetric-definite ``eigh`` (up to
@@ -646,7 +652,8 @@ def symmetric_eigenpairs(K, M, k: int | None = None, sigma: complex = 0.0, *, ri
     μ = −σ² for σ on the imaginary axis).  The first-order vectors of E ẋ = A x (E = diag(I, M),
     A = [[0, I], [−K, 0]]) are v = [x; s x] and w = [s̄ M x; x].  Returns None where it does not apply
     (M not positive definite, a shift off the imaginary axis, ARPACK not converging): the caller then
-    uses :func:`eigenpairs`.
+    uses :func:`eigenpairs`; likewise a dense solution whose spread max|μ|/min|μ| exceeds ``spread_max``
+    (None: no limit, when ``eigh`` was asked for).
     """
     n = M.shape[0]
     sigma = _checked_request(k, sigma)
@@ -663,6 +670,9 @@ def symmetric_eigenpairs(K, M, k: int | None = None, sigma: complex = 0.0, *, ri
             with one_blas_thread():
                 mu, X = sla.eigh(Ks, Ms, check_finite=False)
             solver = "eigh"
+            magnitude = np.abs(mu)
+            if spread_max is not None and magnitude.max() > spread_max * max(magnitude.min(), np.finfo(float).tiny):
+                return None
         else:
             nk = min(n - 1, k + 4)
             mu, X = spla.eigsh(sp.csc_array(Ks), k=nk, M=sp.csc_array(Ms), sigma=shift, which="LM",

@@ -107,7 +107,7 @@ def test_partial_equals_full_spectrum(p50):
         assert part.spectrum.physical.size == 6
         # MCS's pencil is undamped and symmetric: Lanczos on K x = mu M x, the others shift-invert Arnoldi
         assert part.spectrum.solver == ("eigsh" if method == "mcs" else "shift-invert")
-        assert full.spectrum.solver == ("eigh" if method == "mcs" else "qz")
+        assert full.spectrum.solver == "qz"  # MCS: eigh's spread of 1e14 would cost the low modes digits
         gap = np.abs(part.eigenvalues() - full.eigenvalues()[:6])
         assert np.all(gap <= part.eigenvalue_bounds + full.eigenvalue_bounds[:6])
         if method != "ucs":  # the exact methods also agree to 1e-8 (UCS at alpha="auto" has rounding ~1e-7)

@@ -14,7 +14,7 @@ CASES = {
     ("fourbar5-damped", "all"): {"mcs": "qz", "rcs": "qz", "ucs": "qz"},
     ("fourbar60", "all"): {"mcs": "eigh", "rcs": "shift-invert", "ucs": "qz"},
     ("pendulum10", 3): {"mcs": "eigsh", "rcs": "shift-invert", "ucs": "shift-invert"},
-    ("pendulum10", "all"): {"mcs": "eigh", "rcs": "qz", "ucs": "qz"},
+    ("pendulum10", "all"): {"mcs": "qz", "rcs": "qz", "ucs": "qz"},  # MCS: eigh's spread too wide
 }
 
 
@@ -39,7 +39,7 @@ def test_automatic_choice_and_agreement_across_paths(models, case, method):
     mech, op = models[name]
     auto = lx.linearize(mech, op, method, eigs=eigs)
     assert auto.spectrum.solver == CASES[case][method]
-    forced = ["qz", "shift-invert"] + (["eigh"] if auto.spectrum.solver in ("eigh", "eigsh") else [])
+    forced = ["qz", "shift-invert"] + (["eigh"] if method == "mcs" and "damped" not in name else [])
     for solver in forced:
         if solver == "shift-invert" and eigs == "all" and method == "mcs":
             continue  # MCS's whole spectrum has no known small size: shift-invert computes k modes

@@ -18,7 +18,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..eigen import eigenpairs, error_bounds, is_symmetric_undamped, symmetric_eigenpairs
+from ..eigen import EIGH_SPREAD_MAX, eigenpairs, error_bounds, is_symmetric_undamped, symmetric_eigenpairs
 from ..equilibrium import OperatingPoint, static_equilibrium
 from ..errors import AccuracyWarning, LinexportError, LinexportWarning, MethodError, note
 from ..model import Mechanism
@@ -85,7 +85,8 @@ def linearize(
     solver : {"auto", "qz", "shift-invert", "eigh"}
         The eigen-solver (the result's ``spectrum.solver`` says which ran).  ``"auto"``: for an undamped
         second-order pencil with symmetric M and K (MCS, static, conservative) the symmetric solver on
-        K x = μ M x (``"eigh"`` dense for the whole spectrum, ``"eigsh"`` sparse for k modes); otherwise
+        K x = μ M x (``"eigh"`` dense for the whole spectrum where its spread of μ is small enough to keep
+        the low modes' digits, :data:`~linexport.eigen.EIGH_SPREAD_MAX`; ``"eigsh"`` sparse for k modes); otherwise
         dense QZ for the whole spectrum of small pencils, shift-invert for k modes and for the whole
         physical spectrum where it is small beside the pencil (RCS and UCS of the four-bar: 2 of
         6N + 8), see :mod:`linexport.eigen`.  ``"eigh"`` where it does not apply is an error.
@@ -141,7 +142,8 @@ def linearize(
         spec = None
         if solver in ("auto", "eigh") and cls.kind == "none" and type(meth).pencil is Method.pencil \
                 and is_symmetric_undamped(terms.M, terms.C, terms.K):
-            spec = symmetric_eigenpairs(terms.K, terms.M, k, sigma, right=bounds, left=bounds)
+            spec = symmetric_eigenpairs(terms.K, terms.M, k, sigma, right=bounds, left=bounds,
+                                        spread_max=None if solver == "eigh" else EIGH_SPREAD_MAX)
         if spec is None and solver == "eigh":
             raise MethodError("solver='eigh' needs an undamped second-order pencil with symmetric M and K "
                               f"(MCS at a static point of a conservative model); this {meth.name.upper()} pencil "

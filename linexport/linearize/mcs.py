@@ -38,7 +38,7 @@ import scipy.sparse as sp
 
 from ..eigen import DENSE_EIG_MAX
 from ..errors import FallbackWarning, MethodError, note
-from ..matrices import congruence, one_blas_thread, partition_basis, solve, to_csc, to_dense
+from ..matrices import congruence, one_blas_thread, partition_basis, solve, to_csc, to_dense, use_dense
 from ..terms import first_order_terms, projected_function
 from .method import Method, MethodOptions, MethodTerms, register_method
 from .partition import independent_rows, partition
@@ -135,15 +135,29 @@ class MCS(Method):
             residuals = {"H1": float(np.linalg.norm(H1, np.inf)),
                          "velocity_reconstruction": float(np.linalg.norm(qd - op.qd, np.inf))}
         else:
-            if opts.basis == "partition":
+            if opts.basis == "partition" and use_dense(n):
+                # the small-model path: dense arrays throughout (a scipy.sparse operation costs 15-100 µs,
+                # a dense one of this size 1-5 µs), converted once at the end
                 dep, ind = list(part.dependent), list(part.independent)
-                Gr = G[list(rows)]
-                Rd = -solve(Gr[:, dep], Gr[:, ind]) if dep else np.zeros((0, len(ind)))
-                R = partition_basis(n, ind, dep, Rd)
-            K = congruence(R, T.H - T.f_q)
-            C = -congruence(R, T.f_qd)
-            M = congruence(R, T.M)
-            F = congruence(R, sp.identity(n, format="csc"), T.f_u)
+                Gr = to_dense(G)[list(rows)]
+                R = np.zeros((n, len(ind)))
+                R[ind, np.arange(len(ind))] = 1.0
+                if dep:
+                    with one_blas_thread():
+                        R[dep] = -sla.solve(Gr[:, dep], Gr[:, ind], check_finite=False)
+                Hq = to_dense(T.H) - to_dense(T.f_q)
+                K, C, M = R.T @ Hq @ R, -(R.T @ to_dense(T.f_qd) @ R), R.T @ to_dense(T.M) @ R
+                F = R.T @ to_dense(T.f_u)
+            else:
+                if opts.basis == "partition":
+                    dep, ind = list(part.dependent), list(part.independent)
+                    Gr = G[list(rows)]
+                    Rd = -solve(Gr[:, dep], Gr[:, ind]) if dep else np.zeros((0, len(ind)))
+                    R = partition_basis(n, ind, dep, Rd)
+                K = congruence(R, T.H - T.f_q)
+                C = -congruence(R, T.f_qd)
+                M = congruence(R, T.M)
+                F = congruence(R, sp.identity(n, format="csc"), T.f_u)
             V = None  # at rest the velocities do not follow the configuration
             def magnitudes(R=R, T=T):
                 absR = abs(R)
@@ -151,7 +165,7 @@ class MCS(Method):
                         congruence(absR, abs(T.H) + abs(T.f_q)))
             residuals = {}
         Phi_r = T.phi_q[list(rows)] if r < m else T.phi_q
-        residuals["projection"] = float(abs(Phi_r @ R).max()) if r else 0.0
+        residuals["projection"] = float(np.abs(to_dense(Phi_r @ R)).max()) if r else 0.0
         return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
                            R=to_csc(R), Phi_q=to_csc(Phi_r), constraint_rows=tuple(rows),
                            constraint_rank=r, states=names, operating_point=op,

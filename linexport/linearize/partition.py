@@ -49,8 +49,13 @@ class _Columns:
     whatever the choice): dense when small, else sparse (SuperLU)."""
 
     def __init__(self, phi_q):
+        self.m, self.n = phi_q.shape
+        if isinstance(phi_q, np.ndarray) or (use_dense(self.n) and use_dense(self.m)):  # small: no slicing
+            self.involved = np.arange(self.n)
+            self.dense = to_dense(phi_q)
+            self.sparse = to_csc(phi_q) if not isinstance(phi_q, np.ndarray) else None
+            return
         G = to_csc(phi_q)
-        self.m, self.n = G.shape
         self.involved = np.flatnonzero(np.diff(G.indptr))
         self.sparse = G[:, self.involved] if self.involved.size < self.n else G
         self.dense = None
