@@ -13,7 +13,7 @@ medians and ratios measured together):
    :mod:`linexport.models.fourbar_closed_form`), relative to |s|; for linexport also its error bound.
 2. **Scaling**, each size in a fresh process (for its peak memory): the four-bar up to N = 1000
    (10,000 with ``large``), whole physical spectrum, and the flexible pendulum's 8 lowest modes up to
-   n_p = 2000 (10,000 with ``large``), with error bounds; build, equilibrium and each method, and the
+   n_p = 2000 (5000 with ``large``), with error bounds; build, equilibrium and each method, and the
    log–log slopes of time against n.
 """
 
@@ -32,7 +32,7 @@ import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from .equilibrium import static_equilibrium
-from .errors import ConvergenceError, LinexportError
+from .errors import LinexportError
 from .linearize import METHODS, linearize
 from .peers import FD_STEPS, SYMPY_MAX, available_peers, control_fd
 from .progress import progress_bar
@@ -55,7 +55,7 @@ CASES = {
 SCALING_FOURBAR = (10, 100, 1000)
 SCALING_FOURBAR_LARGE = (10000,)
 SCALING_PENDULUM = (50, 500, 2000)
-SCALING_PENDULUM_LARGE = (5000, 10000)
+SCALING_PENDULUM_LARGE = (5000,)
 
 
 def machine() -> dict:
@@ -189,12 +189,14 @@ def _slope(ns, ts) -> float | None:
 
 
 def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progress: bool = False,
-          fourbar_sizes=tuple(FOURBAR_SIZES), scaling=None) -> dict:
+          fourbar_sizes=tuple(FOURBAR_SIZES), scaling=None, case_timeout: float = 900.0) -> dict:
     """Time against error on the four-bar (linexport and the peers), and the scaling in n.
 
     ``peers``: all installed peers (True), none (False) or those named.  ``fourbar_sizes``: the N of the
     time-against-error part (the paper's by default); ``scaling``: the
-    (model, size) pairs of the scaling part (default: the module's lists, with ``large`` the largest too).
+    (model, size) pairs of the scaling part (default: the module's lists, with ``large`` the largest too),
+    each in a fresh process given ``case_timeout`` seconds (a case that fails or times out is reported in
+    ``scaling_failed``, the others stand).
     ``show_progress`` draws a progress bar on stderr (the command line does on a terminal).
     """
     found = (available_peers() if peers else ()) if isinstance(peers, bool) else \
@@ -213,14 +215,20 @@ def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progr
         bar.set_postfix_str(f"four-bar N = {N}, peers")
         rows += _peer_rows(N, max(1, min(repeats, 5)), found)
         bar.update()
-    scaling = []
+    scaling, failed = [], []
     for model, size in sizes:
         bar.set_postfix_str(f"{model} {size}")
-        proc = subprocess.run([sys.executable, "-m", "linexport.bench", model, str(size)], capture_output=True,
-                              text=True, timeout=3600)
-        if proc.returncode != 0:
-            raise ConvergenceError(f"scaling case {model} {size} failed: {proc.stderr.strip().splitlines()[-1:]}")
-        scaling.append(json.loads(proc.stdout))
+        try:
+            proc = subprocess.run([sys.executable, "-m", "linexport.bench", model, str(size)], capture_output=True,
+                                  text=True, timeout=case_timeout)
+        except subprocess.TimeoutExpired:
+            failed.append({"model": model, "size": size, "reason": f"no answer in {case_timeout:g} s"})
+        else:
+            if proc.returncode == 0:
+                scaling.append(json.loads(proc.stdout))
+            else:  # a case that fails is reported, the others stand
+                last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
+                failed.append({"model": model, "size": size, "reason": last})
         bar.update()
     bar.close()
     slopes = {}
@@ -232,7 +240,7 @@ def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progr
                          **{m: _slope(ns, [c["methods"][m].get("seconds", np.nan) if "solver" in c["methods"][m]
                                            else np.nan for c in cases]) for m in METHODS}}
     return {"machine": machine(), "repeats": repeats, "peers": list(found), "accuracy": rows, "scaling": scaling,
-            "slopes": slopes}
+            "scaling_failed": failed, "slopes": slopes}
 
 
 def _fmt(x, spec: str) -> str:
@@ -264,6 +272,8 @@ def format_bench(res: dict) -> str:
         s1 = " / ".join(f"{ms[k]['s1']:.6f}±{ms[k]['bound_s1']:.0e}" if "solver" in ms[k] else "—" for k in METHODS)
         out.append(f"{c['model']:<18} {c['size']:>6} {c['n']:>6} {c['build_s']:7.3f} {c['equilibrium_s']:7.3f} "
                    f"{cells} {c['peak_rss_mb']:8.0f}  {s1}")
+    for f in res.get("scaling_failed", []):
+        out.append(f"{f['model']:<18} {f['size']:>6}  failed: {f['reason']}")
     for model, sl in res["slopes"].items():
         out.append(f"log-log slopes of time against n, {model}: "
                    + ", ".join(f"{k} {_fmt(v, '.2f')}" for k, v in sl.items()))

@@ -366,13 +366,13 @@ def _parser() -> argparse.ArgumentParser:
                     "method and eigen path, with default and one BLAS thread, against the error of its "
                     "eigenvalues (closed form, mpmath); the installed peers (python-control's finite "
                     "differences, SymPy, Exudyn) in the same run; and build, equilibrium and each method "
-                    "against n (four-bar to N = 1000, pendulum to n_p = 2000; --large: 10,000) in fresh "
-                    "processes, with log-log slopes.",
+                    "against n (four-bar to N = 1000, pendulum to n_p = 2000; --large: N = 10,000, "
+                    "n_p = 5000) in fresh processes, with log-log slopes.",
         epilog=_examples("linexport bench", "linexport bench --repeats 5 --plot figures",
                          "linexport bench --large --json > bench.json"))
     bp.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
     bp.add_argument("--repeats", type=int, default=21, help="timing repeats (the median is shown)")
-    bp.add_argument("--large", action="store_true", help="also four-bar N = 10,000 and pendulum n_p = 5000, 10,000")
+    bp.add_argument("--large", action="store_true", help="also four-bar N = 10,000 and pendulum n_p = 5000")
     bp.add_argument("--no-peers", action="store_true", help="skip the peers")
     bp.add_argument("--plot", metavar="DIR", help="write bench_pareto.png and bench_scaling.png to DIR (matplotlib)")
     return ap

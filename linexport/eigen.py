@@ -406,7 +406,8 @@ def _arnoldi(A, E, nev: int, sigma: complex):
 
 
 #: Up to this many physical eigenvalues, left eigenvectors come from inverse iteration (one sparse LU each;
-#: conjugates share one), beyond it from an Arnoldi solution of the transposed pencil.
+#: conjugates share one), beyond it from an Arnoldi solution of the transposed pencil (and by inverse
+#: iteration where its eigenvalues do not match: the pendulum's UCS pencil at n_p = 5000).
 LEFT_BY_INVERSE_MAX = 8
 
 
@@ -601,8 +602,14 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
                              False)
             if not left:
                 return spec if right else dataclasses.replace(spec, right=None)
-            W = (_left_by_inverse_iteration(As, Es, spec.physical) if spec.physical.size <= LEFT_BY_INVERSE_MAX
-                 else _left_by_arnoldi(As, Es, spec.physical, nev, sigma))
+            W = None
+            if spec.physical.size > LEFT_BY_INVERSE_MAX:
+                try:
+                    W = _left_by_arnoldi(As, Es, spec.physical, nev, sigma)
+                except ConvergenceError:  # the transposed pencil's eigenvalues did not match (n_p = 5000)
+                    W = None
+            if W is None:
+                W = _left_by_inverse_iteration(As, Es, spec.physical)
             return dataclasses.replace(spec, left=r[:, None] * W, right=spec.right if right else None)
         if finite_cap is not None and nev >= finite_cap:
             if whole:
