@@ -37,7 +37,7 @@ from .linearize import METHODS, linearize
 from .peers import FD_STEPS, SYMPY_MAX, available_peers, control_fd
 from .progress import progress_bar
 
-__all__ = ["bench", "format_bench", "plot_bench", "machine", "scaling_case", "CASES", "FOURBAR_SIZES"]
+__all__ = ["bench", "format_bench", "plot_bench", "write_csv", "machine", "scaling_case", "CASES", "FOURBAR_SIZES"]
 
 #: The paper's Table 1 sizes, with its MATLAB times (ms) of MCS, RCS, UCS (i7-4790K).
 FOURBAR_SIZES = {1: (0.115, 0.108, 0.185), 5: (0.188, 0.356, 0.548), 10: (0.313, 0.954, 1.684),
@@ -278,6 +278,24 @@ def format_bench(res: dict) -> str:
         out.append(f"log-log slopes of time against n, {model}: "
                    + ", ".join(f"{k} {_fmt(v, '.2f')}" for k, v in sl.items()))
     return "\n".join(out)
+
+
+def write_csv(res: dict, path) -> None:
+    """The time-against-error rows of :func:`bench` as CSV (one row per N × case), written atomically."""
+    import csv
+    import io
+
+    from .export.atomic import atomic_target
+
+    fields = ["N", "case", "kind", "solver", "ms", "ms_1thread", "paper_ms", "error", "bound", "detail",
+              "error_message"]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")
+    writer.writeheader()
+    for row in res["accuracy"]:
+        writer.writerow(row)
+    with atomic_target(path) as fh:
+        fh.write(buf.getvalue().encode())
 
 
 def plot_bench(res: dict, directory) -> list[str]:

@@ -375,6 +375,7 @@ def _parser() -> argparse.ArgumentParser:
     bp.add_argument("--large", action="store_true", help="also four-bar N = 10,000 and pendulum n_p = 5000")
     bp.add_argument("--no-peers", action="store_true", help="skip the peers")
     bp.add_argument("--plot", metavar="DIR", help="write bench_pareto.png and bench_scaling.png to DIR (matplotlib)")
+    bp.add_argument("--csv", metavar="FILE", help="also write the time-against-error rows to FILE (CSV)")
     return ap
 
 
@@ -431,6 +432,10 @@ def _run(args) -> int:
                 from .bench import plot_bench
 
                 res["plots"] = plot_bench(res, args.plot)
+            if args.csv:
+                from .bench import write_csv
+
+                write_csv(res, args.csv)
             print(json.dumps(res, indent=1)) if args.json else print(format_bench(res))
     except BrokenPipeError:
         raise
