@@ -20,9 +20,9 @@ Errors print one line on stderr and exit with status 1 (2 for usage errors,
 from __future__ import annotations
 
 import argparse
-import os
 import json
 import math
+import os
 import sys
 import warnings
 from dataclasses import fields
@@ -31,7 +31,7 @@ import numpy as np
 
 from . import models as gallery
 from .equilibrium import static_equilibrium
-from .errors import LinexportError, LinexportWarning, MethodError, ParameterError
+from .errors import ExportError, LinexportError, LinexportWarning, MethodError, ParameterError
 from .linearize import get_method, linearize, methods
 from .progress import progress_bar, terminal
 from .version import __version__
@@ -379,6 +379,22 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _check_writable(option: str, target: str | None, folder: bool) -> None:
+    """An ExportError unless ``target`` (a directory if ``folder``, else a file) can be written."""
+    if not target:
+        return
+    path = os.path.abspath(target)
+    place = path if folder and os.path.isdir(path) else os.path.dirname(path)
+    if folder and os.path.exists(path) and not os.path.isdir(path):
+        raise ExportError(f"{option} {target}: expected a directory, it is a file")
+    if not folder and not os.path.isdir(place):
+        raise ExportError(f"{option} {target}: the directory {place} does not exist")
+    while not os.path.exists(place):  # a folder to be made: its nearest existing parent must be writable
+        place = os.path.dirname(place)
+    if not os.access(place, os.W_OK):
+        raise ExportError(f"{option} {target}: {place} is not writable; expected a writable location")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -426,16 +442,22 @@ def _run(args) -> int:
         elif args.command == "bench":
             from .bench import bench, format_bench
 
+            for option, target, folder in (("--plot", args.plot, True), ("--csv", args.csv, False)):
+                _check_writable(option, target, folder)  # before minutes of measuring, not after
             res = bench(repeats=max(1, args.repeats), large=args.large, peers=not args.no_peers,
                         show_progress=terminal() and not args.json)
-            if args.plot:
-                from .bench import plot_bench
+            try:
+                if args.plot:
+                    from .bench import plot_bench
 
-                res["plots"] = plot_bench(res, args.plot)
-            if args.csv:
-                from .bench import write_csv
+                    res["plots"] = plot_bench(res, args.plot)
+                if args.csv:
+                    from .bench import write_csv
 
-                write_csv(res, args.csv)
+                    write_csv(res, args.csv)
+            except OSError as exc:
+                raise ExportError(f"bench: cannot write {exc.filename or 'the output'}: {exc.strerror}; "
+                                  "expected a writable directory (--plot) or file path (--csv)") from None
             print(json.dumps(res, indent=1)) if args.json else print(format_bench(res))
     except BrokenPipeError:
         raise

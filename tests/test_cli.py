@@ -134,3 +134,11 @@ def test_export_prints_the_notes(capsys, tmp_path):
     assert "linexport: note: independent velocities re-selected" in err
     meta = __import__("linexport").load(tmp_path / "s.npz").linexport_metadata
     assert [n["kind"] for n in meta["notes"]] == ["reselected-coordinates", "singular-configuration"]
+
+
+def test_bench_refuses_unwritable_outputs_before_measuring(capsys, tmp_path):
+    """--csv and --plot are checked first: a bad path must not cost minutes of measuring, then a traceback."""
+    (tmp_path / "file").write_text("x")
+    for args in (["--csv", str(tmp_path / "missing" / "b.csv")], ["--plot", str(tmp_path / "file")]):
+        assert main(["bench", *args]) == 1
+        assert "linexport: error:" in capsys.readouterr().err
