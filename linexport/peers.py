@@ -30,8 +30,8 @@ from .linearize import UCSOptions, penalty_ode
 
 __all__ = ["PeerResult", "available_peers", "control_fd", "SYMPY_MAX", "FD_STEPS"]
 
-#: Largest N for the SymPy peer (its symbolic linearization takes 21 s at N = 5 here).
-SYMPY_MAX = 3
+#: Largest N for the SymPy peer (build and linearization take about 8 s at N = 5 here, and grow fast).
+SYMPY_MAX = 5
 #: Finite-difference steps of the python-control peer.
 FD_STEPS = (1e-4, 1e-6, 1e-8)
 
