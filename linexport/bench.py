@@ -175,6 +175,9 @@ def scaling_case(model: str, size: int) -> dict:
         out["methods"][meth] = {"seconds": time.perf_counter() - t0, "solver": lin.spectrum.solver,
                                 "s1": float(abs(s[np.argmin(np.abs(s))])),
                                 "bound_s1": float(lin.eigenvalue_bounds[np.argmin(np.abs(s))]),
+                                # per mode: the accuracy floor of fine meshes (upper half-plane, ascending)
+                                "modes": [[float(abs(x)), float(b)] for x, b in zip(s, lin.eigenvalue_bounds)
+                                          if x.imag >= 0],
                                 "times": dict(lin.times)}
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out

@@ -71,6 +71,8 @@ def test_bench_small(tmp_path):
     assert all(r["ms"] > 0 for r in res["accuracy"])
     pend = [c for c in res["scaling"] if c["model"] == "flexible_pendulum"][0]
     assert pend["n"] == 72 and pend["peak_rss_mb"] > 0
+    modes = pend["methods"]["rcs"]["modes"]  # the accuracy floor per mode: 8 modes, each with its bound
+    assert len(modes) == 8 and all(b > 0 for _, b in modes)
     s1 = [m["s1"] for m in pend["methods"].values()]
     np.testing.assert_allclose(s1, 1.3357, atol=5e-5)  # Table 3's s1 (n_p = 10 is coarser than 50)
     text = format_bench(res)
