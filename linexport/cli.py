@@ -105,6 +105,7 @@ def _linearize(args) -> dict:
             "coordinates": list(mech.coordinates), "q0": op.q.tolist(), "lambda0": op.lam.tolist(),
             "iterations": op.iterations,
             "residual": op.residual, "constraint_rank": op.constraint_rank, "seconds": op.seconds,
+            "notes": [n.as_dict() for n in op.notes],
         },
         "results": [],
     }

@@ -418,10 +418,9 @@ def _left_by_inverse_iteration(As, Es, s):
     (UCS of the four-bar at N = 1000: 30 s, then a failure)."""
     N = As.shape[0]
     out = np.empty((N, s.size), dtype=complex)
-    done: dict[int, int] = {}
     rng = np.random.default_rng(0)
     for j, v in enumerate(s):
-        partner = next((i for i in done if abs(s[i] - np.conj(v)) <= PAIR_TOL * max(abs(v), 1.0)), None)
+        partner = next((i for i in range(j) if abs(s[i] - np.conj(v)) <= PAIR_TOL * max(abs(v), 1.0)), None)
         if partner is not None and v.imag != 0:
             out[:, j] = np.conj(out[:, partner])
             continue
@@ -436,7 +435,6 @@ def _left_by_inverse_iteration(As, Es, s):
             w = lu.solve(w)
             w /= np.linalg.norm(w)
         out[:, j] = w
-        done[j] = j
     return out
 
 
@@ -595,8 +593,8 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
             raise
         keep, drop, sep, measure = _classify(s, None, V, cls, c, partial=True)
         if whole and keep.size > cls.n_physical and cls.kind == "velocity-constraint":
-            keep, drop = keep[np.argsort(measure[keep], kind="stable")[:cls.n_physical]], \
-                np.concatenate([drop, keep[np.argsort(measure[keep], kind="stable")[cls.n_physical:]]])
+            ranked = keep[np.argsort(measure[keep], kind="stable")]  # the least violating are physical
+            keep, drop = ranked[:cls.n_physical], np.concatenate([drop, ranked[cls.n_physical:]])
         if (keep.size == cls.n_physical) if whole else (nearest_modes(s[keep], k, sigma) is not None):
             spec = _spectrum(s, keep, drop, sep, measure, cls, "shift-invert", k, sigma, V, None, r, c, True,
                              False)
@@ -620,8 +618,8 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         nev = 2 * nev if finite_cap is None else min(2 * nev, finite_cap)
     # ARPACK needs nev < N - 2: the whole spectrum is cheaper
     if requested == "shift-invert":
-        warnings.warn(f"solver='shift-invert': {'all physical' if k is None else k} modes need more eigenpairs than ARPACK can give for a pencil "
-                      f"of size {N}; dense QZ was used (the result's solver says 'qz')", FallbackWarning,
+        warnings.warn(f"solver='shift-invert': {'all physical' if k is None else k} modes need more eigenpairs "
+                      f"than ARPACK can give for a pencil of size {N}; dense QZ was used (the result's solver says 'qz')", FallbackWarning,
                       stacklevel=2)
     return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")
 
@@ -671,6 +669,8 @@ def symmetric_eigenpairs(K, M, k: int | None = None, sigma: complex = 0.0, *, ri
     if dense and n > DENSE_EIG_MAX:
         return None
     Ks, Ms = (to_dense(K), to_dense(M)) if dense else (to_csc(K), to_csc(M))
+    if not all(np.all(np.isfinite(X if dense else X.data)) for X in (Ks, Ms)):
+        return None  # the general path says so (LAPACK is called without its own check)
     Ks, Ms = (Ks + Ks.T) / 2, (Ms + Ms.T) / 2
     try:
         if dense:

@@ -34,7 +34,7 @@ import scipy.linalg as sla
 
 import scipy.sparse as sp
 
-from .errors import ConvergenceError, OperatingPointError, SingularConfigurationError
+from .errors import AccuracyWarning, ConvergenceError, OperatingPointError, SingularConfigurationError, note
 from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, one_blas_thread,
                        solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
 from .terms import constraint_rates, first_order_terms, penalty_first_order_terms
@@ -100,6 +100,10 @@ class OperatingPoint:
         singular configuration, where the equilibrium is ill-posed, and one row per loop that can fold
         there.  Each row is propagated by the eigenvalue bounds, their effects added in quadrature (the
         residual's components along the directions are bounded jointly).
+    notes : tuple of Note
+        What the computation could not do as usual (``"ill-conditioned"``: the Newton matrix's condition
+        estimate is beyond 1/eps, so q may be less accurate than its residual shows); linearizations about
+        this point carry them.
     """
 
     q: np.ndarray
@@ -119,6 +123,7 @@ class OperatingPoint:
     options: Mapping[str, object] = field(default_factory=dict)
     correction: np.ndarray | None = None
     uncertainty: np.ndarray | None = None
+    notes: tuple = ()
 
     @property
     def residual(self) -> float:
@@ -387,8 +392,18 @@ def _time(t) -> float:
     return t
 
 
+def _conditioning_notes(F, what: str) -> tuple:
+    """A note (and an AccuracyWarning) if the final Newton matrix's factorization ``F`` is ill-conditioned."""
+    if not F.ill_conditioned:
+        return ()
+    return (note("ill-conditioned", f"{what}: the Newton matrix's condition estimate exceeds 1/eps (its LU is "
+                 "backward stable, so the residual is met, but q may have fewer correct digits than the residual "
+                 "suggests; a finer mesh than double precision supports?)", AccuracyWarning, stacklevel=4),)
+
+
 def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank_tol,
-             extra: Mapping[str, float] | None = None, correction=None, uncertainty=None) -> OperatingPoint:
+             extra: Mapping[str, float] | None = None, correction=None, uncertainty=None,
+             notes: tuple = ()) -> OperatingPoint:
     """The OperatingPoint of a static solution, with its residuals (T: the terms at q); ``extra`` options
     (the penalty parameters of a penalty equilibrium) are recorded beside the tolerances."""
     zero = _frozen(np.zeros(mech.n))
@@ -403,7 +418,7 @@ def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank
         seconds=time.perf_counter() - start, coordinates=mech.coordinates, parameter_values=mech.parameter_values,
         options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol, **dict(extra or {})},
         correction=None if correction is None else _frozen(correction),
-        uncertainty=None if uncertainty is None else _frozen_rows(uncertainty, len(q)),
+        uncertainty=None if uncertainty is None else _frozen_rows(uncertainty, len(q)), notes=tuple(notes),
     )
 
 
@@ -488,15 +503,17 @@ def static_equilibrium(
         raise ConvergenceError(str(exc) + hint) from None
     # one polishing Newton step (kept if it lowers the residual), then the next correction as q's error
     res, J = residual(x)
-    polished = x + factorize(J, rank_tol * 1e-3)(-res)
+    F = factorize(J, rank_tol * 1e-3)
+    polished = x + F(-res)
     res_p, J_p = residual(polished)
     if np.all(np.isfinite(res_p)) and np.max(np.abs(res_p) / np.concatenate([fscale, cscale])) <= \
             np.max(np.abs(res) / np.concatenate([fscale, cscale])):
         x, res, J = polished, res_p, J_p
+        F = factorize(J, rank_tol * 1e-3)  # else the one above serves (a factorization is 10 s at n = 60,000)
     q = x[:n]
     T = terms(q, np.zeros(m))
     lam = min_norm_multipliers(T.phi_q, T.f, rank_tol)
-    correction = factorize(J, rank_tol * 1e-3)(-res)[:n]
+    correction = F(-res)[:n]
     uncertainty = least_determined(J, res, x, n)
     if m:
         _, phi_t, gamma = constraint_rates(mech, q, zero, t)  # at rest Φ̇ = Φ_t, and Φ_q q̈ = γ = −Φ̇_t
@@ -506,7 +523,7 @@ def static_equilibrium(
                 f"(|dPhi/dt| = {np.linalg.norm(phi_t, np.inf):.3e}), so the mechanism cannot be at rest; "
                 "linearize about a moving state from lx.operating_point instead")
     return _at_rest(mech, "constrained", q, uu, t, lam, T, iterations, start, tol, max_iter, rank_tol,
-                    correction=correction, uncertainty=uncertainty)
+                    correction=correction, uncertainty=uncertainty, notes=_conditioning_notes(F, what))
 
 
 def penalty_equilibrium(
@@ -589,9 +606,10 @@ def penalty_equilibrium(
             "the constrained one: another branch, not the constrained equilibrium perturbed", fscale))
     J = T.f_q - T.H - gram(T.phi_q, k)
     res = T.f - T.phi_q.T @ lam
-    correction = factorize(J, rank_tol * 1e-3)(-res)
+    F = factorize(J, rank_tol * 1e-3)
     return _at_rest(mech, "penalty", q, op.u, op.t, lam, T, iterations, start, tol, max_iter, rank_tol,
-                    {"alpha": Xi.tolist(), "omega": np.sqrt(Omega).tolist()}, correction)
+                    {"alpha": Xi.tolist(), "omega": np.sqrt(Omega).tolist()}, F(-res),
+                    notes=_conditioning_notes(F, what))
 
 
 #: Largest displacement of a penalty equilibrium from the constrained one, relative to the mechanism's

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .equilibrium import penalty_equilibrium, static_equilibrium
+from .errors import ConvergenceError
 from .linearize import UCSOptions, penalty_ode
 
 __all__ = ["PeerResult", "available_peers", "control_fd", "SYMPY_MAX", "FD_STEPS"]
@@ -205,7 +206,7 @@ def exudyn_fourbar(N: int, repeats: int = 5) -> PeerResult:
     v = {p.name: p.default for p in PARAMETERS}
     SC, mbs = _exudyn_model(N, v["k"], v["c"], -v["gy"], v["mass"], v["l"], v["l0"])
     if not _exudyn_static(mbs):
-        raise RuntimeError("Exudyn's static solution failed")
+        raise ConvergenceError("Exudyn's static solution (SolveStatic after a damped relaxation) failed")
     samples, ev = [], None
     for _ in range(max(1, repeats)):
         t0 = time.perf_counter()

@@ -166,3 +166,13 @@ def test_bad_requests_are_clear_errors():
         lx.eigenpairs(A2, E2, cls)
     with pytest.raises(lx.ConvergenceError, match="non-finite"):
         lx.eigenpairs(A.multiply(np.inf).tocsc(), E, cls)
+
+
+def test_symmetric_path_refuses_non_finite_matrices():
+    """LAPACK's eigh is called without its own finiteness check: non-finite K or M must not come back as
+    NaN eigenvalues but go to the general path, which raises a clear error."""
+    from linexport.eigen import symmetric_eigenpairs
+
+    K = np.array([[2.0, np.nan], [np.nan, 1.0]])
+    assert symmetric_eigenpairs(K, np.eye(2)) is None
+    assert symmetric_eigenpairs(np.eye(2), np.array([[np.inf, 0.0], [0.0, 1.0]])) is None

@@ -153,3 +153,15 @@ def test_two_thousand_elements():
         assert s.size == 8
         # double precision limits the finest mesh (README): s1 and s2 still round to Table 3
         assert rounds_to(s[0].imag, TABLE3[0]) and rounds_to(s[1].imag, TABLE3[1])
+
+
+@pytest.mark.slow
+def test_ill_conditioned_equilibrium_says_so():
+    """At n_p = 5000 the Newton matrix's condition estimate is beyond 1/eps (6e15): the equilibrium carries
+    an 'ill-conditioned' note and an AccuracyWarning, and the linearizations about it carry the note."""
+    mech = flexible_pendulum.build(n_p=5000)
+    with pytest.warns(lx.AccuracyWarning, match="condition estimate exceeds 1/eps"):
+        op = lx.static_equilibrium(mech)
+    assert [n.kind for n in op.notes] == ["ill-conditioned"]
+    lin = lx.linearize(mech, op, "mcs", eigs=2, bounds=False)
+    assert "ill-conditioned" in {n.kind for n in lin.notes}

@@ -123,3 +123,21 @@ def test_nearly_singular_sparse_system_is_treated_as_singular():
     with pytest.warns(lx.FallbackWarning, match="minimum-norm"):
         x = mx.solve_or_lstsq(K, b)
     np.testing.assert_allclose(x[-2:], [0.5, 0.5], atol=1e-6)
+
+
+def test_ill_conditioned_but_regular_sparse_lu_is_kept_and_flagged():
+    """A sparse matrix beyond 1/eps in condition (2x2 blocks [[1, 1], [1, 1 + 5e-16]], 1000 rows: above the
+    dense limit) but regular: its LU is backward stable, so it is kept (LSMR had failed on such a system at
+    n_p = 5000) and flagged, for the equilibrium to say so."""
+    import scipy.sparse as sp
+
+    from linexport.matrices import factorize
+
+    block = np.array([[1.0, 1.0], [1.0, 1.0 + 5e-16]])
+    J = sp.block_diag([block] * 500, format="csc")
+    F = factorize(J)
+    assert not F.singular and F.ill_conditioned
+    x = F(J @ np.ones(J.shape[0]))
+    assert np.max(np.abs(J @ x - J @ np.ones(J.shape[0]))) < 1e-13  # backward stable
+    well = factorize(sp.identity(1000, format="csc") * 2.0)
+    assert not well.ill_conditioned

@@ -93,9 +93,12 @@ def linearize(
     bounds : bool
         Compute an error bound for every physical eigenvalue (``eigenvalue_bounds``): the eigen-solver's
         own error from both eigenvectors (:func:`linexport.eigen.error_bounds`), the propagation of the
-        operating point's remaining error (its Newton correction) and the method's truncation error
-        (UCS: the penalty error, by comparison with 2α).  It costs a second eigen-solution with vectors
-        and a re-linearization (two for UCS); ``bounds=False`` skips it (timings of the paper's tables).
+        operating point's possible error (its Newton correction and its least determined directions) and
+        the method's truncation error (UCS: the penalty error, by comparison with 2α, and away from the
+        penalty ODE's equilibrium with 2ω).  The eigen-solution then also gives both eigenvectors, and each
+        propagated displacement costs a re-evaluation of the terms (up to 33 below 800 rows, where the
+        directions are known; UCS adds one or two linearizations); ``bounds=False`` skips it (timings of
+        the paper's tables).
     **options
         Method options: see :class:`MCSOptions`, :class:`RCSOptions`,
         :class:`UCSOptions` (e.g. ``independent=("phi",)``, ``alpha=1e7``).
@@ -128,8 +131,8 @@ def linearize(
     if dof < 1:
         raise MethodError(f"model {mech.name!r} has no degrees of freedom here (n = {mech.n}, "
                           f"constraint rank {terms.constraint_rank})")
-    notes = list(terms.notes)
     lop = terms.operating_point
+    notes = list(dict.fromkeys((*op.notes, *lop.notes, *terms.notes)))  # the point's own first, once each
     if not lop.static:
         notes.append(note("moving-point", "moving operating point: a frozen-time linearization; its eigenvalues "
                           "depend on the method and the coordinates and are not the stability of the motion"))
@@ -180,19 +183,12 @@ def linearize(
     )
 
 
-def _match(reference: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """|reference_i − nearest of values| for each reference eigenvalue."""
-    if values.size == 0:
-        return np.full(reference.size, np.inf)
-    return np.array([np.min(np.abs(values - s)) for s in reference])
-
-
 def _bounds(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
     """The three parts of ``eigenvalue_bounds`` (see :func:`linearize`), added.
 
     The operating point's possible error (its Newton correction, and ± each least determined displacement,
-    their effects added in quadrature) is propagated to first order with the eigenvectors, δs = wᴴ(δA − s δE)v / wᴴEv, δA and δE the change of
-    the pencil when q moves by it (:data:`PROPAGATION_SAFETY` times that, for the nonlinearity near singular
+    their effects added in quadrature) is propagated to first order with the eigenvectors,
+    δs = wᴴ(δA − s δE)v / wᴴEv, δA and δE the change of the pencil when q moves by it (:data:`PROPAGATION_SAFETY` times that, for the nonlinearity near singular
     configurations); a change of structure (rank) within that error makes the bound infinite.
     """
     V, W = spec.right, spec.left

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..errors import ConvergenceError, MethodError, SingularConfigurationError
+from ..errors import MethodError, SingularConfigurationError
 from ..matrices import SparsePivotError, factorize, one_blas_thread, sparse_pivots, to_csc, to_dense, use_dense
 
 __all__ = ["Partition", "independent_rows", "partition"]
@@ -94,11 +94,8 @@ def _regular(cols: _Columns, rows, dep_full, rank_tol) -> bool:
     if cols.dense is not None:
         local = [int(np.searchsorted(cols.involved, j)) for j in dep_full]
         return _pivoted_rank(cols.dense[np.ix_(list(rows), local)], rank_tol)[0] == len(rows)
-    try:
-        f = factorize(to_csc(cols.sparse)[list(rows)][:, [int(np.searchsorted(cols.involved, j)) for j in dep_full]])
-    except ConvergenceError:
-        return False
-    return not f.singular
+    local = [int(np.searchsorted(cols.involved, j)) for j in dep_full]
+    return not factorize(to_csc(cols.sparse)[list(rows)][:, local]).singular
 
 
 def partition(
@@ -141,12 +138,11 @@ def partition(
         auto_dep = tuple(sorted(cols.full(piv[:r])))
     r = len(rows)
 
-    def split(dep) -> Partition:
+    def split(dep, reselected: bool = False) -> Partition:
         dep = tuple(sorted(dep))
         chosen = set(dep)
         return Partition(rows, dep, tuple(i for i in range(n) if i not in chosen), reselected)
 
-    reselected = False
     if independent is None:
         return split(auto_dep)
     user = []
@@ -157,10 +153,10 @@ def partition(
         user.append(coordinates.index(name))
     if len(set(user)) != len(user):
         raise MethodError(f"independent coordinates must be distinct, received {independent}")
-    taken = set(user)
+    taken, involved = set(user), set(cols.involved.tolist())
     rest = [i for i in range(n) if i not in taken]
     if len(user) == n - r:
-        if r == 0 or (set(rest) <= set(cols.involved.tolist()) and _regular(cols, rows, rest, rank_tol)):
+        if r == 0 or (set(rest) <= involved and _regular(cols, rows, rest, rank_tol)):
             return split(rest)
         problem = f"the dependent block is singular with {', '.join(independent)} independent"
     elif len(user) == n - m or r < m:
@@ -170,11 +166,10 @@ def partition(
         raise MethodError(f"expected {n - r} independent coordinates, received {len(user)}: {independent}")
     if on_singular == "raise":
         raise SingularConfigurationError(problem + "; pass on_singular='reselect' to choose them anew")
-    reselected = True
     # keep the user's coordinates independent where possible: pick dependents among the others first
     if cols.dense is not None:
-        rest_local = [int(np.searchsorted(cols.involved, j)) for j in rest if j in set(cols.involved.tolist())]
+        rest_local = [int(np.searchsorted(cols.involved, j)) for j in rest if j in involved]
         rr, piv = _pivoted_rank(cols.dense[np.ix_(list(rows), rest_local)], rank_tol)
         if rr == r:
-            return split(cols.full([rest_local[int(i)] for i in piv[:r]]))
-    return split(auto_dep)
+            return split(cols.full([rest_local[int(i)] for i in piv[:r]]), reselected=True)
+    return split(auto_dep, reselected=True)
