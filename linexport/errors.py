@@ -88,7 +88,8 @@ class Note:
     kind : str
         A stable, machine-readable tag, e.g. ``"singular-configuration"``,
         ``"reselected-coordinates"``, ``"reduction-fallback"``,
-        ``"penalty-mass"``, ``"separation"``, ``"moving-point"``.
+        ``"penalty-mass"``, ``"separation"``, ``"moving-point"``, ``"accuracy"``,
+        ``"ill-conditioned"``.
     message : str
         What happened and, where it applies, what to change.
     """
