@@ -43,6 +43,9 @@ BOUND_WARN = 1e-4
 #: (near the four-bar's singular configuration the change is far from linear in the error: at a tilt of 1e-8
 #: the true error was 0.21, twice the change, 0.09, of a first-order shift).
 PROPAGATION_SAFETY = 4.0
+#: A penalty equilibrium's correction is propagated as a directional derivative over this step relative to
+#: ‖q‖ (large beside rounding, small enough to stay first order).
+DIRECTIONAL_STEP = 1e-7
 _FORMULAS = ("auto", "general")
 _SOLVERS = ("auto", "qz", "shift-invert", "eigh")
 
@@ -204,9 +207,19 @@ def _bounds(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
     op = terms.operating_point
 
     def change(shift) -> np.ndarray:
-        """First-order change of the physical eigenvalues when q moves by ``shift``."""
+        """First-order change of the physical eigenvalues when q moves by ``shift``.
+
+        At a penalty equilibrium the correction lies along Φ_q and below an ulp of q (so q + shift would
+        round back to q) while α ω² turns it into a change of the penalty forces, the geometric stiffness
+        they give and so the eigenvalues; there it is taken as a directional derivative, over a step
+        scaled up to :data:`DIRECTIONAL_STEP` of ‖q‖ and back down (first order either way).
+        """
+        size = float(np.linalg.norm(shift, np.inf))
+        scale = 1.0
+        if op.kind == "penalty" and 0 < size < DIRECTIONAL_STEP * max(float(np.linalg.norm(op.q, np.inf)), 1.0):
+            scale = DIRECTIONAL_STEP * max(float(np.linalg.norm(op.q, np.inf)), 1.0) / size
         try:
-            other = meth.terms(mech, dataclasses.replace(op, q=op.q + shift), opts, general)
+            other = meth.terms(mech, dataclasses.replace(op, q=op.q + scale * shift), opts, general)
         except LinexportError:
             other = None
         if other is None or other.constraint_rank != terms.constraint_rank:
@@ -214,7 +227,7 @@ def _bounds(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
         E2, A2, _ = meth.pencil(other)
         dA, dE = A2 - A, E2 - E
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.abs(np.sum(Wc * (dA @ V - (dE @ V) * spec.physical[None, :]), axis=0)) / denom
+            return np.abs(np.sum(Wc * (dA @ V - (dE @ V) * spec.physical[None, :]), axis=0)) / denom / scale
 
     propagated = np.zeros(spec.physical.size)
     if op.correction is not None and np.any(op.correction):
