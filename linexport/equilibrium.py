@@ -167,6 +167,31 @@ def constraint_rank(phi_q, rank_tol: float) -> int:
     return int(np.sum(s > rank_tol * s[0])) if s.size and s[0] > 0 else 0
 
 
+#: Rows of Φ_q dependent to this relative size at the initial guess are redundant (dropped from Newton's
+#: system): exact redundancy (Bricard's loop at a consistent guess: 1e-16), not a near-singular configuration
+#: (a tilt of 1e-9 from the four-bar's singular one: 1e-9), whose rank the bounds must judge instead.
+REDUNDANT_TOL = 1e-12
+
+
+def independent_constraints(phi_q, rank_tol: float) -> np.ndarray:
+    """Indices (ascending) of a maximal set of independent rows of Φ_q, by QR with column pivoting of Φ_qᵀ
+    (all rows above :data:`~linexport.matrices.DENSE_MAX`, or where Φ_q has full row rank).
+
+    Constraints redundant everywhere (Bricard's loop, shared equations) make the Newton matrix of the
+    equilibrium singular in λ; Newton runs on these rows and the multipliers of all rows are then the
+    minimum-norm ones.
+    """
+    m = phi_q.shape[0]
+    if m == 0 or not use_dense(m):
+        return np.arange(m)
+    G = to_dense(to_csc(phi_q))
+    with one_blas_thread():
+        _, R, piv = sla.qr(G.T, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    rank = int(np.sum(d > rank_tol * d[0])) if d.size and d[0] > 0 else 0
+    return np.arange(m) if rank == m else np.sort(piv[:rank])
+
+
 def min_norm_multipliers(phi_q, rhs: np.ndarray, rank_tol: float) -> np.ndarray:
     """λ of minimum norm among the least-squares solutions of Φ_qᵀλ = rhs.
 
@@ -477,20 +502,25 @@ def static_equilibrium(
     def terms(q, lam):
         return first_order_terms(mech, q, zero, uu, t, lam)
 
-    def residual(x):
-        q, lam = x[:n], x[n:]
-        T = terms(q, lam)
-        res = np.concatenate([T.f - T.phi_q.T @ lam, T.phi])
-        J = block([[T.f_q - T.H, -T.phi_q.T], [T.phi_q, None]])
-        return res, J
-
     q0 = mech.guess(q_guess)
     T0 = terms(q0, np.zeros(m))
     if not all(np.all(np.isfinite(a)) for a in (T0.f, T0.f_q.data, T0.phi, T0.phi_q.data)):
         raise ConvergenceError(f"static equilibrium of {mech.name!r}: the model evaluates to non-finite values "
                                "at the initial guess")
+    rows = independent_constraints(T0.phi_q, REDUNDANT_TOL)  # redundant constraints left out of Newton's system
+
+    def residual(x):
+        q, lam = x[:n], np.zeros(m)
+        lam[rows] = x[n:]
+        T = terms(q, lam)
+        G = T.phi_q[rows] if rows.size < m else T.phi_q
+        res = np.concatenate([T.f - G.T @ x[n:], T.phi[rows]])
+        J = block([[T.f_q - T.H, -G.T], [G, None]])
+        return res, J
+
     lam0 = min_norm_multipliers(T0.phi_q, T0.f, rank_tol)
     fscale, cscale = equation_scales(T0, q0, lam0)
+    lam0, cscale = lam0[rows] if rows.size < m else lam0, cscale[rows]
     qscale = np.linalg.norm(q0, np.inf) or 1.0
     what = f"static equilibrium of {mech.name!r}"
     try:
