@@ -1,0 +1,248 @@
+"""The multibody builder and the benchmark gallery built with it.
+
+References: the hand-written gallery four-bar (a model written independently of the builder) and its
+mpmath closed form; the independent minimal-coordinate closed forms of tests/closed_forms_mbs.py (cart-pole,
+slider-crank, Bricard); the MBS benchmark library's published A01 trajectory (shared/mbs-benchmarks).
+"""
+
+import importlib.util
+import math
+import pathlib
+
+import casadi as ca
+import closed_forms_mbs as cf
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import linexport as lx
+from linexport import multibody as mb
+from linexport.models import bricard, cartpole, flyball, fourbar, pendulum, slider_crank
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+A01 = ROOT.parent / "shared" / "mbs-benchmarks" / "A01_reference_P1.txt"
+spec = importlib.util.spec_from_file_location("fourbar_builder", ROOT / "examples" / "fourbar_builder.py")
+example = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(example)
+
+
+def eig(mech, op, method):
+    lin = lx.linearize(mech, op, method)
+    s = lin.eigenvalues()
+    order = np.lexsort((s.real, np.round(s.imag, 8)))
+    return s[order], lin.eigenvalue_bounds[order], lin
+
+
+@pytest.mark.parametrize("N", [1, 5, 20])
+def test_builder_fourbar_equals_the_hand_written_one(N):
+    built, hand = example.fourbar(N), fourbar.build(N=N)
+    assert built.n == hand.n and built.m == hand.m
+    op_b, op_h = lx.static_equilibrium(built), lx.static_equilibrium(hand)
+    assert np.max(np.abs(op_b.q - op_h.q)) < 1e-12
+    for method in lx.METHODS:
+        (sb, bb, _), (sh, bh, _) = eig(built, op_b, method), eig(hand, op_h, method)
+        tol = 1e-12 if method != "ucs" else bb + bh  # UCS: its conditioning (α M) turns M's last ulp into 2e-8
+        assert np.all(np.abs(sb - sh) <= tol), method
+
+
+def test_builder_fourbar_singular_case_behaves_as_the_hand_written_one():
+    kw = dict(k=0.0, gx=9.81, gy=0.0)
+    built, hand = example.fourbar(1, phi_guess=0.1).with_parameters(**kw), fourbar.build(N=1, phi_guess=0.1, **kw)
+    op_b, op_h = lx.static_equilibrium(built), lx.static_equilibrium(hand)
+    assert abs(op_b.q[-1]) < 1e-12 and abs(op_h.q[-1]) < 1e-12  # φ = 0: Φ_q loses rank
+    for method in lx.METHODS:
+        lb = lx.linearize(built, op_b, method, independent=("phi",)) if method == "mcs" else lx.linearize(built, op_b, method)
+        lh = lx.linearize(hand, op_h, method, independent=("phi",)) if method == "mcs" else lx.linearize(hand, op_h, method)
+        assert {n.kind for n in lb.notes} == {n.kind for n in lh.notes} and "singular-configuration" in {n.kind for n in lb.notes}
+        assert lb.dof == lh.dof == 2
+        sb, sh = lb.eigenvalues(), lh.eigenvalues()
+        nearest = np.array([np.argmin(np.abs(sh - z)) for z in sb])
+        assert np.all(np.abs(sb - sh[nearest]) <= lb.eigenvalue_bounds + lh.eigenvalue_bounds[nearest] + 1e-12)
+
+
+def test_pendulum_A01_linearization_and_published_trajectory():
+    mech = pendulum.build()
+    op = lx.static_equilibrium(mech)
+    assert np.allclose(op.q, [0.0, -1.0], atol=1e-14)
+    omega = math.sqrt(9.81)  # ±i sqrt(g/L)
+    for method in lx.METHODS:
+        s, bound, lin = eig(mech, op, method)
+        err = np.abs(s - np.array([-1j, 1j]) * omega)
+        assert np.all(err <= bound) and (method == "ucs" or np.all(err < 1e-12))
+    assert lx.linearize(mech, op, "rcs").y0[mech.outputs.index("tension")] == pytest.approx(9.81, rel=1e-12)
+    # the nonlinear model against the benchmark library's reference (6 digits), released horizontal at rest:
+    # an index-1 formulation with Baumgarte stabilisation of the builder's M, f and Φ
+    g = mech.graph
+    J = ca.jacobian(g.phi, g.q)
+    gamma = -ca.jtimes(ca.mtimes(J, g.qd), g.q, g.qd) - 40 * ca.mtimes(J, g.qd) - 400 * g.phi
+    K = ca.blockcat([[g.M, J.T], [J, ca.SX(1, 1)]])
+    qdd = ca.Function("qdd", [g.q, g.qd, g.p], [ca.solve(K, ca.vertcat(g.f, gamma))[:2]])
+    p = mech.parameter_values
+    ref = np.loadtxt(A01)
+    ref = ref[ref[:, 0] <= 5.0]
+    sol = solve_ivp(lambda t, x: np.concatenate([x[2:], np.ravel(qdd(x[:2], x[2:], p))]), (0, 5.0),
+                    [-1.0, 0.0, 0.0, 0.0], method="DOP853", rtol=1e-10, atol=1e-12, t_eval=ref[:, 0])
+    assert np.max(np.abs(sol.y[:2].T - ref[:, 1:])) < 1e-5  # the file's 6 significant digits
+
+
+@pytest.mark.parametrize("upright", [True, False])
+def test_cartpole_matches_its_closed_form(upright):
+    mech = cartpole.build(b=0.3)
+    op = lx.static_equilibrium(mech, None if upright else {"T_x": 0.0, "T_y": -0.5})
+    ref = cf.cartpole(b=0.3, upright=upright, s=0.7 + 2.0j)
+    exact = np.array([complex(z) for z in ref["eigenvalues"]])
+    for method in lx.METHODS:
+        s, bound, lin = eig(mech, op, method)
+        err = np.array([np.min(np.abs(exact - z)) for z in s])
+        assert np.all(err <= bound)
+        big = np.abs(s) > 1e-3  # the free cart's zero pair has √eps sensitivity, covered by its bound above
+        if method != "ucs":
+            assert np.all(err[big] < 1e-10)
+    plant = lx.linearize(mech, op, "mcs").to_statespace()
+    G = plant(0.7 + 2.0j)
+    for name in ("x", "tip_x", "theta"):
+        assert G[mech.outputs.index(name), 0] == pytest.approx(complex(ref["G"][name]), rel=1e-10)
+
+
+def test_slider_crank_matches_its_closed_form():
+    mech = slider_crank.build(c=2.0)
+    op = lx.static_equilibrium(mech)
+    ref = cf.slider_crank(c=2.0, s=1.0 + 3.0j)
+    lin = lx.linearize(mech, op, "mcs")
+    assert lin.y0[mech.outputs.index("theta")] == pytest.approx(float(ref["theta"]), abs=1e-12)
+    assert lin.y0[mech.outputs.index("x_B")] == pytest.approx(float(ref["x_B"]), abs=1e-12)
+    exact = np.array([complex(z) for z in ref["eigenvalues"]])
+    for method in lx.METHODS:
+        s, bound, _ = eig(mech, op, method)
+        err = np.array([np.min(np.abs(exact - z)) for z in s])
+        assert np.all(err <= bound) and (method == "ucs" or np.all(err < 1e-10))
+    G = lin.to_statespace()(1.0 + 3.0j)
+    for name in ("x_B", "theta"):
+        assert G[mech.outputs.index(name), 0] == pytest.approx(complex(ref["G"][name]), rel=1e-10)
+
+
+def test_bricard_has_one_degree_of_freedom_by_every_method():
+    mech = bricard.build()
+    assert mech.n == mech.m == 24  # Grübler: no mobility
+    op = lx.static_equilibrium(mech)
+    assert op.constraint_rank == 23  # one closure equation redundant everywhere
+    ref = cf.bricard()
+    P3 = [op.q[mech.index(f"P3_{a}")] for a in "xyz"]
+    assert np.allclose(P3, [float(x) for x in ref["P3"]], atol=1e-12)
+    exact = np.array([complex(z) for z in ref["eigenvalues"]])
+    for method in lx.METHODS:
+        s, bound, lin = eig(mech, op, method)
+        assert lin.dof == 1 and s.size == 2
+        err = np.array([np.min(np.abs(exact - z)) for z in s])
+        assert np.all(err <= bound) and (method == "ucs" or np.all(err < 1e-10))
+
+
+@pytest.mark.parametrize("free", [0, 1])
+def test_flyball_relative_equilibrium_agrees_across_methods(free):
+    mech = flyball.build(free=free)
+    op = lx.static_equilibrium(mech)
+    # the balls swing out and lift the slider: the rotation is balanced by the springs and gravity
+    height = lx.linearize(mech, op, "rcs").y0[mech.outputs.index("height")]
+    assert 0.5 < height < 1.0
+    spectra = {m: eig(mech, op, m) for m in lx.METHODS}
+    dof = 4 if free else 3
+    for method, (s, bound, lin) in spectra.items():
+        assert lin.dof == dof and s.size == 2 * dof
+    s_r, b_r, _ = spectra["rcs"]
+    for method in ("mcs", "ucs"):
+        s, b, _ = spectra[method]
+        assert np.all(np.array([np.min(np.abs(s_r - z)) for z in s]) <= b + b_r)
+    if free:  # the free spin: a double zero eigenvalue (its bound says it is only known to √eps)
+        assert np.sum(np.abs(s_r) < 1e-3) == 2
+
+
+def test_rotating_frame_forces_match_finite_differences():
+    mech = flyball.build(free=1)
+    g = mech.graph
+    f = ca.Function("f", [g.q, g.qd, g.p], [g.f])
+    fq = ca.Function("fq", [g.q, g.qd, g.p], [ca.jacobian(g.f, g.q), ca.jacobian(g.f, g.qd)])
+    rng = np.random.default_rng(1)
+    q, qd, p = mech.q_guess + 0.01 * rng.normal(size=mech.n), rng.normal(size=mech.n), mech.parameter_values
+    A, B = (np.array(x) for x in fq(q, qd, p))
+    h = 1e-6
+    for k in rng.choice(mech.n, 6, replace=False):
+        e = np.zeros(mech.n)
+        e[k] = h
+        dq = (np.array(f(q + e, qd, p)) - np.array(f(q - e, qd, p))).ravel() / (2 * h)
+        dqd = (np.array(f(q, qd + e, p)) - np.array(f(q, qd - e, p))).ravel() / (2 * h)
+        assert np.allclose(A[:, k], dq, rtol=1e-6, atol=1e-6 * np.abs(A).max())
+        assert np.allclose(B[:, k], dqd, rtol=1e-6, atol=1e-6 * np.abs(B).max())
+
+
+def test_rotating_frame_centrifugal_force_on_a_point_mass():
+    # a free point mass at radius r in a frame turning at Ω about z: f = m Ω² r outwards (no gravity)
+    b = mb.Spatial("spinner")
+    P = b.point("P", (0.5, 0, 0))
+    b.point_mass("mass", P, mass=2.0)
+    b.rotating_frame(3.0)
+    mech = b.build()
+    fun = ca.Function("f", [mech.graph.q, mech.graph.qd], [mech.graph.f])
+    assert np.allclose(np.ravel(fun([0.5, 0, 0], [0, 0, 0])), [2.0 * 9.0 * 0.5, 0, 0])
+    assert np.allclose(np.ravel(fun([0, 0, 0], [1.0, 0, 0])), [0, -2 * 2.0 * 3.0 * 1.0, 0])  # Coriolis −2mΩ×v
+
+
+def test_names_follow_the_users_names():
+    mech = cartpole.build()
+    assert mech.coordinates == ("C_x", "C_y", "T_x", "T_y", "x")
+    assert mech.inputs == ("F",) and mech.outputs == ("x", "theta", "tip_x")
+    assert [p.name for p in mech.parameters] == ["m_cart", "m_pole", "L", "g", "b"]
+
+
+def _pendulum_builder():
+    b = mb.Planar("p")
+    O, P = b.ground("O", (0, 0)), b.point("P", (1, 0))
+    return b, O, P
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda b, O, P: b.body("empty", [], mass=1.0), "body 'empty': expected at least one point"),
+    (lambda b, O, P: b.rod("rod", O, P, mass=0.0), "body 'rod': mass must be positive, received 0"),
+    (lambda b, O, P: b.body("bar", [O, P], mass=1.0, inertia=-1.0), "body 'bar': moment of inertia must be ≥ 0"),
+    (lambda b, O, P: b.body("bar", [O, "Q"], mass=1.0), "body 'bar': unknown point or vector 'Q'"),
+    (lambda b, O, P: b.revolute("hinge", "Q", "ground", "bar"), "unknown body 'bar'"),
+    (lambda b, O, P: (b.point_mass("bob", P, mass=1.0), b.revolute("hinge", O, "ground", "bob")),
+     "joint 'hinge': point 'O' is not a point of body 'bob'"),
+    (lambda b, O, P: b.point("O", (0, 1)), "point 'O': the name is taken already"),
+    (lambda b, O, P: b.point("Q", (0, 1, 2)), "point 'Q': expected 2 components, received 3"),
+])
+def test_bad_models_get_errors_naming_the_body_or_joint(make, match):
+    b, O, P = _pendulum_builder()
+    with pytest.raises(lx.ModelError, match=match):
+        make(b, O, P)
+
+
+def test_a_mechanism_without_mobility_or_with_an_inconsistent_reference_is_refused():
+    b, O, P = _pendulum_builder()
+    b.point_mass("bob", P, mass=1.0)
+    b.link("link", O, P)
+    b.constraint("stop", b.position(P)[1])  # y = 0 as well: no motion left
+    with pytest.raises(lx.ModelError, match="no degrees of freedom"):
+        b.build()
+    b, O, P = _pendulum_builder()
+    b.point_mass("bob", P, mass=1.0)
+    b.link("link", O, P, length=2.0)  # P is 1 m from O in the reference configuration
+    with pytest.raises(lx.ModelError, match="reference configuration violates joint link"):
+        b.build()
+    s = mb.Spatial("s")
+    with pytest.raises(lx.ModelError, match="expected a unit vector"):
+        s.vector("u", (1, 1, 0))
+    s.point("A", (0, 0, 0))
+    s.point("B", (1, 0, 0))
+    with pytest.raises(lx.ModelError, match="needs 3 independent directions"):
+        s.body("plate", ["A", "B"], mass=1.0, inertia=np.eye(3))
+    with pytest.raises(lx.ModelError, match="not that of a mass distribution"):
+        s.vector("u", (0, 1, 0))
+        s.vector("w", (0, 0, 1))
+        s.body("box", ["A", "B", "u", "w"], mass=1.0, inertia=np.diag([1.0, 1.0, 3.0]))
+
+
+def test_one_build_serves_every_parameter_value():
+    mech = pendulum.build()
+    op = lx.static_equilibrium(mech.with_parameters(L=2.0, g=4.0))
+    s = lx.linearize(mech.with_parameters(L=2.0, g=4.0), op, "rcs").eigenvalues()
+    assert np.allclose(np.abs(s), math.sqrt(4.0 / 2.0), rtol=1e-12)
