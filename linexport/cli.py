@@ -2,8 +2,8 @@
 
 Commands
 --------
-``linexport models``
-    The gallery models and their parameters.
+``linexport models [--json]``
+    The gallery models, then the entry-point models, and their parameters.
 ``linexport linearize MODEL -p NAME=VALUE ... --method mcs|rcs|ucs|all [--json]``
     Static equilibrium and linearization; ``--json`` prints one object
     (documented in the README): ``model``, ``parameters``, ``equilibrium``
@@ -12,6 +12,11 @@ Commands
     The paper's Tables 1-5 and the singular case beside ours.
 ``linexport bench [--large] [--plot DIR] [--json]``
     Run time against error, with the peers, and the scaling in n (see ``linexport.bench``).
+
+MODEL (``linearize``, ``export``, ``stress``) is whatever
+:func:`linexport.models.resolve` accepts: a gallery model, an entry-point
+model, ``module:function`` or ``path/to/file.py:function``; :func:`_model`
+is every command's one way to it.
 
 Errors print one line on stderr and exit with status 1 (2 for usage errors,
 3 for an unexpected internal error, which is a bug to report).
@@ -31,8 +36,9 @@ import numpy as np
 
 from . import models as gallery
 from .equilibrium import static_equilibrium
-from .errors import ExportError, LinexportError, LinexportWarning, MethodError, ParameterError
+from .errors import ExportError, LinexportError, LinexportWarning, MethodError, ModelClashWarning, ParameterError
 from .linearize import get_method, linearize, methods
+from .model import Mechanism
 from .progress import progress_bar, terminal
 from .version import __version__
 
@@ -83,9 +89,26 @@ def _method_options(method: str, given: dict[str, str]) -> dict:
     return out
 
 
-def _linearize(args) -> dict:
+def _model(args) -> tuple[gallery.Model, Mechanism]:
+    """The model named by MODEL and its mechanism built from the -p values: how every command gets them.
+
+    A ModelClashWarning (an entry point named like a gallery model) is printed as a note on stderr; other
+    warnings raised on loading a user's module go on as they would.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ModelClashWarning)
+        model = gallery.resolve(args.model)
+    for w in caught:
+        if issubclass(w.category, ModelClashWarning):
+            print(f"linexport: note: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
-    mech = gallery.build(args.model, **params)
+    return model, model.build(**params)
+
+
+def _linearize(args) -> dict:
+    model, mech = _model(args)
     chosen = methods() if args.method == "all" else (args.method,)
     given = _pairs(args.option, "--option")
     known = {f.name for m in chosen for f in fields(get_method(m).Options)}
@@ -96,7 +119,7 @@ def _linearize(args) -> dict:
     guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
     bar = progress_bar(1 + len(chosen), "linearize", terminal() and not args.json)
     bar.set_postfix_str("equilibrium")
-    op = static_equilibrium(mech, gallery.guess(args.model, mech, guess))
+    op = static_equilibrium(mech, model.guess(mech, guess))
     bar.update()
     doc = {
         "model": mech.name,
@@ -139,10 +162,9 @@ def _export(args) -> tuple[str, list]:
 
     from .export import export, metadata
 
-    params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
-    mech = gallery.build(args.model, **params)
+    model, mech = _model(args)
     guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
-    op = static_equilibrium(mech, gallery.guess(args.model, mech, guess))
+    op = static_equilibrium(mech, model.guess(mech, guess))
     given = _pairs(args.option, "--option")
     path = pathlib.Path(args.output)
     if args.nonlinear:
@@ -236,14 +258,52 @@ def _print_linearize(doc: dict) -> None:
             print(f"     note: {note['message']}")
 
 
+#: The last lines of 'linexport models': the models it cannot list, and how to use them.
+OWN_MODELS = ("your own models: MODEL may also be module:function or path/to/file.py:function, a function\n"
+              "returning a linexport.Mechanism; packages add models with entry points in the group "
+              f"{gallery.ENTRY_POINT_GROUP}")
+
+
+def _bound(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def _model_doc(entry) -> dict:
+    """A catalog entry (Model or Unavailable) as written by 'linexport models --json'."""
+    if isinstance(entry, gallery.Unavailable):
+        return {"name": entry.name, "source": entry.source, "reason": entry.reason}
+    return {
+        "name": entry.name, "description": entry.description, "source": entry.source, "origin": entry.origin,
+        "structure": [{"name": key, "type": kind.__name__, "default": default, "description": text}
+                      for key, (kind, default, text) in entry.structure.items()],
+        "keywords": list(entry.keywords),
+        "parameters": None if entry.parameters is None else [
+            {"name": p.name, "default": p.default, "description": p.description, "lower": _bound(p.lower),
+             "upper": _bound(p.upper), "positive": p.positive} for p in entry.parameters],
+    }
+
+
 def _models(args) -> None:
-    for name in gallery.available():
-        mod = gallery.get(name)
-        print(f"{name}: {mod.DESCRIPTION}")
-        for key, (kind, default, text) in mod.STRUCTURE.items():
+    entries = gallery.catalog()
+    if args.json:
+        docs = [_model_doc(e) for e in entries]
+        print(json.dumps({"models": [d for d in docs if "reason" not in d],
+                          "unavailable": [d for d in docs if "reason" in d]}, indent=1))
+        return
+    for entry in entries:
+        if isinstance(entry, gallery.Unavailable):
+            print(f"{entry.name}: unavailable: {entry.reason}")
+            continue
+        where = "" if entry.source == "gallery" else f" ({entry.source}: {entry.origin})"
+        print(f"{entry.name}: {entry.description or '(no description)'}{where}")
+        for key, (kind, default, text) in entry.structure.items():
             print(f"    {key:<8} {kind.__name__:<6} default {default:<10g} {text}")
-        for p in mod.PARAMETERS:
+        if entry.parameters is None:
+            passed = f"keyword arguments {', '.join(entry.keywords)}; " if entry.keywords else ""
+            print(f"    {passed}parameters: those of the mechanism it returns")
+        for p in entry.parameters or ():
             print(f"    {p.name:<8} {'float':<6} default {p.default:<10g} {p.description}")
+    print(OWN_MODELS)
 
 
 class _Help(argparse.RawDescriptionHelpFormatter):
@@ -271,14 +331,22 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"linexport {__version__}")
     ap.add_argument("--traceback", action="store_true", help="show Python tracebacks on errors")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    sub.add_parser("models", formatter_class=_Help, help="list the gallery models and their parameters",
-                   description="The gallery models with their structural options and parameters (name, default, "
-                               "meaning and unit).", epilog=_examples("linexport models"))
+    mp = sub.add_parser("models", formatter_class=_Help, help="list the models and their parameters",
+                        description="The gallery models, then the models installed packages register with entry "
+                                    "points (group linexport.models; one that cannot be loaded is listed with "
+                                    "its error), with their structural options and parameters (name, default, "
+                                    "meaning and unit). Every command also takes MODEL as module:function or "
+                                    "path/to/file.py:function, a function returning a linexport.Mechanism.",
+                        epilog=_examples("linexport models", "linexport models --json"))
+    mp.add_argument("--json", action="store_true", help="print one JSON object instead of the list")
+    model_help = (f"gallery model ({', '.join(models_)}), entry-point model (see 'linexport models'), or "
+                  "module:function (also path/to/file.py:function) returning a linexport.Mechanism")
 
     def model_options(sp, method_default, method_choices, method_help):
-        sp.add_argument("model", metavar="MODEL", help=f"gallery model, one of: {', '.join(models_)}")
+        sp.add_argument("model", metavar="MODEL", help=model_help)
         sp.add_argument("-p", "--param", action="append", metavar="NAME=VALUE",
-                        help="model parameter or structural option, repeatable (see 'linexport models')")
+                        help="model parameter or structural option, repeatable (see 'linexport models'); for "
+                             "module:function, a keyword argument of the function or a parameter of its mechanism")
         sp.add_argument("--method", default=method_default, choices=method_choices, help=method_help)
         sp.add_argument("-O", "--option", action="append", metavar="NAME=VALUE",
                         help="method option, repeatable: the fields of lx.MCSOptions (independent, basis, "
@@ -289,8 +357,8 @@ def _parser() -> argparse.ArgumentParser:
                              "linkage at that angle)")
 
     lp = sub.add_parser(
-        "linearize", formatter_class=_Help, help="static equilibrium and linearization of a gallery model",
-        description="Find the static equilibrium of a gallery model and linearize it; print the equilibrium, "
+        "linearize", formatter_class=_Help, help="static equilibrium and linearization of a model",
+        description="Find the static equilibrium of a model and linearize it; print the equilibrium, "
                     "its stability and the physical eigenvalues of each method.",
         epilog=_examples("linexport linearize fourbar -p N=5 -p c=1 --method all",
                          "linexport linearize fourbar -p N=1 -p k=0 -p gx=9.81 -p gy=0 --guess phi=0.1 "
@@ -316,8 +384,8 @@ def _parser() -> argparse.ArgumentParser:
 
     ep = sub.add_parser(
         "export", formatter_class=_Help,
-        help="linearize a gallery model and write it as .mat, .npz or an FMI 3.0 FMU",
-        description="Linearize a gallery model and write the plant (state space, descriptor, modal ROM or "
+        help="linearize a model and write it as .mat, .npz or an FMI 3.0 FMU",
+        description="Linearize a model and write the plant (state space, descriptor, modal ROM or "
                     "discretised) to .mat or .npz, or as an FMI 3.0 model-exchange FMU; --nonlinear writes the "
                     "nonlinear mechanism (the penalty ODE of Eq. 12) as an FMU.",
         epilog=_examples("linexport export fourbar -p N=5 --method rcs -o plant.mat",
@@ -352,7 +420,7 @@ def _parser() -> argparse.ArgumentParser:
                     "any case disagrees beyond them.",
         epilog=_examples("linexport stress fourbar -p N=5", "linexport stress flexible_pendulum -p n_p=4 --json",
                          "linexport stress fourbar --samples 20 --seed 3"))
-    sp.add_argument("model", metavar="MODEL", help=f"gallery model, one of: {', '.join(models_)}")
+    sp.add_argument("model", metavar="MODEL", help=model_help)
     sp.add_argument("-p", "--param", action="append", metavar="NAME=VALUE", help="model parameter, repeatable")
     sp.add_argument("--samples", type=int, default=5, help="random parameter sets")
     sp.add_argument("--seed", type=int, default=0, help="seed of the random parameter sets")
@@ -434,8 +502,7 @@ def _run(args) -> int:
         elif args.command == "stress":
             from .stress import format_stress, stress
 
-            params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
-            res = stress(gallery.build(args.model, **params), samples=max(0, args.samples), seed=args.seed,
+            res = stress(_model(args)[1], samples=max(0, args.samples), seed=args.seed,
                          show_progress=terminal() and not args.json, large=args.large)
             print(json.dumps(res, indent=1)) if args.json else print(format_stress(res))
             if res["failures"]:

@@ -30,6 +30,7 @@ __all__ = [
     "LinexportWarning",
     "FallbackWarning",
     "AccuracyWarning",
+    "ModelClashWarning",
     "Note",
     "note",
 ]
@@ -77,6 +78,14 @@ class FallbackWarning(LinexportWarning):
 
 class AccuracyWarning(LinexportWarning):
     """The result is likely to have lost digits (ill-conditioning, penalty scaling, poor separation)."""
+
+
+class ModelClashWarning(LinexportWarning):
+    """An entry-point model is not used: its name is the gallery's (or an earlier entry point's).
+
+    It concerns no result, so it has no :class:`Note`; ``linexport models``
+    lists the unused entry point with this reason.
+    """
 
 
 @dataclass(frozen=True)
