@@ -45,7 +45,7 @@ def model() -> Planar:
     bld.revolute("hinge", C, "cart", "pole")
     bld.gravity((0, -g))
     bld.force(C, (F - b * bld.velocity(C)[0], 0))
-    bld.output("x", bld.angle("x"))  # the slide coordinate
+    bld.output("x", bld.coordinate("x"))  # the slide coordinate
     bld.output("theta", bld.angle("pole") - math.pi / 2)
     bld.output("tip_x", bld.position(T)[0])
     return bld

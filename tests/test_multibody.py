@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 
 import linexport as lx
 from linexport import multibody as mb
-from linexport.models import bricard, cartpole, flyball, fourbar, pendulum, slider_crank
+from linexport.models import andrews, bricard, cartpole, flyball, fourbar, pendulum, slider_crank
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 A01 = ROOT.parent / "shared" / "mbs-benchmarks" / "A01_reference_P1.txt"
@@ -72,17 +72,71 @@ def test_pendulum_A01_linearization_and_published_trajectory():
     assert lx.linearize(mech, op, "rcs").y0[mech.outputs.index("tension")] == pytest.approx(9.81, rel=1e-12)
     # the nonlinear model against the benchmark library's reference (6 digits), released horizontal at rest:
     # an index-1 formulation with Baumgarte stabilisation of the builder's M, f and Φ
-    g = mech.graph
-    J = ca.jacobian(g.phi, g.q)
-    gamma = -ca.jtimes(ca.mtimes(J, g.qd), g.q, g.qd) - 40 * ca.mtimes(J, g.qd) - 400 * g.phi
-    K = ca.blockcat([[g.M, J.T], [J, ca.SX(1, 1)]])
-    qdd = ca.Function("qdd", [g.q, g.qd, g.p], [ca.solve(K, ca.vertcat(g.f, gamma))[:2]])
-    p = mech.parameter_values
     ref = np.loadtxt(A01)
     ref = ref[ref[:, 0] <= 5.0]
-    sol = solve_ivp(lambda t, x: np.concatenate([x[2:], np.ravel(qdd(x[:2], x[2:], p))]), (0, 5.0),
-                    [-1.0, 0.0, 0.0, 0.0], method="DOP853", rtol=1e-10, atol=1e-12, t_eval=ref[:, 0])
+    sol = solve_ivp(index1(mech, 20.0), (0, 5.0), [-1.0, 0.0, 0.0, 0.0], method="DOP853", rtol=1e-10, atol=1e-12,
+                    t_eval=ref[:, 0])
     assert np.max(np.abs(sol.y[:2].T - ref[:, 1:])) < 1e-5  # the file's 6 significant digits
+
+
+def index1(mech, baumgarte: float):
+    """q̈(q, q̇) of the builder's M, f, Φ in index-1 form with Baumgarte stabilisation (an independent route
+    to the nonlinear dynamics: not linexport's linearizers)."""
+    g = mech.graph
+    J = ca.jacobian(g.phi, g.q)
+    gamma = -ca.jtimes(ca.mtimes(J, g.qd), g.q, g.qd) - 2 * baumgarte * ca.mtimes(J, g.qd) - baumgarte**2 * g.phi
+    K = ca.blockcat([[g.M, J.T], [J, ca.SX(mech.m, mech.m)]])
+    fun = ca.Function("qdd", [g.q, g.qd, g.p], [ca.solve(K, ca.vertcat(g.f, gamma))[: mech.n]])
+    p, n = mech.parameter_values, mech.n
+    return lambda t, x: np.concatenate([x[n:], np.array(fun(x[:n], x[n:], p)).ravel()])
+
+
+def index1_with_jacobian(mech, baumgarte: float):
+    """:func:`index1` and its exact Jacobian (CasADi AD of the KKT solve, as an MX graph)."""
+    g = mech.graph
+    J = ca.jacobian(g.phi, g.q)
+    gamma = -ca.jtimes(ca.mtimes(J, g.qd), g.q, g.qd) - 2 * baumgarte * ca.mtimes(J, g.qd) - baumgarte**2 * g.phi
+    kkt = ca.Function("kkt", [g.q, g.qd, g.p], [ca.blockcat([[g.M, J.T], [J, ca.SX(mech.m, mech.m)]]),
+                                                 ca.vertcat(g.f, gamma)])
+    n = mech.n
+    x, p = ca.MX.sym("x", 2 * n), ca.MX.sym("p", g.p.numel())
+    K, r = kkt(x[:n], x[n:], p)
+    xdot = ca.vertcat(x[n:], ca.solve(K, r)[:n])
+    fun = ca.Function("ode", [x, p], [xdot, ca.jacobian(xdot, x)])
+    pv = mech.parameter_values
+    return (lambda t, y: np.array(fun(y, pv)[0]).ravel()), (lambda t, y: np.array(fun(y, pv)[1]))
+
+
+@pytest.mark.slow
+def test_andrews_A03_reaches_the_test_sets_reference_state():
+    """The IVP Test Set's reference at t = 0.03 s (PSIDE, tol 1e-14): the joint points from its angles."""
+    mech = andrews.build()
+    sol = solve_ivp(index1(mech, 1e4), (0, 0.03), np.concatenate([mech.q_guess, np.zeros(mech.n)]),
+                    method="DOP853", rtol=1e-12, atol=1e-14)
+    q = sol.y[: mech.n, -1]
+    ref = andrews.points((15.81077119629904, -15.75637105984298, 0.04082224013073101, -0.5347301163226948,
+                          0.5244099658805304, 0.5347301163226948, 1.048080741042263))
+    for name, point in ref.items():  # measured: within 8e-12 m (the links are 7-40 mm)
+        i = mech.index(f"{name}_x")
+        assert np.max(np.abs(q[i : i + 2] - point)) < 1e-9, name
+
+
+def test_andrews_A03_equilibrium_without_the_drive():
+    """Without the torque the Test Set's start is a static equilibrium: the compressed spring's load passes
+    through the linkage's dead point (the crank gets no torque from it), an unstable one."""
+    mech = andrews.build(mom=0.0)
+    op = lx.static_equilibrium(mech)
+    assert np.max(np.abs(op.q - mech.q_guess)) < 1e-12
+    (s_m, b_m, _), (s_r, b_r, _) = eig(mech, op, "mcs"), eig(mech, op, "rcs")
+    assert s_m.size == 2 and np.all(np.abs(s_m.imag) < 1e-9) and s_m.real.max() > 400  # a real pair: unstable
+    assert np.all(np.abs(s_m - s_r) <= b_m + b_r)
+    # the default penalty is too soft for this millimetre-scale mechanism (a clear error says so)
+    with pytest.raises(lx.ConvergenceError, match="raise alpha"):
+        lx.linearize(mech, op, "ucs")
+    alpha = lx.UCSOptions().resolved(mech, op).alpha * 1e4
+    lin = lx.linearize(mech, op, "ucs", alpha=alpha)
+    s_u = np.sort(lin.eigenvalues().real)
+    assert np.all(np.abs(s_u - np.sort(s_m.real)) <= np.sort(lin.eigenvalue_bounds) + b_m)
 
 
 @pytest.mark.parametrize("upright", [True, False])
@@ -182,8 +236,8 @@ def test_rotating_frame_centrifugal_force_on_a_point_mass():
     b.rotating_frame(3.0)
     mech = b.build()
     fun = ca.Function("f", [mech.graph.q, mech.graph.qd], [mech.graph.f])
-    assert np.allclose(np.ravel(fun([0.5, 0, 0], [0, 0, 0])), [2.0 * 9.0 * 0.5, 0, 0])
-    assert np.allclose(np.ravel(fun([0, 0, 0], [1.0, 0, 0])), [0, -2 * 2.0 * 3.0 * 1.0, 0])  # Coriolis −2mΩ×v
+    assert np.allclose(np.array(fun([0.5, 0, 0], [0, 0, 0])).ravel(), [2.0 * 9.0 * 0.5, 0, 0])
+    assert np.allclose(np.array(fun([0, 0, 0], [1.0, 0, 0])).ravel(), [0, -2 * 2.0 * 3.0 * 1.0, 0])  # Coriolis −2mΩ×v
 
 
 def test_names_follow_the_users_names():
@@ -241,8 +295,122 @@ def test_a_mechanism_without_mobility_or_with_an_inconsistent_reference_is_refus
         s.body("box", ["A", "B", "u", "w"], mass=1.0, inertia=np.diag([1.0, 1.0, 3.0]))
 
 
+def test_the_mistakes_a_newcomer_made_are_named():
+    b, O, P = _pendulum_builder()
+    b.point("Q", (2, 0))  # in no body: a coordinate without inertia (RCS had returned wrong eigenvalues)
+    b.point_mass("bob", P, mass=1.0)
+    b.link("link", O, P)
+    with pytest.raises(lx.ModelError, match="Q belong.s. to no body"):
+        b.build()
+    b, O, P = _pendulum_builder()
+    b.point_mass("bob", P, mass=1.0)
+    b.link("link", O, P)
+    F = b.input("F")
+    b.force(P, (F, 0))
+    b.output("F", b.position(P)[0])
+    with pytest.raises(lx.ModelError, match="output.s. F are named like an input"):
+        b.build()
+    with pytest.raises(lx.ModelError, match="gravity is set already"):
+        b.gravity((0, -9.81))
+        b.gravity((0, -9.81))
+    with pytest.raises(lx.ModelError, match="torque: 'motr' is not a revolute joint or body; revolute joints: .none."):
+        b.torque("motr", 1.0)
+    s = mb.Spatial("u")
+    O3, ex = s.ground("O", (0, 0, 0)), s.ground_vector("ex", (1, 0, 0))
+    A, u1, w1 = s.point("A", (0, 0, -1)), s.vector("u1", (1, 0, 0)), s.vector("w1", (0, 1, 0))
+    s.body("link", [O3, A, u1, w1], mass=1.0, com=(0, 0, -0.5), inertia=np.diag([0.1, 0.1, 0.0]))
+    with pytest.raises(lx.ModelError, match="vectors 'ex' and 'u1' are parallel"):
+        s.universal("top", O3, ex, u1, "ground", "link")
+
+
 def test_one_build_serves_every_parameter_value():
     mech = pendulum.build()
     op = lx.static_equilibrium(mech.with_parameters(L=2.0, g=4.0))
     s = lx.linearize(mech.with_parameters(L=2.0, g=4.0), op, "rcs").eigenvalues()
     assert np.allclose(np.abs(s), math.sqrt(4.0 / 2.0), rtol=1e-12)
+
+
+@pytest.mark.parametrize("tau, expected", [((0, 0, 0.6), {"u_y": 2.0, "v_x": -2.0}), ((0.3, 0, 0), {"v_z": 3.0, "w_y": -3.0})])
+def test_body_torque_gives_euler_angular_acceleration(tau, expected):
+    # a free box at rest, principal inertias 0.1, 0.2, 0.3: angular acceleration τ_i / I_i, ë_k = α × e_k
+    b = mb.Spatial("spin")
+    O, u, v, w = b.point("O", (0, 0, 0)), b.vector("u", (1, 0, 0)), b.vector("v", (0, 1, 0)), b.vector("w", (0, 0, 1))
+    b.body("box", [O, u, v, w], mass=2.0, inertia=np.diag([0.1, 0.2, 0.3]))
+    b.body_torque("box", tau)
+    mech = b.build()
+    qdd = dict(zip(mech.coordinates, lx.operating_point(mech, mech.q_guess).qdd))
+    for name, value in qdd.items():
+        assert value == pytest.approx(expected.get(name, 0.0), abs=1e-12), name
+
+
+def test_torsion_spring_and_nonlinear_spring_laws():
+    # a uniform rod hanging from a hinge with a torsion spring k: s² = −(k + m g L/2) / (m L²/3)
+    b = mb.Planar("torsion")
+    O, P = b.ground("O", (0, 0)), b.point("P", (0, -1.0))
+    b.rod("rod", O, P, mass=2.0)
+    b.revolute("hinge", O, "ground", "rod")
+    b.torsion_spring("spring", "hinge", k=5.0, c=0.0)
+    b.gravity((0, -9.81))
+    mech = b.build()
+    s = lx.linearize(mech, lx.static_equilibrium(mech), "mcs").eigenvalues()
+    assert np.allclose(np.abs(s), math.sqrt((5.0 + 2.0 * 9.81 / 2) / (2.0 / 3)), rtol=1e-12)
+    # a point mass on a hardening spring T = k1 (ℓ − ℓ0) + k3 (ℓ − ℓ0)³ under gravity: stiffness k1 + 3 k3 δ²
+    b = mb.Planar("hardening")
+    A, P = b.ground("A", (0, 0)), b.point("P", (0, -1.0))
+    b.point_mass("bob", P, mass=1.0)
+    b.prismatic("slide", "ground", "bob", (0, 1))
+    b.spring("spring", A, P, law=lambda length, rate: 10.0 * (length - 1.0) + 1000.0 * (length - 1.0) ** 3)
+    b.gravity((0, -9.81))
+    mech = b.build()
+    op = lx.static_equilibrium(mech)
+    delta = -op.q[mech.index("slide")]  # 10 δ + 1000 δ³ = 9.81
+    assert 10 * delta + 1000 * delta**3 == pytest.approx(9.81, rel=1e-12)
+    s = lx.linearize(mech, op, "rcs").eigenvalues()
+    assert np.allclose(np.abs(s), math.sqrt(10 + 3000 * delta**2), rtol=1e-10)
+
+
+def test_cylindrical_joint_leaves_a_slide_and_a_turn():
+    # a box on a vertical shaft: it turns and slides along z; a spring on the slide, gravity: one oscillator
+    # s² = −k/m, and the free turn (a double zero)
+    b = mb.Spatial("cyl")
+    O, uz = b.ground("O", (0, 0, 0)), b.ground_vector("uz", (0, 0, 1))
+    Q, ux, uy = b.point("Q", (0, 0, 0.5)), b.vector("ux", (1, 0, 0)), b.vector("uy", (0, 1, 0))
+    b.body("collar", [Q, ux, uy, uz], mass=3.0, inertia=np.diag([0.1, 0.1, 0.2]))
+    b.cylindrical("sleeve", O, Q, uz, "ground", "collar")
+    b.spring("spring", O, Q, k=300.0)
+    b.gravity((0, 0, -9.81))
+    mech = b.build()
+    op = lx.static_equilibrium(mech)
+    assert op.q[mech.index("sleeve")] == pytest.approx(-3.0 * 9.81 / 300.0, rel=1e-12)
+    s = lx.linearize(mech, op, "mcs").eigenvalues()
+    assert s.size == 4 and np.sum(np.abs(s) < 1e-6) == 2
+    assert np.allclose(np.sort(np.abs(s))[2:], math.sqrt(300.0 / 3.0), rtol=1e-12)
+
+
+def test_flyball_A05_simulated_in_the_inertial_frame_matches_the_specification():
+    """The free governor released at ω = 2π (omega = 0: no rotating frame), against the A05 specification's
+    values from an rtol 1e-9 simulation that matches the BOS "OpenSim vs reference" plot: s(0.5) = 0.743249,
+    s(1) = 0.501421 m."""
+    mech = flyball.build(free=1, omega=0.0)
+    n = mech.n
+    q0, qd0 = np.array(mech.q_guess), np.zeros(n)
+    for k, name in enumerate(mech.coordinates):  # every point and vector turning at 2π about z
+        if name.endswith("_x"):
+            qd0[k], qd0[k + 1] = -2 * np.pi * q0[k + 1], 2 * np.pi * q0[k]
+    rhs, jac = index1_with_jacobian(mech, 50.0)  # the stiff springs need an implicit method
+    sol = solve_ivp(rhs, (0, 1.0), np.concatenate([q0, qd0]), method="Radau", rtol=1e-9, atol=1e-11, jac=jac,
+                    t_eval=[0.5, 1.0])
+    height = sol.y[mech.index("S_z")]
+    assert height == pytest.approx([0.743249, 0.501421], abs=2e-6)
+
+
+def test_pendulum_A01_nonlinear_fmu_follows_the_published_trajectory(tmp_path):
+    fmpy = pytest.importorskip("fmpy")
+    mech = pendulum.build()
+    path = lx.export_nonlinear_fmu(mech, tmp_path / "a01.fmu")
+    res = fmpy.simulate_fmu(str(path), stop_time=5.0, start_values={"P1_x": -1.0, "P1_y": 0.0}, output=["x", "y"],
+                            output_interval=0.5, relative_tolerance=1e-10)
+    ref = np.loadtxt(A01)
+    ref = ref[ref[:, 0] <= 5.0]
+    sim = np.column_stack([np.interp(ref[:, 0], res["time"], res[k]) for k in ("x", "y")])
+    assert np.max(np.abs(sim - ref[:, 1:])) < 2e-6  # measured 6.5e-7: the penalty ODE and the file's 6 digits

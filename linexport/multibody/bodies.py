@@ -129,7 +129,7 @@ def check_inertia(body: Body, mass: float, inertia: np.ndarray, dim: int) -> Non
     second = 0.5 * np.trace(I) * np.eye(3) - I  # second moment about the centre of mass: must be PSD
     if np.min(np.linalg.eigvalsh(I)) < 0 or np.min(np.linalg.eigvalsh(second)) < -1e-12 * max(np.trace(I), 1e-300):
         raise ModelError(f"body {body.name!r}: inertia tensor is not that of a mass distribution (positive "
-                         "definite, with each principal moment at most the sum of the other two); received "
+                         "semi-definite, each principal moment at most the sum of the other two); received "
                          f"{I.tolist()}")
 
 

@@ -399,7 +399,9 @@ class Builder:
 
     # ---------------------------------------------------------------- forces
     def gravity(self, g: Sequence[Real]) -> None:
-        """Uniform gravity g (a vector, e.g. (0, -9.81)) on every body's mass."""
+        """Uniform gravity g (a vector, e.g. (0, -9.81)) on every body's mass (once per mechanism)."""
+        if self._gravity is not None:
+            raise ModelError(f"mechanism {self.name!r}: gravity is set already (call gravity() once)")
         self._gravity = self._vector3(g, "gravity")
 
     def force(self, at, value: Sequence[Real]) -> None:
@@ -564,7 +566,20 @@ class Builder:
     def torque(self, about: str, value) -> None:
         """A torque about a joint's (or, in the plane, a body's) angle: on the joint's second body, and the
         opposite one on the first; a number, parameter, input or expression of q, q̇, t."""
-        self._torques.append((self.angle(about), ca.SX(value)))
+        try:
+            angle = self.angle(about)
+        except ModelError:
+            joints = [k for k, v in self._joints.items() if v["kind"] == "revolute"]
+            raise ModelError(f"torque: {about!r} is not a revolute joint{' or body' if self.dim == 2 else ''}; "
+                             f"revolute joints: {', '.join(joints) or '(none)'}") from None
+        self._torques.append((angle, ca.SX(value)))
+
+    def coordinate(self, name: str) -> ca.SX:
+        """A scalar coordinate (a slide, an angle coordinate) as an expression, e.g. for an output."""
+        if name not in self._scalars:
+            raise ModelError(f"coordinate: unknown scalar coordinate {name!r}; known: "
+                             f"{', '.join(self._scalars) or '(none)'}")
+        return self._symbols()[0][self._scalars[name]]
 
     def torsion_spring(self, name: str, joint: str, *, k: Real = 0.0, c: Real = 0.0, theta0: Real | None = None) -> None:
         """A rotational spring-damper at a joint: torque −k (θ − θ0) − c θ̇ (θ0: the reference angle)."""
@@ -594,6 +609,18 @@ class Builder:
         n = len(qs)
         if n == 0:
             raise ModelError(f"mechanism {self.name!r}: it has no moving points or coordinates")
+        owned = {e for b in self._bodies.values() for e in b.elements}
+        loose = [k for k, el in self._elements.items() if not el.ground and k not in owned]
+        if loose:
+            raise ModelError(f"mechanism {self.name!r}: {', '.join(loose)} belong(s) to no body, so their "
+                             "coordinates have no inertia; put them on a body (point_mass for a lumped mass) "
+                             "or remove them")
+        taken = set(self._coord_names) | {k for k, _ in self._inputs}
+        clash = [k for k in self._outputs if k in taken and not self._is_same_coordinate(k)]
+        if clash:
+            raise ModelError(f"mechanism {self.name!r}: output(s) {', '.join(clash)} are named like an input or "
+                             "coordinate; state, input and output names must be distinct (exported systems and "
+                             "FMUs need it)")
         q, qd = ca.vertcat(*qs), ca.vertcat(*qds)
         psyms = [s for _, s in self._params]
         p = ca.vertcat(*psyms) if psyms else ca.SX(0, 1)
@@ -651,6 +678,12 @@ class Builder:
             o = self._offset[name]
             W[o : o + 3, o : o + 3] = skew
         return ca.mtimes(M, 2 * ca.mtimes(W, qd) + ca.mtimes(W, ca.mtimes(W, q)))
+
+    def _is_same_coordinate(self, output: str) -> bool:
+        """An output that *is* the coordinate of its name (the cart-pole's ``x``) is no clash."""
+        if output not in self._coord_names:
+            return False
+        return ca.is_equal(self._outputs[output], self._symbols()[0][self._coord_names.index(output)])
 
     def _guess_vector(self, qref: np.ndarray) -> np.ndarray:
         out = qref.copy()

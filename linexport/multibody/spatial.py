@@ -99,6 +99,9 @@ class Spatial(Builder):
         self._check_shared(name, (A,), (U,))
         self._check_shared(name, (B,), (V,))
         dot0 = ca.dot(self._ref[U.name], self._ref[V.name])
+        if abs(self._scalar_value(dot0)) > 1 - 1e-6:
+            raise ModelError(f"joint {name!r}: the universal joint's vectors {U.name!r} and {V.name!r} are parallel "
+                             "in the reference configuration; they must be at an angle (normally 90°)")
         self._joints[name] = {"kind": "universal", "bodies": (A, B)}
         self._owned(name, lambda qs: [ca.dot(self._value(U.name, qs), self._value(V.name, qs)) - dot0], 1)
 
@@ -116,6 +119,24 @@ class Spatial(Builder):
         self._joints[name] = {"kind": "cylindrical", "bodies": (A, B), "coordinate": idx}
         self._owned(name, lambda qs: [self._value(Q.name, qs) - self._value(P.name, qs)
                                       - (z0 + qs[idx]) * self._value(U.name, qs)], 3)
+
+    def body_torque(self, body, value: Sequence[Real]) -> None:
+        r"""A torque vector τ (global axes; numbers, parameters, inputs or expressions) on a body.
+
+        Its virtual work τ·δθ with the rotation δθ = ½ Σ_k e*_k × δe_k of the body's basis (e*_k the
+        reciprocal basis, the columns of X⁻ᵀ; exact for every rigid motion, as Σ e*_k × (δθ × e_k) = 2δθ)
+        gives the generalized forces ½ τ × e*_k on the basis directions e_k.
+        """
+        b = self._body(body, "body_torque")
+        if b is None or len(b.basis) < 3:
+            raise ModelError(f"body_torque: {'the ground' if b is None else f'body {b.name!r}'} has no full basis "
+                             "(a point mass or slender rod) to carry a torque")
+        tau = self._vector3(value, "torque")
+        qs, _ = self._symbols()
+        es = self._basis_now(b, qs)
+        dual = ca.inv(ca.horzcat(*es)).T
+        for k, e in enumerate(es):
+            self._forces.append(lambda e=e, k=k: (e, 0.5 * ca.cross(tau, dual[:, k])))
 
     def rotating_frame(self, rate: Real, axis: Sequence[Real] = (0.0, 0.0, 1.0)) -> None:
         r"""Describe the mechanism in a frame turning at the constant ``rate`` Ω about ``axis`` through the
