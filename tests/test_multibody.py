@@ -86,9 +86,9 @@ def index1(mech, baumgarte: float):
     J = ca.jacobian(g.phi, g.q)
     gamma = -ca.jtimes(ca.mtimes(J, g.qd), g.q, g.qd) - 2 * baumgarte * ca.mtimes(J, g.qd) - baumgarte**2 * g.phi
     K = ca.blockcat([[g.M, J.T], [J, ca.SX(mech.m, mech.m)]])
-    fun = ca.Function("qdd", [g.q, g.qd, g.p], [ca.solve(K, ca.vertcat(g.f, gamma))[: mech.n]])
-    p, n = mech.parameter_values, mech.n
-    return lambda t, x: np.concatenate([x[n:], np.array(fun(x[:n], x[n:], p)).ravel()])
+    fun = ca.Function("qdd", [g.q, g.qd, g.u, g.p], [ca.solve(K, ca.vertcat(g.f, gamma))[: mech.n]])
+    p, n, u = mech.parameter_values, mech.n, np.zeros(mech.n_inputs)  # inputs held at zero
+    return lambda t, x: np.concatenate([x[n:], np.array(fun(x[:n], x[n:], u, p)).ravel()])
 
 
 def index1_with_jacobian(mech, baumgarte: float):
@@ -414,3 +414,21 @@ def test_pendulum_A01_nonlinear_fmu_follows_the_published_trajectory(tmp_path):
     ref = ref[ref[:, 0] <= 5.0]
     sim = np.column_stack([np.interp(ref[:, 0], res["time"], res[k]) for k in ("x", "y")])
     assert np.max(np.abs(sim - ref[:, 1:])) < 2e-6  # measured 6.5e-7: the penalty ODE and the file's 6 digits
+
+
+@pytest.mark.slow
+def test_fourbar_A02_follows_the_published_N40_trajectory_to_the_first_singular_passage():
+    """MBS benchmark A02 (N = 40, no springs, released upright with ẋ(B0) = 1 m/s) against the library's
+    ADAMS reference of B0 (A02_reference_B0_N40.txt, 6 digits), up to t = 0.65 s: the linkage is singular at
+    the horizontal (t ≈ 0.72 s), where the index-1 form used here breaks down (the DOF count jumps)."""
+    mech = fourbar.build(N=40, k=0.0, phi_guess=math.pi / 2)
+    q0 = np.array(mech.q_guess)
+    qd0 = np.zeros(mech.n)
+    qd0[0 : 2 * 41 : 2] = 1.0  # every B_i moves at +1 m/s along x: each crank turns at −1 rad/s
+    qd0[mech.index("phi")] = -1.0
+    ref = np.loadtxt(ROOT.parent / "shared" / "mbs-benchmarks" / "A02_reference_B0_N40.txt")
+    ref = ref[ref[:, 0] <= 0.65]
+    sol = solve_ivp(index1(mech, 20.0), (0, 0.65), np.concatenate([q0, qd0]), method="DOP853", rtol=1e-10,
+                    atol=1e-12, t_eval=ref[:, 0])
+    B0 = sol.y[[mech.index("xB0"), mech.index("yB0")]].T
+    assert np.max(np.abs(B0 - ref[:, 1:])) < 1e-5  # measured 4.8e-7 (the file's 6 digits)
