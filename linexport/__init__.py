@@ -43,6 +43,7 @@ from .linearize import (
     unregister_method,
 )
 from .model import Mechanism, Parameter, mechanism
+from .study import CriticalPoint, Grid, Sensitivity, Sweep, critical, grid, points, sensitivity, sweep
 from .systems import DescriptorSystem, Realization, descriptor
 from .version import __version__
 
@@ -51,9 +52,11 @@ __all__ = [
     "AccuracyWarning",
     "Classifier",
     "ConvergenceError",
+    "CriticalPoint",
     "DescriptorSystem",
     "ExportError",
     "FallbackWarning",
+    "Grid",
     "Linearization",
     "LinexportError",
     "LinexportWarning",
@@ -72,16 +75,20 @@ __all__ = [
     "ParameterError",
     "RCSOptions",
     "Realization",
+    "Sensitivity",
     "SingularConfigurationError",
     "Spectrum",
+    "Sweep",
     "UCSOptions",
     "__version__",
+    "critical",
     "descriptor",
     "eigenpairs",
     "export",
     "export_fmu",
     "export_nonlinear_fmu",
     "get_method",
+    "grid",
     "linearize",
     "load",
     "mechanism",
@@ -89,7 +96,10 @@ __all__ = [
     "operating_point",
     "penalty_equilibrium",
     "penalty_ode",
+    "points",
     "register_method",
+    "sensitivity",
     "static_equilibrium",
+    "sweep",
     "unregister_method",
 ]

@@ -107,6 +107,13 @@ def _model(args) -> tuple[gallery.Model, Mechanism]:
     return model, model.build(**params)
 
 
+def _model_and_guess(args):
+    """(model, mechanism, equilibrium guess) from MODEL, -p and --guess."""
+    model, mech = _model(args)
+    guess = {k: _number(v, f"guess {k}") for k, v in _pairs(args.guess, "--guess").items()}
+    return model, mech, model.guess(mech, guess)
+
+
 def _linearize(args) -> dict:
     model, mech = _model(args)
     chosen = methods() if args.method == "all" else (args.method,)
@@ -429,6 +436,10 @@ def _parser() -> argparse.ArgumentParser:
                          "n_p = 2000; about 20 s each)")
     sp.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
+    from .study.commands import add_commands
+
+    add_commands(sub, _Help, _examples, model_help, methods())
+
     bp = sub.add_parser(
         "bench", formatter_class=_Help, help="run time against error, with the peers, and the scaling in n",
         description="Time linearize (terms + eigen-solution) for the four-bar at the paper's sizes, every "
@@ -507,6 +518,12 @@ def _run(args) -> int:
             print(json.dumps(res, indent=1)) if args.json else print(format_stress(res))
             if res["failures"]:
                 return 1
+        elif args.command in ("sweep", "critical"):
+            from .study.commands import run_critical, run_sweep
+
+            if args.command == "sweep":
+                return run_sweep(args, _model_and_guess, lambda a: _method_options(a.method, _pairs(a.option, "--option")))
+            return run_critical(args, _model_and_guess)
         elif args.command == "bench":
             from .bench import bench, format_bench
 

@@ -34,6 +34,7 @@ __all__ = [
     "FirstOrderTerms",
     "jacobian",
     "first_order_terms",
+    "first_order_terms_derivative",
     "mass_acceleration_jacobian",
     "output_terms",
     "penalty_first_order_terms",
@@ -232,6 +233,36 @@ def first_order_terms(mech: Mechanism, q, qd, u, t, lam) -> FirstOrderTerms:
     """
     fun = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
     return FirstOrderTerms(*fun(q, qd, u, mech.parameter_values, t, lam))
+
+
+def _dm_to(x, vector: bool):
+    if vector:
+        return np.array(ca.densify(x), dtype=float).reshape(-1)
+    colind, row = x.sparsity().get_ccs()
+    return sp.csc_array((np.array(x.nonzeros(), dtype=float), np.array(row), np.array(colind)), shape=x.shape)
+
+
+def first_order_terms_derivative(mech: Mechanism, q, qd, u, t, lam, dq, dp, dlam) -> FirstOrderTerms:
+    """The directional derivative of :func:`first_order_terms` along (dq, dp, dλ), by forward-mode AD.
+
+    Exact (CasADi's forward derivative of the same compiled function): used for the eigenvalue
+    sensitivities through the equilibrium (:mod:`linexport.study.sensitivity`), where dq and dλ come from
+    the implicit function theorem and dp is a unit parameter direction.
+    """
+    ev = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
+    key = ("first_order", "forward")
+    functions = mech.graph.functions
+    if key not in functions:
+        functions[key] = ev.fun.forward(1)
+    fwd = functions[key]
+    p = mech.parameter_values
+    args = [q, qd, u, p, t, lam]
+    nominal = ev.fun.call(args)
+    zero = [np.zeros(np.size(a)) for a in args]
+    seeds = [dq, zero[1], zero[2], dp, zero[4], dlam]
+    out = fwd.call([*args, *nominal, *seeds])
+    names = ev.fun.name_out()
+    return FirstOrderTerms(*[_dm_to(o, name in ("f", "Phi")) for o, name in zip(out, names)])
 
 
 def _build_penalty_first_order(graph) -> ca.Function:

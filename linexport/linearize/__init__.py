@@ -60,6 +60,7 @@ def linearize(
     formulas: str = "auto",
     bounds: bool = True,
     solver: str = "auto",
+    vectors: bool = False,
     **options,
 ) -> Linearization:
     """Linearize ``mech`` about ``op`` with a registered method (the paper's three by default).
@@ -102,6 +103,9 @@ def linearize(
         propagated displacement costs a re-evaluation of the terms (up to 33 below 800 rows, where the
         directions are known; UCS adds one or two linearizations); ``bounds=False`` skips it (timings of
         the paper's tables).
+    vectors : bool
+        Keep the physical eigenvalues' right and left eigenvectors in ``spectrum.right``/``spectrum.left``
+        (pencil coordinates; mode shapes in q are ``R @ right[:R.shape[1]]``), e.g. for mode tracking.
     **options
         Method options: see :class:`MCSOptions`, :class:`RCSOptions`,
         :class:`UCSOptions` (e.g. ``independent=("phi",)``, ``alpha=1e7``).
@@ -148,7 +152,7 @@ def linearize(
         spec = None
         if solver in ("auto", "eigh") and cls.kind == "none" and type(meth).pencil is Method.pencil \
                 and is_symmetric_undamped(terms.M, terms.C, terms.K):
-            spec = symmetric_eigenpairs(terms.K, terms.M, k, sigma, right=bounds, left=bounds,
+            spec = symmetric_eigenpairs(terms.K, terms.M, k, sigma, right=bounds or vectors, left=bounds or vectors,
                                         spread_max=None if solver == "eigh" else EIGH_SPREAD_MAX)
         if spec is None and solver == "eigh":
             raise MethodError("solver='eigh' needs an undamped second-order pencil with symmetric M and K "
@@ -156,7 +160,7 @@ def linearize(
                               "is not one, or its M is not positive definite: use solver='auto'")
         if spec is None:
             # with bounds, one solution gives the eigenvalues and both eigenvectors (the bounds need them)
-            spec = eigenpairs(A, E, cls, k, sigma, right=bounds, left=bounds, solver=solver)
+            spec = eigenpairs(A, E, cls, k, sigma, right=bounds or vectors, left=bounds or vectors, solver=solver)
         times["eigen"] = time.perf_counter() - t1
         if spec.separation < SEPARATION_MIN:
             notes.append(note("separation", f"spurious and physical eigenvalues are not clearly separated "
@@ -168,7 +172,8 @@ def linearize(
         with warnings.catch_warnings():  # its re-evaluations repeat what the result's notes already say
             warnings.simplefilter("ignore", LinexportWarning)
             errs = _bounds(meth, mech, terms, opts, spec, A, E, formulas == "general" or not lop.static)
-        spec = dataclasses.replace(spec, right=None, left=None)
+        if not vectors:
+            spec = dataclasses.replace(spec, right=None, left=None)
         times["bounds"] = time.perf_counter() - t2
         worst = float(np.max(errs / np.maximum(np.abs(spec.physical), 1e-300))) if errs.size else 0.0
         if worst > BOUND_WARN:

@@ -1,0 +1,131 @@
+r"""Critical parameters: where the rightmost eigenvalue's real part crosses zero.
+
+:func:`critical` solves g(p) = max Re s(p) = 0 on a bracket [a, b] with g(a) g(b) < 0 by Newton's method
+with the exact derivative g'(p) = Re ds/dp of the rightmost eigenvalue (:func:`.sensitivity`, through the
+equilibrium), safeguarded: a step that leaves the current bracket is replaced by bisection, and the bracket
+shrinks around the sign change at every step.  The equilibrium is continued from one iterate to the next.
+Both a divergence (a real eigenvalue through 0: the four-bar's critical stiffness) and a flutter (a complex
+pair through the imaginary axis) are crossings of g; an undamped pair that sits on the axis is not one
+(give the model a little damping).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..equilibrium import static_equilibrium
+from ..errors import ConvergenceError, MethodError
+from ..model import Mechanism
+from .sensitivity import sensitivity
+
+__all__ = ["CriticalPoint", "critical"]
+
+
+@dataclass(frozen=True)
+class CriticalPoint:
+    """The result of :func:`critical`.
+
+    Attributes
+    ----------
+    parameter : str
+        The parameter solved for; ``value`` its critical value.
+    eigenvalue : complex
+        The rightmost eigenvalue there (real part ≈ 0); ``frequency`` its |Im| [rad/s] (0: a divergence).
+    d_eigenvalue : complex
+        Its exact derivative ds/dp there.
+    bracket : tuple of float
+        The final bracket of the sign change; ``iterations`` the steps taken.
+    kind : str
+        ``"divergence"`` (a real eigenvalue crosses) or ``"flutter"`` (a complex pair crosses).
+    q : ndarray
+        The equilibrium at the critical value.
+    """
+
+    parameter: str
+    value: float
+    eigenvalue: complex
+    frequency: float
+    d_eigenvalue: complex
+    bracket: tuple[float, float]
+    iterations: int
+    kind: str
+    q: np.ndarray
+
+
+def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, guess=None, tol: float = 1e-13,
+             max_iter: int = 60) -> CriticalPoint:
+    """The value of ``parameter`` in ``bracket`` where the rightmost eigenvalue crosses the imaginary axis.
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The mechanism (its other parameter values hold).
+    parameter : str
+        The parameter to solve for.
+    bracket : (a, b)
+        An interval over which max Re s changes sign.
+    guess : array or mapping, optional
+        Equilibrium guess for every iterate (without one: the model's at ``a``, then each equilibrium is
+        continued from the previous iterate's).  Near a divergence the equilibrium is ill-determined along
+        the mode that loses its stiffness, and a continued one drifts along it by the Newton tolerance
+        amplified by 1/stiffness (2e-7 rad at 1e-9 from the four-bar's k_c), which the eigenvalue follows; a
+        guess on the branch (the four-bar's upright configuration) avoids that.
+    tol : float
+        Stop when the step is below ``tol`` · max(1, |p|).
+    max_iter : int
+        Iterations allowed.
+
+    Raises
+    ------
+    MethodError
+        If max Re s has the same sign at both ends of the bracket.
+    ConvergenceError
+        If it does not converge within ``max_iter`` steps, or an equilibrium is not found.
+    """
+    names = [p.name for p in mech.parameters]
+    if parameter not in names:
+        raise MethodError(f"critical: unknown parameter {parameter!r}; expected one of {', '.join(names)}")
+    a, b = (float(x) for x in bracket)
+    if not (math.isfinite(a) and math.isfinite(b)) or a == b:
+        raise MethodError(f"critical: expected a bracket of two different finite values, received {bracket!r}")
+    q_last = [mech.guess(guess)]
+    fixed = guess is not None
+
+    def evaluate(p):
+        m = mech.with_parameters(**{parameter: p})
+        op = static_equilibrium(m, q_last[0])
+        if not fixed:
+            q_last[0] = np.asarray(op.q)
+        S = sensitivity(m, op, (parameter,))
+        k = int(np.argmax(S.eigenvalues.real))
+        return S.eigenvalues[k], S.d_eigenvalues[k, 0], op
+
+    sa, _, _ = evaluate(a)
+    sb, dsb, opb = evaluate(b)
+    ga, gb = sa.real, sb.real
+    if np.sign(ga) == np.sign(gb):
+        raise MethodError(f"critical: max Re s is {ga:.6g} at {parameter} = {a:g} and {gb:.6g} at {b:g}, of the "
+                          "same sign: no crossing bracketed")
+    lo, hi, glo = a, b, ga
+    p, s, ds, op = b, sb, dsb, opb
+    for it in range(1, max_iter + 1):
+        slope = ds.real
+        step = -s.real / slope if slope != 0 and np.isfinite(slope) else math.inf
+        new = p + step
+        if not (min(lo, hi) < new < max(lo, hi)):
+            new = 0.5 * (lo + hi)  # Newton left the bracket: bisect
+        s, ds, op = evaluate(new)
+        if np.sign(s.real) == np.sign(glo):
+            lo, glo = new, s.real
+        else:
+            hi = new
+        done = abs(new - p) <= tol * max(1.0, abs(new)) or s.real == 0.0
+        p = new
+        if done:
+            kind = "flutter" if abs(s.imag) > 1e3 * np.finfo(float).eps * max(abs(s), 1.0) else "divergence"
+            return CriticalPoint(parameter, p, complex(s), abs(s.imag), complex(ds), (min(lo, hi), max(lo, hi)),
+                                 it, kind, np.asarray(op.q))
+    raise ConvergenceError(f"critical: {parameter} not converged in {max_iter} steps (bracket {lo:.15g}..{hi:.15g})")

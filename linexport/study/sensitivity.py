@@ -1,0 +1,146 @@
+r"""Exact eigenvalue sensitivities dλ/dp through the equilibrium.
+
+At a static equilibrium the equations r(q, λ, p) = [f − Φ_qᵀλ; Φ] = 0 define q(p) and λ(p); the implicit
+function theorem gives
+
+.. math:: \begin{bmatrix}\mathbf f_{\mathbf q} - \mathbf H & -\boldsymbol\Phi_{\mathbf q}^{\mathrm T}\\
+          \boldsymbol\Phi_{\mathbf q} & \mathbf 0\end{bmatrix}
+          \begin{bmatrix}d\mathbf q/dp\\ d\boldsymbol\lambda/dp\end{bmatrix} = -\frac{\partial\mathbf r}{\partial p},
+
+and the physical eigenvalues s of the constrained linearization, those of the descriptor pencil of
+Eq. 9 (A v = s E v, E = diag(I, M, 0), A = [[0, I, 0], [−K, −C, −Φ_qᵀ], [−Φ_q, 0, 0]]) — the same for MCS
+and RCS at a static point, and UCS's limit as α → ∞ — change by
+
+.. math:: \frac{ds}{dp} = \frac{\mathbf w^{\mathrm H}(d\mathbf A - s\,d\mathbf E)\mathbf v}
+                              {\mathbf w^{\mathrm H}\mathbf E\mathbf v},
+
+with right and left eigenvectors v, w, and dA, dE the total derivatives of the pencil, exact by
+forward-mode AD of the first-order terms (:func:`linexport.terms.first_order_terms_derivative`) along
+(dq/dp, dp, dλ/dp).  Nothing is differenced.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..equilibrium import OperatingPoint, independent_constraints
+from ..errors import MethodError
+from ..matrices import DENSE_MAX, to_dense
+from ..model import Mechanism
+from ..terms import first_order_terms, first_order_terms_derivative
+
+__all__ = ["Sensitivity", "sensitivity"]
+
+
+@dataclass(frozen=True)
+class Sensitivity:
+    """Eigenvalues of the constrained linearization at a static equilibrium and their parameter derivatives.
+
+    Attributes
+    ----------
+    parameters : tuple of str
+        The parameters differentiated, in column order.
+    eigenvalues : ndarray of complex, (k,)
+        The physical eigenvalues (sorted by modulus, then imaginary part).
+    d_eigenvalues : ndarray of complex, (k, P)
+        ds/dp for each eigenvalue and parameter.
+    d_q : ndarray, (n, P)
+        dq/dp of the equilibrium.
+    modes : ndarray of complex, (n, k)
+        The right eigenvectors' coordinate parts (mode shapes in q), unit 2-norm.
+    """
+
+    parameters: tuple[str, ...]
+    eigenvalues: np.ndarray
+    d_eigenvalues: np.ndarray
+    d_q: np.ndarray
+    modes: np.ndarray
+
+
+def _pencil(M, K, C, G):
+    n, r = M.shape[0], G.shape[0]
+    E = np.zeros((2 * n + r, 2 * n + r))
+    A = np.zeros_like(E)
+    E[:n, :n] = np.eye(n)
+    E[n:2 * n, n:2 * n] = M
+    A[:n, n:2 * n] = np.eye(n)
+    A[n:2 * n, :n], A[n:2 * n, n:2 * n], A[n:2 * n, 2 * n:] = -K, -C, -G.T
+    A[2 * n:, :n] = -G
+    return E, A
+
+
+def sensitivity(mech: Mechanism, op: OperatingPoint, parameters=None, *, rank_tol: float = 1e-8) -> Sensitivity:
+    """dλ/dp of every physical eigenvalue and dq/dp of the equilibrium, for the named parameters.
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The mechanism at the parameter values of ``op``.
+    op : OperatingPoint
+        A static equilibrium from :func:`linexport.static_equilibrium` (a constrained one, not a penalty
+        equilibrium: its sensitivities are those of the constrained system, which UCS approaches as α grows).
+    parameters : sequence of str, optional
+        Parameter names (default: all of them).
+    rank_tol : float
+        Relative threshold for redundant constraint rows (left out, as RCS does).
+
+    Raises
+    ------
+    MethodError
+        For a moving operating point, unknown parameters, or a pencil above the dense size limit.
+    """
+    if not isinstance(op, OperatingPoint) or not op.static or op.kind == "penalty":
+        raise MethodError("sensitivity: expected a static constrained equilibrium (lx.static_equilibrium), "
+                          f"received {'a penalty equilibrium' if getattr(op, 'kind', '') == 'penalty' else 'a moving state'}")
+    names = [p.name for p in mech.parameters]
+    parameters = tuple(names if parameters is None else parameters)
+    for p in parameters:
+        if p not in names:
+            raise MethodError(f"sensitivity: unknown parameter {p!r}; expected one of {', '.join(names)}")
+    n, m = mech.n, mech.m
+    q, zero, u, t = np.asarray(op.q), np.zeros(mech.n), np.asarray(op.u), op.t
+    T = first_order_terms(mech, q, zero, u, t, np.asarray(op.lam))
+    rows = independent_constraints(T.phi_q, rank_tol) if m else np.arange(0)
+    G = to_dense(T.phi_q[rows]) if m else np.zeros((0, n))
+    r = G.shape[0]
+    if 2 * n + r > DENSE_MAX:
+        raise MethodError(f"sensitivity: the pencil has {2 * n + r} rows, above the dense limit {DENSE_MAX}")
+    lam_r = np.linalg.lstsq(G.T, T.f, rcond=None)[0] if r else np.zeros(0)
+    lam = np.zeros(m)
+    lam[rows] = lam_r
+    T = first_order_terms(mech, q, zero, u, t, lam)
+    K, C, M = to_dense(T.H - T.f_q), to_dense(-T.f_qd), to_dense(T.M)
+    J = np.block([[to_dense(T.f_q - T.H), -G.T], [G, np.zeros((r, r))]])
+    E, A = _pencil(M, K, C, G)
+    s_all, W, V = sla.eig(A, E, left=True, right=True, homogeneous_eigvals=True)
+    alpha, beta = s_all
+    dof = n - r
+    order = np.argsort(-np.abs(beta) / (np.abs(alpha) + np.abs(beta)))[: 2 * dof]  # the finite ones
+    s = alpha[order] / beta[order]
+    V, W = V[:, order], W[:, order]
+    keep = np.lexsort((np.round(s.imag, 12), np.abs(s)))
+    s, V, W = s[keep], V[:, keep], W[:, keep]
+    denom = np.sum(np.conj(W) * (E @ V), axis=0)
+    P = len(parameters)
+    ds = np.zeros((s.size, P), dtype=complex)
+    dq_all = np.zeros((n, P))
+    for j, name in enumerate(parameters):
+        e = np.zeros(len(names))
+        e[names.index(name)] = 1.0
+        D0 = first_order_terms_derivative(mech, q, zero, u, t, lam, zero, e, np.zeros(m))
+        dr = np.concatenate([D0.f - to_dense(D0.phi_q[rows]).T @ lam_r if r else D0.f, D0.phi[rows]])
+        sol = np.linalg.lstsq(J, -dr, rcond=None)[0]
+        dq, dlam = sol[:n], np.zeros(m)
+        dlam[rows] = sol[n:]
+        D = first_order_terms_derivative(mech, q, zero, u, t, lam, dq, e, dlam)
+        dE, dA = _pencil(to_dense(D.M), to_dense(D.H - D.f_q), to_dense(-D.f_qd), to_dense(D.phi_q[rows]))
+        dE[:n, :n] = 0.0
+        dA[:n, n:2 * n] = 0.0
+        ds[:, j] = np.sum(np.conj(W) * ((dA @ V) - (dE @ V) * s[None, :]), axis=0) / denom
+        dq_all[:, j] = dq
+    modes = V[:n]
+    modes = modes / np.maximum(np.linalg.norm(modes, axis=0), 1e-300)
+    return Sensitivity(parameters, s, ds, dq_all, modes)

@@ -1,0 +1,338 @@
+r"""Parameter sweeps: continued equilibria, linearizations and tracked modes over a grid, run serially, in
+local processes or on a Dask cluster, collected in a tidy table.
+
+The grid is visited in continuation order (:mod:`.grid`) and cut into chunks of consecutive points.  The
+equilibria at the chunks' first points are found first, in order, each continued from the previous one (a
+coarse pass along the branch); each chunk then continues point by point from its first, with a secant
+predictor.  The work of a chunk is the same whatever runs it, on one BLAS thread, so the results are the
+same — bitwise for MCS and RCS — serially, in processes or on Dask.  Mode identities are assigned after all
+points are in (:mod:`.tracking`).  A point that fails keeps its row, with the error.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from ..equilibrium import static_equilibrium
+from ..errors import LinexportError, MethodError, ModelError
+from ..model import Mechanism
+from ..progress import progress_bar, terminal
+from .grid import Grid
+from .tracking import match
+
+__all__ = ["EXECUTORS", "Sweep", "sweep"]
+
+EXECUTORS = ("serial", "processes", "dask")
+#: Points per chunk (the unit of work sent to a process or Dask worker) unless the caller says otherwise.
+CHUNK = 64
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """The result of :func:`sweep`.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        One row per point × mode: the point's position in the grid (``point``, in visiting order) and its
+        parameters, the equilibrium coordinates asked for, ``mode`` (a tracked identity, stable through
+        crossings), ``eigenvalue`` (complex), ``real``, ``imag``, ``frequency_hz`` (|s|/2π), ``damping_ratio``
+        (−Re s/|s|), ``continuation`` (``"start"`` at a chunk's first point, ``"continued"``, or ``"jumped"``
+        where the equilibrium landed far from its predictor: another branch), ``bound`` (the eigenvalue's
+        error bound), ``stability`` (``"stable"`` where Re s + bound
+        < 0, ``"unstable"`` where Re s − bound > 0, else ``"undecided"``), ``method``, the seconds spent on the
+        equilibrium and the linearization, and ``error`` (None, or why the point failed: its row has no mode).
+    grid : Grid
+        The grid swept.
+    executor : str
+        What ran it; ``chunks`` how many chunks; ``seconds`` the wall time.
+    """
+
+    table: Any
+    grid: Grid
+    executor: str
+    chunks: int
+    seconds: float
+    notes: tuple = field(default=())
+
+    @property
+    def failures(self):
+        """The rows of the points that failed."""
+        return self.table[self.table["error"].notna()]
+
+    def to_csv(self, path) -> None:
+        """Write the table as CSV (the complex eigenvalue as its real and imaginary columns)."""
+        self.table.drop(columns=["eigenvalue"]).to_csv(path, index=False)
+
+    def to_json(self, path=None) -> str | None:
+        """The table as JSON records (to ``path``, or returned)."""
+        return self.table.drop(columns=["eigenvalue"]).to_json(path, orient="records")
+
+    def to_parquet(self, path) -> None:
+        """Write the table as Parquet (needs pyarrow or fastparquet)."""
+        self.table.drop(columns=["eigenvalue"]).to_parquet(path, index=False)
+
+
+def _pandas():
+    try:
+        import pandas
+    except ImportError:
+        raise ModelError("sweep: the table needs pandas (pip install linexport[study])") from None
+    return pandas
+
+
+@dataclass(frozen=True)
+class _Settings:
+    method: str
+    eigs: Any
+    options: tuple
+    coordinates: tuple[str, ...]
+
+
+def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) -> dict:
+    from ..linearize import linearize
+
+    out: dict = {"values": dict(values), "error": None, "q": None}
+    try:
+        m = mech.with_parameters(**values)
+        t0 = time.perf_counter()
+        op = static_equilibrium(m, guess)
+        t1 = time.perf_counter()
+        lin = linearize(m, op, s.method, eigs=s.eigs, vectors=True, **dict(s.options))
+        t2 = time.perf_counter()
+    except LinexportError as exc:
+        out["error"] = f"{type(exc).__name__}: {exc}"
+        return out
+    spec = lin.spectrum
+    R = lin.R.toarray() if hasattr(lin.R, "toarray") else np.asarray(lin.R)
+    shapes = R @ spec.right[: R.shape[1]] if spec.right is not None else None
+    out.update(q=np.asarray(op.q), eigenvalues=np.asarray(lin.eigenvalues()), bounds=np.asarray(lin.eigenvalue_bounds),
+               shapes=shapes, t_eq=t1 - t0, t_lin=t2 - t1,
+               coords={c: float(op.q[m.index(c)]) for c in s.coordinates})
+    return out
+
+
+#: A continued equilibrium that lands farther than this many times the last step from its secant predictor
+#: (whose error is second order in the step) has probably jumped to another branch, or passed a fold: the
+#: row's ``continuation`` says "jumped".
+JUMP_FACTOR = 2.0
+
+
+def _chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings) -> list[dict]:
+    """A chunk of consecutive points, each continued from the last (secant predictor), on one BLAS thread."""
+    results, history = [], []
+    with threadpool_limits(1):
+        for row in chunk:
+            values = dict(zip(names, row))
+            guess, step_size, how = start_guess, math.inf, "start"
+            if len(history) >= 2 and np.any(history[-1][0] != history[-2][0]):
+                (p1, q1), (p0, q0) = history[-1], history[-2]
+                step = row - p1
+                last = p1 - p0
+                ratio = float(step @ last / (last @ last)) if last @ last > 0 else 0.0
+                guess = q1 + ratio * (q1 - q0) if 0 < ratio <= 2 else q1
+                step_size, how = float(np.linalg.norm(q1 - q0, np.inf)), "continued"
+            elif history:
+                guess, how = history[-1][1], "continued"
+            res = _point(mech, values, guess, s)
+            if res["q"] is not None:
+                moved = float(np.linalg.norm(res["q"] - guess, np.inf))
+                if moved > JUMP_FACTOR * step_size + 1e-6 * max(float(np.linalg.norm(guess, np.inf)), 1.0):
+                    how = "jumped"
+                history.append((row, res["q"]))
+            res["continuation"] = how
+            results.append(res)
+    return results
+
+
+# worker side: each process builds a model once and reuses its compiled functions; the lock keeps one
+# thread at a time on its evaluation buffers (Dask workers may run tasks in several threads)
+@functools.lru_cache(maxsize=4)
+def _built(model: str, structure: tuple) -> tuple[Mechanism, threading.Lock]:
+    from .. import models
+
+    return models.resolve(model).build(**dict(structure)), threading.Lock()
+
+
+def _remote_chunk(model: str, structure: tuple, base: tuple, chunk, names, start_guess, s: _Settings):
+    mech, lock = _built(model, structure)
+    with lock:
+        return _chunk(mech.with_parameters(**dict(base)), chunk, names, start_guess, s)
+
+
+def _recipe(mech: Mechanism, model) -> tuple[str, tuple]:
+    """How a worker rebuilds ``mech``: a model name (gallery, entry point, module:function) and the values it
+    is built with (default: the mechanism's structural options), checked against ``mech``."""
+    from .. import models
+
+    name, values = (model, None) if model is None or isinstance(model, str) else model
+    name = name or mech.name
+    values = dict(mech.structure) if values is None else dict(values)
+    try:
+        rebuilt = models.resolve(name).build(**values)
+    except LinexportError as exc:
+        raise ModelError(f"sweep: processes and Dask workers rebuild the model by name, and {name!r} does not "
+                         f"build ({exc}); pass model='module:function' (or a gallery name)") from None
+    if rebuilt.coordinates != mech.coordinates or [p.name for p in rebuilt.parameters] != \
+            [p.name for p in mech.parameters]:
+        raise ModelError(f"sweep: model {name!r} rebuilt is not this mechanism (other coordinates or "
+                         "parameters); pass model= naming the factory that built it, with its values")
+    return name, tuple(sorted(values.items()))
+
+
+def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess=None, coordinates=(),
+          executor: str = "serial", workers: int | None = None, scheduler: str | None = None,
+          chunk: int = CHUNK, model=None, progress: bool | None = None, **options) -> Sweep:
+    """Sweep a mechanism's parameters over a grid: continued equilibria, linearizations, tracked modes.
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The mechanism; its current parameter values hold for the parameters not swept.
+    grid : Grid
+        From :func:`linexport.grid` or :func:`linexport.points`.
+    method, eigs, **options
+        As for :func:`linexport.linearize` (``eigs``: "all" or k modes; error bounds are always computed, as
+        tracking needs the eigenvectors).
+    guess : array or mapping, optional
+        Equilibrium guess at the first point (default: the model's).
+    coordinates : sequence of str
+        Equilibrium coordinates to put in the table.
+    executor : {"serial", "processes", "dask"}
+        Where the chunks run: this process, ``workers`` local processes, or a Dask cluster — ``scheduler``
+        (an address), else a ``LocalCluster`` of ``workers`` single-threaded workers.
+    chunk : int
+        Points per chunk (the same whatever the executor, so that the results are too).
+    model : str or (str, mapping), optional
+        For processes and Dask: the model's name or ``module:function`` target the workers rebuild it from,
+        optionally with the values to build it with (default: the mechanism's name and structural options,
+        which works for gallery models).
+    progress : bool, optional
+        A progress bar (default: when standard error is a terminal).
+
+    Returns
+    -------
+    Sweep
+    """
+    pd = _pandas()
+    if executor not in EXECUTORS:
+        raise MethodError(f"sweep: executor must be one of {', '.join(EXECUTORS)}, received {executor!r}")
+    if not isinstance(grid, Grid):
+        raise MethodError(f"sweep: expected a Grid (lx.grid(...) or lx.points(...)), received {type(grid).__name__}")
+    known = {p.name for p in mech.parameters}
+    for name in grid.names:
+        if name not in known:
+            raise MethodError(f"sweep: {mech.name!r} has no parameter {name!r}; expected one of {', '.join(sorted(known))}")
+    for c in coordinates:
+        mech.index(c)
+    if not isinstance(chunk, int) or chunk < 1:
+        raise MethodError(f"sweep: chunk must be a positive integer, received {chunk!r}")
+    settings = _Settings(method, eigs, tuple(sorted(options.items())), tuple(coordinates))
+    start = time.perf_counter()
+    starts = list(range(0, len(grid), chunk))
+    # the coarse pass: each chunk's first equilibrium, continued along the chunk starts
+    first_guess, seeds = mech.guess(guess), []
+    with threadpool_limits(1):
+        for i in starts:
+            try:
+                op = static_equilibrium(mech.with_parameters(**grid.point(i)), first_guess)
+                first_guess = np.asarray(op.q)
+            except LinexportError:
+                pass  # that chunk starts from the last good one; its first point reports its own error
+            seeds.append(first_guess)
+    pieces = [(grid.values[i:i + chunk], seed) for i, seed in zip(starts, seeds)]
+    bar = progress_bar(len(grid), f"sweep {mech.name}", terminal() if progress is None else bool(progress))
+    results: list[list[dict]] = [None] * len(pieces)
+    if executor == "serial":
+        for j, (rows, seed) in enumerate(pieces):
+            results[j] = _chunk(mech, rows, grid.names, seed, settings)
+            bar.update(len(rows))
+    else:
+        model_name, structure = _recipe(mech, model)
+        base = tuple((p.name, float(v)) for p, v in zip(mech.parameters, mech.parameter_values))
+        args = [(model_name, structure, base, rows, grid.names, seed, settings) for rows, seed in pieces]
+        if executor == "processes":
+            results = _run_processes(args, workers, bar)
+        else:
+            results = _run_dask(args, workers, scheduler, bar)
+    bar.close()
+    flat = [r for piece in results for r in piece]
+    table = _table(pd, flat, grid, method)
+    return Sweep(table=table, grid=grid, executor=executor, chunks=len(pieces), seconds=time.perf_counter() - start)
+
+
+def _run_processes(args, workers, bar):
+    import concurrent.futures as cf
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process holding BLAS and CasADi state
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = [pool.submit(_remote_chunk, *a) for a in args]
+        for f, a in zip(futures, args):
+            f.add_done_callback(lambda _f, n=len(a[3]): bar.update(n))
+        return [f.result() for f in futures]
+
+
+def _run_dask(args, workers, scheduler, bar):
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise MethodError("sweep: executor='dask' needs dask.distributed (pip install linexport[dask])") from None
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        if client.dashboard_link and not bar.disable:
+            bar.write(f"Dask dashboard: {client.dashboard_link}")
+        futures = [client.submit(_remote_chunk, *a, pure=False) for a in args]
+        out = []
+        for f, a in zip(futures, args):
+            out.append(f.result())
+            bar.update(len(a[3]))
+        return out
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _table(pd, flat: list[dict], grid: Grid, method: str):
+    """Rows point × mode with tracked identities (see :func:`.tracking.match`)."""
+    rows = []
+    prev = None  # (eigenvalues, shapes, ids) of the last point with modes
+    next_id = 0
+    for i, res in enumerate(flat):
+        base = {"point": i, **res["values"], "continuation": res.get("continuation")}
+        if res["error"] is not None:
+            rows.append({**base, "mode": None, "error": res["error"]})
+            continue
+        s, b, shapes = res["eigenvalues"], res["bounds"], res["shapes"]
+        if prev is not None and prev[0].size == s.size and shapes is not None and prev[1] is not None:
+            perm = match(prev[0], prev[1], s, shapes)
+            ids = np.empty(s.size, dtype=int)
+            ids[perm] = prev[2]
+        else:
+            ids = np.arange(next_id, next_id + s.size)
+            next_id += s.size
+        prev = (s, shapes, ids)
+        for k in np.argsort(ids):
+            z = complex(s[k])
+            mod = abs(z)
+            stability = "stable" if z.real + b[k] < 0 else "unstable" if z.real - b[k] > 0 else "undecided"
+            rows.append({**base, **res["coords"], "mode": int(ids[k]), "eigenvalue": z, "real": z.real, "imag": z.imag,
+                         "frequency_hz": mod / (2 * math.pi), "damping_ratio": -z.real / mod if mod > 0 else math.nan,
+                         "bound": float(b[k]), "stability": stability, "method": method,
+                         "seconds_equilibrium": res["t_eq"], "seconds_linearize": res["t_lin"], "error": None})
+    return pd.DataFrame(rows)

@@ -1,0 +1,216 @@
+"""Stability studies: sensitivities, sweeps with tracked modes, critical parameters, executors, CLI, plots.
+
+References: the four-bar's closed-form critical stiffness k_c = g m (3N + 1)/(N l) (V''(π/2) = 0 of the
+parallelogram linkage); Ziegler's pendulum's linear equations in its joint angles, derived by hand
+(models/ziegler.py), solved with numpy and brentq; central differences of the sweeps themselves for the
+sensitivities; two oscillators whose frequencies cross (uncoupled) or veer (weakly coupled).
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+import linexport as lx
+from linexport import multibody as mb
+from linexport.models import bricard, flyball, fourbar, ziegler
+
+pytest.importorskip("pandas")
+UPRIGHT5 = fourbar.configuration(5, math.pi / 2)
+
+
+def nearest(targets, values):
+    return np.array([values[np.argmin(np.abs(values - z))] for z in targets])
+
+
+@pytest.mark.parametrize("mech, parameter, guess", [
+    (fourbar.build(N=5, c=1.0), "k", None),
+    (fourbar.build(N=5, c=1.0), "mass", None),
+    (fourbar.build(N=5, c=1.0), "l", None),
+    (bricard.build(), "g", None),
+    (flyball.build(free=0), "omega", None),
+])
+def test_sensitivities_match_central_differences_of_a_sweep(mech, parameter, guess):
+    op = lx.static_equilibrium(mech, guess)
+    S = lx.sensitivity(mech, op, (parameter,))
+    p0 = mech.parameter_dict[parameter]
+    h = 1e-5 * abs(p0)
+    res = lx.sweep(mech, lx.grid(**{parameter: [p0 - h, p0, p0 + h]}), "rcs", guess=op.q)
+    t = res.table
+    lo = np.array(t[t["point"] == 0]["eigenvalue"])
+    hi = np.array(t[t["point"] == 2]["eigenvalue"])
+    fd = (nearest(S.eigenvalues, hi) - nearest(S.eigenvalues, lo)) / (2 * h)
+    exact = S.d_eigenvalues[:, 0]
+    scale = np.max(np.abs(exact))
+    assert np.max(np.abs(fd - exact)) <= 1e-6 * scale
+
+
+def test_sensitivity_predicts_the_next_point_to_second_order():
+    mech = fourbar.build(N=5, c=1.0)
+    op = lx.static_equilibrium(mech)
+    S = lx.sensitivity(mech, op, ("k",))
+    errors = []
+    for dk in (0.1, 0.05):
+        m2 = mech.with_parameters(k=25.0 + dk)
+        s2 = lx.linearize(m2, lx.static_equilibrium(m2, op.q + S.d_q[:, 0] * dk), "rcs").eigenvalues()
+        predicted = S.eigenvalues + S.d_eigenvalues[:, 0] * dk
+        errors.append(np.max(np.abs(nearest(predicted, s2) - predicted)))
+    assert errors[1] < 0.3 * errors[0]  # O(dk²): halving the step quarters the error
+
+
+def test_critical_stiffness_of_the_fourbar_matches_the_closed_form():
+    cp = lx.critical(fourbar.build(N=5, c=1.0), "k", (20.0, 40.0), guess=UPRIGHT5)
+    assert cp.kind == "divergence"
+    assert cp.value == pytest.approx(9.81 * (3 * 5 + 1) / 5, abs=1e-10)  # 31.392 N/m
+    assert cp.d_eigenvalue.real < 0  # stiffer is more stable
+
+
+def _ziegler_reference(P, c=0.05, k=1.0):
+    M = np.array([[3.0, 1.0], [1.0, 1.0]])
+    Ks, C = k * np.array([[2.0, -1.0], [-1.0, 1.0]]), c * np.array([[2.0, -1.0], [-1.0, 1.0]])
+    Kf = P * np.array([[-1.0, 1.0], [0.0, 0.0]])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(M, Ks + Kf), -np.linalg.solve(M, C)]])
+    return np.linalg.eigvals(A)
+
+
+def test_flutter_of_zieglers_pendulum_matches_the_hand_derived_equations():
+    mech = ziegler.build()
+    s = lx.linearize(mech, lx.static_equilibrium(mech), "rcs").eigenvalues()
+    assert np.allclose(np.sort_complex(s), np.sort_complex(_ziegler_reference(1.0)), atol=1e-12)
+    cp = lx.critical(mech, "P", (0.5, 3.0))
+    reference = brentq(lambda P: np.max(_ziegler_reference(P).real), 0.5, 3.0, xtol=1e-15)
+    assert cp.kind == "flutter" and cp.frequency > 0.1
+    assert cp.value == pytest.approx(reference, abs=1e-10)
+    # the destabilizing effect of damping: far below the undamped flutter load (7/2 - √2) k/l
+    assert cp.value < 0.75 * (3.5 - math.sqrt(2))
+
+
+def test_critical_needs_a_sign_change():
+    with pytest.raises(lx.MethodError, match="same sign"):
+        lx.critical(ziegler.build(), "P", (0.1, 0.5))
+
+
+def _two_oscillators(coupling: float):
+    """Two sliders on springs, k1 = 100 fixed and k2 swept (kinematically independent), optionally joined by a
+    weak spring: their frequencies cross (uncoupled) or veer (coupled)."""
+    b = mb.Planar("pair")
+    k2 = b.parameter("k2", 50.0, "second spring [N/m]", lower=0.0)
+    A, B = b.point("A", (0.0, 0.0)), b.point("B", (0.0, 1.0))
+    b.point_mass("m1", A, mass=1.0)
+    b.point_mass("m2", B, mass=1.0)
+    b.prismatic("x1", "ground", "m1", (1, 0))
+    b.prismatic("x2", "ground", "m2", (1, 0))
+    b.force(A, (-100.0 * b.coordinate("x1") - coupling * (b.coordinate("x1") - b.coordinate("x2")), 0))
+    b.force(B, (-k2 * b.coordinate("x2") - coupling * (b.coordinate("x2") - b.coordinate("x1")), 0))
+    return b.build()
+
+
+def _upper(table, mode):
+    rows = table[table["mode"] == mode].sort_values("k2")
+    return rows
+
+
+def test_tracking_keeps_modes_through_a_crossing():
+    res = lx.sweep(_two_oscillators(0.0), lx.grid(k2=np.linspace(50.0, 150.0, 21)), "mcs")
+    t = res.table
+    assert t["mode"].nunique() == 4  # two conjugate pairs, each member tracked
+    for mode in t["mode"].unique():
+        f = _upper(t, mode)["frequency_hz"].to_numpy()
+        d = np.diff(f)
+        # each tracked mode is one slider: constant frequency (sqrt(100)) or rising (sqrt(k2)) throughout
+        assert np.all(np.abs(d) < 1e-12) or np.all(d > 0)
+    # sorted by frequency instead, the lower one would switch from the k2-slider to the k1-slider at k2 = 100
+
+
+def test_tracking_follows_a_veering():
+    res = lx.sweep(_two_oscillators(2.0), lx.grid(k2=np.linspace(50.0, 150.0, 41)), "mcs")
+    t = res.table
+    for mode in t["mode"].unique():
+        f = _upper(t, mode)["frequency_hz"].to_numpy()
+        assert np.max(np.abs(np.diff(f))) < 0.05  # continuous: no jump to the other branch
+    # the branches never meet (the coupling repels them): the two frequencies stay apart
+    by_point = t[t["imag"] > 0].groupby("point")["frequency_hz"]
+    assert (by_point.max() - by_point.min()).min() > 0.02  # about coupling / ω / 2π = 0.03 Hz
+
+
+def test_a_sweep_says_where_the_branch_ends_and_keeps_failed_points():
+    mech = fourbar.build(N=5)
+    res = lx.sweep(mech, lx.grid(k=np.linspace(25.0, 5.0, 11)), "mcs", coordinates=("phi",))
+    t = res.table
+    # the leaning branch ends near g m (3N+1)/(2√2 N) = 11.1 N/m; Newton then finds the upright one
+    jumped = t[t["continuation"] == "jumped"]
+    assert set(jumped["k"]) == {11.0}
+    assert np.allclose(t[t["k"] <= 11.0]["phi"], math.pi / 2)
+    # a point that fails keeps its row, with the error, and the sweep goes on
+    from linexport.models import pendulum
+
+    bad = lx.sweep(pendulum.build(), lx.grid(L=[1.0, -1.0, 2.0]), "rcs")
+    assert bad.failures["point"].tolist() == [1]
+    assert bad.failures["error"].iloc[0].startswith("ParameterError: parameter 'L'")
+    ok = bad.table[bad.table["error"].isna()]
+    assert np.allclose(np.abs(ok[ok["point"] == 2]["eigenvalue"]), math.sqrt(9.81 / 2.0), rtol=1e-12)
+
+
+def test_executors_give_bitwise_identical_tables():
+    mech = fourbar.build(N=3, c=0.5)
+    g = lx.grid(k=np.linspace(20.0, 30.0, 6), c=[0.5, 1.0])
+    tables = {}
+    for executor in ("serial", "processes", "dask"):
+        if executor == "dask":
+            pytest.importorskip("distributed")
+        res = lx.sweep(mech, g, "rcs", executor=executor, workers=2, chunk=4)
+        tables[executor] = res.table.drop(columns=["seconds_equilibrium", "seconds_linearize"])
+        assert res.chunks == 3
+    for executor in ("processes", "dask"):
+        a, b = tables["serial"], tables[executor]
+        assert a.columns.equals(b.columns)
+        assert np.array_equal(a["eigenvalue"].to_numpy(), b["eigenvalue"].to_numpy())
+        assert np.array_equal(a["mode"].to_numpy(), b["mode"].to_numpy())
+
+
+def test_workers_refuse_a_mechanism_they_cannot_rebuild():
+    with pytest.raises(lx.ModelError, match="rebuild the model by name"):
+        lx.sweep(_two_oscillators(0.0), lx.grid(k2=[50.0, 60.0]), executor="processes")
+
+
+def test_grids_and_their_errors():
+    g = lx.grid(k=[1, 2, 3], c=[0, 1])
+    assert len(g) == 6 and g.shape == (3, 2)
+    assert [tuple(v) for v in g.values] == [(1, 0), (2, 0), (3, 0), (3, 1), (2, 1), (1, 1)]  # snake order
+    assert len(lx.points([{"k": 1.0}, {"k": 5.0}])) == 2
+    with pytest.raises(lx.ParameterError, match="at least one"):
+        lx.grid()
+    with pytest.raises(lx.ParameterError, match="expected real numbers"):
+        lx.grid(k=["a"])
+    with pytest.raises(lx.MethodError, match="has no parameter 'kk'"):
+        lx.sweep(fourbar.build(), lx.grid(kk=[1.0]))
+    with pytest.raises(lx.MethodError, match="executor must be one of"):
+        lx.sweep(fourbar.build(), lx.grid(k=[25.0]), executor="threads")
+
+
+def test_cli_sweep_and_critical(tmp_path, capsys):
+    from linexport.cli import main
+
+    csv, png = tmp_path / "sweep.csv", tmp_path / "modes.png"
+    assert main(["sweep", "fourbar", "-p", "N=5", "-p", "c=1", "--sweep", "k=20:40:11", "--guess",
+                 f"phi={math.pi / 2}", "--csv", str(csv), "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "11 points" in out and "unstable at 6 of 11 points" in out
+    assert csv.stat().st_size > 1000 and png.stat().st_size > 10_000
+    assert main(["critical", "fourbar", "-p", "N=5", "-p", "c=1", "--param", "k", "--bracket", "20:40", "--guess",
+                 f"phi={math.pi / 2}", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["value"] == pytest.approx(31.392, abs=1e-10) and doc["kind"] == "divergence"
+    assert main(["critical", "fourbar", "--param", "k", "--bracket", "20"]) == 1
+    assert "expected A:B" in capsys.readouterr().err
+
+
+def test_plots_of_a_two_parameter_sweep(tmp_path):
+    pytest.importorskip("matplotlib")
+    res = lx.sweep(ziegler.build(), lx.grid(P=np.linspace(0.0, 2.5, 11), c=[0.02, 0.05, 0.1]), "mcs")
+    for name, fig in (("modes", lx.study.plot_modes(res, "P")), ("locus", lx.study.plot_root_locus(res, "P")),
+                      ("map", lx.study.plot_stability_map(res, "P", "c"))):
+        fig.savefig(tmp_path / f"{name}.png", dpi=60)
+        assert (tmp_path / f"{name}.png").stat().st_size > 5000
