@@ -456,6 +456,9 @@ def _parser() -> argparse.ArgumentParser:
     bp.add_argument("--no-peers", action="store_true", help="skip the peers")
     bp.add_argument("--plot", metavar="DIR", help="write bench_pareto.png and bench_scaling.png to DIR (matplotlib)")
     bp.add_argument("--csv", metavar="FILE", help="also write the time-against-error rows to FILE (CSV)")
+    bp.add_argument("--sweeps", action="store_true",
+                    help="only the sweep throughput: a 10,000-point four-bar and a 200-point pendulum sweep, "
+                         "serially, in 2 processes and on a local Dask cluster (a few minutes)")
     return ap
 
 
@@ -527,6 +530,12 @@ def _run(args) -> int:
         elif args.command == "bench":
             from .bench import bench, format_bench
 
+            if args.sweeps:
+                from .study.throughput import format_throughput, measure
+
+                res = measure(progress=terminal() and not args.json)
+                print(json.dumps(res, indent=1)) if args.json else print(format_throughput(res))
+                return 0
             for option, target, folder in (("--plot", args.plot, True), ("--csv", args.csv, False)):
                 _check_writable(option, target, folder)  # before minutes of measuring, not after
             res = bench(repeats=max(1, args.repeats), large=args.large, peers=not args.no_peers,

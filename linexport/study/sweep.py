@@ -15,6 +15,7 @@ import functools
 import math
 import threading
 import time
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,7 +24,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..equilibrium import static_equilibrium
-from ..errors import LinexportError, MethodError, ModelError
+from ..errors import LinexportError, LinexportWarning, MethodError, ModelError
 from ..model import Mechanism
 from ..progress import progress_bar, terminal
 from .grid import Grid
@@ -48,7 +49,8 @@ class Sweep:
         crossings), ``eigenvalue`` (complex), ``real``, ``imag``, ``frequency_hz`` (|s|/2π), ``damping_ratio``
         (−Re s/|s|), ``continuation`` (``"start"`` at a chunk's first point, ``"continued"``, or ``"jumped"``
         where the equilibrium landed far from its predictor: another branch), ``bound`` (the eigenvalue's
-        error bound), ``stability`` (``"stable"`` where Re s + bound
+        error bound), ``notes`` (the kinds of the linearization's notes, e.g. ``"accuracy"``: its warnings
+        are not repeated on stderr point by point), ``stability`` (``"stable"`` where Re s + bound
         < 0, ``"unstable"`` where Re s − bound > 0, else ``"undecided"``), ``method``, the seconds spent on the
         equilibrium and the linearization, and ``error`` (None, or why the point failed: its row has no mode).
     grid : Grid
@@ -96,6 +98,7 @@ class _Settings:
     eigs: Any
     options: tuple
     coordinates: tuple[str, ...]
+    bounds: bool
 
 
 def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) -> dict:
@@ -104,19 +107,23 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
     out: dict = {"values": dict(values), "error": None, "q": None}
     try:
         m = mech.with_parameters(**values)
-        t0 = time.perf_counter()
-        op = static_equilibrium(m, guess)
-        t1 = time.perf_counter()
-        lin = linearize(m, op, s.method, eigs=s.eigs, vectors=True, **dict(s.options))
-        t2 = time.perf_counter()
+        with warnings.catch_warnings():  # a point's warnings travel in its rows' notes, not on stderr
+            warnings.simplefilter("ignore", LinexportWarning)
+            t0 = time.perf_counter()
+            op = static_equilibrium(m, guess)
+            t1 = time.perf_counter()
+            lin = linearize(m, op, s.method, eigs=s.eigs, vectors=True, bounds=s.bounds, **dict(s.options))
+            t2 = time.perf_counter()
     except LinexportError as exc:
         out["error"] = f"{type(exc).__name__}: {exc}"
         return out
     spec = lin.spectrum
     R = lin.R.toarray() if hasattr(lin.R, "toarray") else np.asarray(lin.R)
     shapes = R @ spec.right[: R.shape[1]] if spec.right is not None else None
-    out.update(q=np.asarray(op.q), eigenvalues=np.asarray(lin.eigenvalues()), bounds=np.asarray(lin.eigenvalue_bounds),
-               shapes=shapes, t_eq=t1 - t0, t_lin=t2 - t1,
+    s_phys = np.asarray(lin.eigenvalues())
+    bounds = np.full(s_phys.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
+    out.update(q=np.asarray(op.q), eigenvalues=s_phys, bounds=bounds,
+               shapes=shapes, t_eq=t1 - t0, t_lin=t2 - t1, notes=",".join(sorted({n.kind for n in lin.notes})) or None,
                coords={c: float(op.q[m.index(c)]) for c in s.coordinates})
     return out
 
@@ -191,7 +198,7 @@ def _recipe(mech: Mechanism, model) -> tuple[str, tuple]:
 
 def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess=None, coordinates=(),
           executor: str = "serial", workers: int | None = None, scheduler: str | None = None,
-          chunk: int = CHUNK, model=None, progress: bool | None = None, **options) -> Sweep:
+          chunk: int = CHUNK, model=None, bounds: bool = True, progress: bool | None = None, **options) -> Sweep:
     """Sweep a mechanism's parameters over a grid: continued equilibria, linearizations, tracked modes.
 
     Parameters
@@ -201,8 +208,11 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
     grid : Grid
         From :func:`linexport.grid` or :func:`linexport.points`.
     method, eigs, **options
-        As for :func:`linexport.linearize` (``eigs``: "all" or k modes; error bounds are always computed, as
-        tracking needs the eigenvectors).
+        As for :func:`linexport.linearize` (``eigs``: "all" or k modes).
+    bounds : bool
+        Every eigenvalue's error bound (the ``bound`` column, and ``stability`` judged against it).  They
+        are most of a small model's time (the four-bar N = 5: 54 of 61 ms a point); ``bounds=False`` leaves
+        the column NaN and judges stability by the sign against rounding alone.
     guess : array or mapping, optional
         Equilibrium guess at the first point (default: the model's).
     coordinates : sequence of str
@@ -236,7 +246,7 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
         mech.index(c)
     if not isinstance(chunk, int) or chunk < 1:
         raise MethodError(f"sweep: chunk must be a positive integer, received {chunk!r}")
-    settings = _Settings(method, eigs, tuple(sorted(options.items())), tuple(coordinates))
+    settings = _Settings(method, eigs, tuple(sorted(options.items())), tuple(coordinates), bool(bounds))
     start = time.perf_counter()
     starts = list(range(0, len(grid), chunk))
     # the coarse pass: each chunk's first equilibrium, continued along the chunk starts
@@ -330,9 +340,10 @@ def _table(pd, flat: list[dict], grid: Grid, method: str):
         for k in np.argsort(ids):
             z = complex(s[k])
             mod = abs(z)
-            stability = "stable" if z.real + b[k] < 0 else "unstable" if z.real - b[k] > 0 else "undecided"
+            margin = b[k] if np.isfinite(b[k]) else 1e3 * np.finfo(float).eps * mod  # no bound: rounding only
+            stability = "stable" if z.real + margin < 0 else "unstable" if z.real - margin > 0 else "undecided"
             rows.append({**base, **res["coords"], "mode": int(ids[k]), "eigenvalue": z, "real": z.real, "imag": z.imag,
                          "frequency_hz": mod / (2 * math.pi), "damping_ratio": -z.real / mod if mod > 0 else math.nan,
-                         "bound": float(b[k]), "stability": stability, "method": method,
+                         "bound": float(b[k]), "stability": stability, "method": method, "notes": res["notes"],
                          "seconds_equilibrium": res["t_eq"], "seconds_linearize": res["t_lin"], "error": None})
     return pd.DataFrame(rows)
