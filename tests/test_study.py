@@ -25,6 +25,33 @@ def nearest(targets, values):
     return np.array([values[np.argmin(np.abs(values - z))] for z in targets])
 
 
+@pytest.mark.parametrize("method, tolerance", [("mcs", 1e-6), ("rcs", 1e-6), ("ucs", 1e-3)])
+def test_sweep_sensitivity_columns_match_central_differences_for_every_method(method, tolerance):
+    """The sensitivities are the constrained system's: MCS and RCS sweeps match them to 1e-6 (measured 2e-8),
+    UCS to its penalty error (measured 6e-5 at the automatic α)."""
+    mech = fourbar.build(N=5, c=1.0)
+    h = 1e-4 * 25.0
+    res = lx.sweep(mech, lx.grid(k=[25.0 - h, 25.0, 25.0 + h]), method, sensitivities=True)
+    t = res.table
+    mid = t[t["point"] == 1]
+    exact = (mid["dk_real"] + 1j * mid["dk_imag"]).to_numpy()
+    lo, hi = (t[t["point"] == i]["eigenvalue"].to_numpy() for i in (0, 2))
+    fd = (nearest(mid["eigenvalue"].to_numpy(), hi) - nearest(mid["eigenvalue"].to_numpy(), lo)) / (2 * h)
+    assert np.max(np.abs(fd - exact)) <= tolerance * np.max(np.abs(exact))
+
+
+def test_parquet_without_pyarrow_is_a_clear_error(tmp_path):
+    res = lx.sweep(fourbar.build(), lx.grid(k=[25.0]), "mcs")
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        with pytest.raises(lx.ModelError, match="pip install pyarrow"):
+            res.to_parquet(tmp_path / "t.parquet")
+    else:
+        res.to_parquet(tmp_path / "t.parquet")
+        assert (tmp_path / "t.parquet").stat().st_size > 0
+
+
 @pytest.mark.parametrize("mech, parameter, guess", [
     (fourbar.build(N=5, c=1.0), "k", None),
     (fourbar.build(N=5, c=1.0), "mass", None),
@@ -168,6 +195,16 @@ def test_executors_give_bitwise_identical_tables():
         assert a.columns.equals(b.columns)
         assert np.array_equal(a["eigenvalue"].to_numpy(), b["eigenvalue"].to_numpy())
         assert np.array_equal(a["mode"].to_numpy(), b["mode"].to_numpy())
+
+
+def test_dask_with_an_existing_scheduler_address():
+    distributed = pytest.importorskip("distributed")
+    mech = fourbar.build(N=2)
+    g = lx.grid(k=[20.0, 25.0, 30.0])
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        res = lx.sweep(mech, g, "mcs", executor="dask", scheduler=cluster.scheduler_address, chunk=2)
+    serial = lx.sweep(mech, g, "mcs", chunk=2)
+    assert np.array_equal(res.table["eigenvalue"].to_numpy(), serial.table["eigenvalue"].to_numpy())
 
 
 def test_workers_refuse_a_mechanism_they_cannot_rebuild():

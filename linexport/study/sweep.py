@@ -28,6 +28,7 @@ from ..errors import LinexportError, LinexportWarning, MethodError, ModelError
 from ..model import Mechanism
 from ..progress import progress_bar, terminal
 from .grid import Grid
+from .sensitivity import sensitivity
 from .tracking import match
 
 __all__ = ["EXECUTORS", "Sweep", "sweep"]
@@ -81,7 +82,10 @@ class Sweep:
 
     def to_parquet(self, path) -> None:
         """Write the table as Parquet (needs pyarrow or fastparquet)."""
-        self.table.drop(columns=["eigenvalue"]).to_parquet(path, index=False)
+        try:
+            self.table.drop(columns=["eigenvalue"]).to_parquet(path, index=False)
+        except ImportError as exc:
+            raise ModelError(f"to_parquet: {exc} (pip install pyarrow); to_csv and to_json need nothing more") from None
 
 
 def _pandas():
@@ -99,6 +103,7 @@ class _Settings:
     options: tuple
     coordinates: tuple[str, ...]
     bounds: bool
+    sensitivities: tuple[str, ...]
 
 
 def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) -> dict:
@@ -121,6 +126,14 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
     R = lin.R.toarray() if hasattr(lin.R, "toarray") else np.asarray(lin.R)
     shapes = R @ spec.right[: R.shape[1]] if spec.right is not None else None
     s_phys = np.asarray(lin.eigenvalues())
+    if s.sensitivities:  # ds/dp of each eigenvalue: the constrained pencil's, matched to the nearest
+        try:
+            S = sensitivity(m, op, s.sensitivities)
+        except LinexportError as exc:
+            out["error"] = f"{type(exc).__name__}: {exc}"
+            return out
+        near = [int(np.argmin(np.abs(S.eigenvalues - z))) for z in s_phys]
+        out["d"] = {name: S.d_eigenvalues[near, j] for j, name in enumerate(S.parameters)}
     bounds = np.full(s_phys.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
     out.update(q=np.asarray(op.q), eigenvalues=s_phys, bounds=bounds,
                shapes=shapes, t_eq=t1 - t0, t_lin=t2 - t1, notes=",".join(sorted({n.kind for n in lin.notes})) or None,
@@ -198,7 +211,8 @@ def _recipe(mech: Mechanism, model) -> tuple[str, tuple]:
 
 def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess=None, coordinates=(),
           executor: str = "serial", workers: int | None = None, scheduler: str | None = None,
-          chunk: int = CHUNK, model=None, bounds: bool = True, progress: bool | None = None, **options) -> Sweep:
+          chunk: int = CHUNK, model=None, bounds: bool = True, sensitivities: bool = False,
+          progress: bool | None = None, **options) -> Sweep:
     """Sweep a mechanism's parameters over a grid: continued equilibria, linearizations, tracked modes.
 
     Parameters
@@ -213,6 +227,10 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
         Every eigenvalue's error bound (the ``bound`` column, and ``stability`` judged against it).  They
         are most of a small model's time (the four-bar N = 5: 54 of 61 ms a point); ``bounds=False`` leaves
         the column NaN and judges stability by the sign against rounding alone.
+    sensitivities : bool
+        Add each eigenvalue's exact derivative with respect to each swept parameter (:func:`.sensitivity`:
+        the constrained system's, which UCS's approach as α grows), as columns ``d<name>_real`` and
+        ``d<name>_imag``: first-order predictions between the points, s(p + Δ) ≈ s(p) + Δ ds/dp.
     guess : array or mapping, optional
         Equilibrium guess at the first point (default: the model's).
     coordinates : sequence of str
@@ -246,7 +264,8 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
         mech.index(c)
     if not isinstance(chunk, int) or chunk < 1:
         raise MethodError(f"sweep: chunk must be a positive integer, received {chunk!r}")
-    settings = _Settings(method, eigs, tuple(sorted(options.items())), tuple(coordinates), bool(bounds))
+    settings = _Settings(method, eigs, tuple(sorted(options.items())), tuple(coordinates), bool(bounds),
+                         tuple(grid.names) if sensitivities else ())
     start = time.perf_counter()
     starts = list(range(0, len(grid), chunk))
     # the coarse pass: each chunk's first equilibrium, continued along the chunk starts
@@ -345,5 +364,7 @@ def _table(pd, flat: list[dict], grid: Grid, method: str):
             rows.append({**base, **res["coords"], "mode": int(ids[k]), "eigenvalue": z, "real": z.real, "imag": z.imag,
                          "frequency_hz": mod / (2 * math.pi), "damping_ratio": -z.real / mod if mod > 0 else math.nan,
                          "bound": float(b[k]), "stability": stability, "method": method, "notes": res["notes"],
-                         "seconds_equilibrium": res["t_eq"], "seconds_linearize": res["t_lin"], "error": None})
+                         "seconds_equilibrium": res["t_eq"], "seconds_linearize": res["t_lin"], "error": None,
+                         **{f"d{name}_{part}": float(getattr(d[k], part)) for name, d in res.get("d", {}).items()
+                            for part in ("real", "imag")}})
     return pd.DataFrame(rows)
