@@ -432,3 +432,33 @@ def test_fourbar_A02_follows_the_published_N40_trajectory_to_the_first_singular_
                     atol=1e-12, t_eval=ref[:, 0])
     B0 = sol.y[[mech.index("xB0"), mech.index("yB0")]].T
     assert np.max(np.abs(B0 - ref[:, 1:])) < 1e-5  # measured 4.8e-7 (the file's 6 digits)
+
+
+def test_a_driven_cart_leaves_the_pole_as_a_compound_pendulum():
+    # the cart-pole with its cart position driven (x = 0): the pole alone, s² = −(m g L/2)/(m L²/3) = −3g/(2L);
+    # the drive's multiplier is the force holding the cart (zero at rest)
+    b = cartpole.model()
+    b.drive("x", 0.0 * b.t)
+    mech = b.build()
+    op = lx.static_equilibrium(mech, {"T_x": 0.0, "T_y": -0.5})
+    for method in lx.METHODS:
+        s, bound, lin = eig(mech, op, method)
+        assert lin.dof == 1
+        err = np.abs(np.abs(s) - math.sqrt(3 * 9.81 / (2 * 0.5)))
+        assert np.all(err <= bound) and (method == "ucs" or np.all(err < 1e-12))
+
+
+def test_spherical_pendulum_has_a_double_pair():
+    b = mb.Spatial("spherical")
+    O, P = b.ground("O", (0, 0, 0)), b.point("P", (0, 0, -0.8), guess=(0.1, 0.05, -0.7))
+    b.point_mass("bob", P, mass=2.0)
+    b.link("rod", O, P)
+    b.gravity((0, 0, -9.81))
+    mech = b.build()
+    op = lx.static_equilibrium(mech)
+    assert np.allclose(op.q, [0, 0, -0.8], atol=1e-14)
+    for method in lx.METHODS:
+        s, bound, lin = eig(mech, op, method)
+        assert lin.dof == 2 and s.size == 4
+        err = np.abs(np.abs(s) - math.sqrt(9.81 / 0.8))
+        assert np.all(err <= bound) and (method == "ucs" or np.all(err < 1e-12))

@@ -471,6 +471,8 @@ class Builder:
 
     def _owned(self, joint: str, rows_fn: Callable, size: int) -> None:
         """Register a joint's constraint rows, with a multiplier placeholder for :meth:`reaction`."""
+        if joint in self._reactions:
+            raise ModelError(f"joint {joint!r} has constraint equations already")
         self._reactions[joint] = ca.SX.sym(f"lam_{joint}", size)
         self._constraints.append((f"joint {joint}", rows_fn))
 
@@ -552,16 +554,18 @@ class Builder:
         self._joints[name] = {"kind": "coincide", "points": (A.name, B.name)}
         self._owned(name, lambda qs: [self._value(B.name, qs) - self._value(A.name, qs)], self.dim)
 
-    def drive(self, coordinate: str, value) -> None:
+    def drive(self, coordinate: str, value, *, name: str | None = None) -> None:
         """A driving (rheonomic) constraint: the scalar coordinate (an angle or slide) equals ``value``, an
-        expression of :attr:`t`, the parameters and inputs; its multiplier is the driving force/torque,
-        ``reaction(coordinate)``."""
+        expression of :attr:`t`, the parameters and inputs.  Its multiplier is the driving force or torque:
+        ``reaction(name)``, ``name`` defaulting to ``"<coordinate>_drive"``."""
         if coordinate not in self._scalars:
             raise ModelError(f"drive: unknown scalar coordinate {coordinate!r}; known: "
                              f"{', '.join(self._scalars) or '(none)'}")
+        name = self._new_name(name or f"{coordinate}_drive", "drive")
         v = ca.SX(value)
         idx = self._scalars[coordinate]
-        self._owned(coordinate, lambda qs: [qs[idx] - v], 1)
+        self._joints[name] = {"kind": "drive", "coordinate": idx}
+        self._owned(name, lambda qs: [qs[idx] - v], 1)
 
     def torque(self, about: str, value) -> None:
         """A torque about a joint's (or, in the plane, a body's) angle: on the joint's second body, and the
