@@ -481,6 +481,24 @@ def _classify(s, chord, V, cls: Classifier, c, partial: bool):
     return np.arange(s.size), np.zeros(0, int), np.inf, np.zeros(s.size)
 
 
+#: A QZ pair (α, β) with both |α|/max|A| and |β|/max|E| below this is 0/0: the pencil is singular.  Measured:
+#: a coordinate without inertia, stiffness or constraint gives exactly 0; regular pencils 0.0099 (flyball,
+#: RCS) to 0.51; an over-stiff penalty (UCS, penalty mass 1e12 M, flagged by its own note) 2.6e-14.
+SINGULAR_PENCIL_TOL = 10 * np.finfo(float).eps
+
+
+def _check_regular(alpha, beta, A, E) -> None:
+    """ConvergenceError if the (equilibrated) pencil is singular: det(sE − A) ≡ 0, so that QZ's eigenvalues
+    are arbitrary (a coordinate with no inertia, stiffness or constraint: RCS returned wrong finite values
+    with small bounds)."""
+    na, ne = float(np.max(np.abs(A))) or 1.0, float(np.max(np.abs(E))) or 1.0
+    undetermined = np.maximum(np.abs(alpha) / na, np.abs(beta) / ne) <= SINGULAR_PENCIL_TOL
+    if np.any(undetermined):
+        raise ConvergenceError(f"the pencil is singular: {int(np.sum(undetermined))} of its eigenvalues are 0/0 "
+                               "(det(sE − A) vanishes for every s), so none is determined; a coordinate without "
+                               "inertia, stiffness or constraint?")
+
+
 def _spectrum(s, keep, drop, sep, measure, cls, solver, k, sigma, V, W, r, c, right, left):
     """The Spectrum of the physical eigenvalues ``s[keep]`` (k modes nearest sigma if k), sorted."""
     phys = keep
@@ -577,6 +595,7 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
     As, Es, r, c = equilibrate_pencil(A, E, dense=solver == "qz")
     if solver == "qz":
         alpha, beta, V, W = _qz(As, Es, right=right or cls.kind == "velocity-constraint", left=left, k=k)
+        _check_regular(alpha, beta, As, Es)
         with np.errstate(divide="ignore", invalid="ignore"):
             s = alpha / beta
         keep, drop, sep, measure = _classify(s, chordal(alpha, beta), V, cls, c, partial=False)

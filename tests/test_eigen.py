@@ -176,3 +176,23 @@ def test_symmetric_path_refuses_non_finite_matrices():
     K = np.array([[2.0, np.nan], [np.nan, 1.0]])
     assert symmetric_eigenpairs(K, np.eye(2)) is None
     assert symmetric_eigenpairs(np.eye(2), np.array([[np.inf, 0.0], [0.0, 1.0]])) is None
+
+
+def test_a_singular_pencil_is_refused_not_solved():
+    """A coordinate with no inertia, stiffness or constraint makes det(sE − A) ≡ 0: every method refuses (RCS
+    had returned 0, 0, −8.7, 20.2i with bounds of 1e-13 for the slider-crank's ±16.04i)."""
+    import casadi as ca
+
+    from linexport.models import slider_crank
+
+    m0 = slider_crank.build()
+    g = m0.graph
+    z, zd = ca.SX.sym("z", 2), ca.SX.sym("zd", 2)
+    mech = lx.mechanism("stray", q=ca.vertcat(g.q, z), qd=ca.vertcat(g.qd, zd), M=ca.diagcat(g.M, ca.SX(2, 2)),
+                        f=ca.vertcat(g.f, ca.SX.zeros(2)), phi=g.phi, u=g.u, inputs=m0.inputs, p=g.p,
+                        parameters=m0.parameters, t=g.t, coordinates=[*m0.coordinates, "Z_x", "Z_y"],
+                        q_guess=[*m0.q_guess, 0.3, 0.3])
+    op = lx.static_equilibrium(mech)
+    for method in lx.METHODS:
+        with pytest.raises(lx.ConvergenceError, match="singular|without inertia"):
+            lx.linearize(mech, op, method)
