@@ -20,7 +20,7 @@ import numpy as np
 
 from ..eigen import EIGH_SPREAD_MAX, eigenpairs, error_bounds, is_symmetric_undamped, symmetric_eigenpairs
 from ..equilibrium import OperatingPoint, static_equilibrium
-from ..errors import AccuracyWarning, LinexportError, LinexportWarning, MethodError, note
+from ..errors import AccuracyWarning, FallbackWarning, LinexportError, LinexportWarning, MethodError, note
 from ..model import Mechanism
 from ..terms import output_terms
 from .mcs import MCS, MCSOptions
@@ -211,6 +211,8 @@ def _bounds(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
     denom = np.abs(np.sum(Wc * (E @ V), axis=0))
     op = terms.operating_point
 
+    pinned = meth.pinned(opts, terms)
+
     def change(shift) -> np.ndarray:
         """First-order change of the physical eigenvalues when q moves by ``shift``.
 
@@ -224,10 +226,12 @@ def _bounds(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
         if op.kind == "penalty" and 0 < size < DIRECTIONAL_STEP * max(float(np.linalg.norm(op.q, np.inf)), 1.0):
             scale = DIRECTIONAL_STEP * max(float(np.linalg.norm(op.q, np.inf)), 1.0) / size
         try:
-            other = meth.terms(mech, dataclasses.replace(op, q=op.q + scale * shift), opts, general)
-        except LinexportError:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", FallbackWarning)  # a re-selection is a change of structure
+                other = meth.terms(mech, dataclasses.replace(op, q=op.q + scale * shift), pinned, general)
+        except (LinexportError, FallbackWarning):
             other = None
-        if other is None or other.constraint_rank != terms.constraint_rank:
+        if other is None or other.constraint_rank != terms.constraint_rank or other.states != terms.states:
             return np.full(spec.physical.size, np.inf)  # the structure changes within the point's own error
         E2, A2, _ = meth.pencil(other)
         dA, dE = A2 - A, E2 - E

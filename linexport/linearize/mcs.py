@@ -29,6 +29,8 @@ H1(q, ż, z̈), with R from coordinate partitioning, see
 
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -95,6 +97,11 @@ class MCS(Method):
     name = "mcs"
     title = "minimal coordinates, velocity projection (Section 3.1)"
     Options = MCSOptions
+
+    def pinned(self, opts, terms):
+        """The same independent coordinates: a re-selection at a shifted point would compare pencils in
+        different coordinates (the flyball's bound had been 2e4 for a mode known to 4e-11)."""
+        return dataclasses.replace(opts, independent=tuple(terms.states))
 
     def terms(self, mech, op, opts, general):
         T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)

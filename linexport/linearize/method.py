@@ -182,6 +182,11 @@ class Method:
         """How spurious eigenvalues are told apart: none for an ODE in independent coordinates."""
         return Classifier.none(2 * dof)
 
+    def pinned(self, opts: MethodOptions, terms: MethodTerms) -> MethodOptions:
+        """Options that keep this linearization's structural choices at a nearby point (used by the error
+        bounds' re-evaluations, which compare pencils in the same coordinates); by default ``opts``."""
+        return opts
+
     def truncation_error(self, mech: Mechanism, terms: MethodTerms, opts: MethodOptions, spectrum):
         """An estimate of the method's own error in each physical eigenvalue (None: the method is exact)."""
         return None

@@ -508,7 +508,7 @@ class Builder:
             raise ModelError(f"joint {joint!r}: body {b.name!r} is already fixed by joint {b.welded!r}")
         self._full_basis(joint, a)
         b.welded = joint
-        own = [e for e in b.elements if a is None or e not in a.elements]
+        own = [e for e in b.elements if not self._elements[e].ground and (a is None or e not in a.elements)]
         size = sum(self.dim for _ in own)
         o0, es0 = self._frame_ref(a)
         X0 = ca.horzcat(*es0)
@@ -631,6 +631,11 @@ class Builder:
         u = ca.vertcat(*[s for _, s in self._inputs]) if self._inputs else ca.SX(0, 1)
         rows, owners, placeholders = [], [], []
         self._normed.clear()
+        for b in self._bodies.values():  # vectors a weld fixes need no norm row of their own
+            if b.welded is not None:
+                parent = self._joints[b.welded]["bodies"][0]
+                self._normed.update(e for e in b.elements if self._elements[e].kind == "vector"
+                                    and (parent is None or e not in parent.elements))
         for owner, fn in self._constraints:
             block = [ca.SX(r) for r in fn(qs)]
             start = sum(int(r.numel()) for r in rows)
