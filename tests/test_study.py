@@ -251,3 +251,63 @@ def test_plots_of_a_two_parameter_sweep(tmp_path):
                       ("map", lx.study.plot_stability_map(res, "P", "c"))):
         fig.savefig(tmp_path / f"{name}.png", dpi=60)
         assert (tmp_path / f"{name}.png").stat().st_size > 5000
+
+
+def test_a_repeated_eigenvalue_gets_the_derivatives_of_its_split():
+    """A point mass on two equal springs along (1, 1) and (1, −1): a double ±10i.  Stiffening one spring
+    moves one mode (ds/dka = 0.05i: s² = −ka/m) and leaves the other; averaging them (0.025i) was wrong."""
+    b = mb.Planar("iso")
+    ka, kb = b.parameter("ka", 100.0), b.parameter("kb", 100.0)
+    P = b.point("P", (0, 0))
+    b.point_mass("m", P, mass=1.0)
+    x = b.position(P)
+    r = 1 / math.sqrt(2)
+    da, db = r * (x[0] + x[1]), r * (x[0] - x[1])
+    b.force(P, (-r * (ka * da + kb * db), -r * (ka * da - kb * db)))
+    mech = b.build()
+    S = lx.sensitivity(mech, lx.static_equilibrium(mech), ("ka", "kb"))
+    for j in range(2):
+        upper = np.sort(S.d_eigenvalues[S.eigenvalues.imag > 0, j].imag)
+        assert np.allclose(upper, [0.0, 0.05], atol=1e-12)
+
+
+def test_sensitivity_refuses_an_equilibrium_of_other_parameters():
+    mech = fourbar.build(N=2)
+    op = lx.static_equilibrium(mech)
+    with pytest.raises(lx.OperatingPointError, match="other parameter values"):
+        lx.sensitivity(mech.with_parameters(k=30.0), op, "k")
+
+
+def test_critical_refuses_what_rounding_decides_and_jumps():
+    from linexport.models import cartpole, slider_crank
+
+    # the free cart's zero and an undamped pair sit on the axis: no sign to trust
+    with pytest.raises(lx.MethodError, match="on the imaginary axis within rounding"):
+        lx.critical(cartpole.build(b=0.3), "b", (0.5, 3.0), guess={"T_x": 0.0, "T_y": -0.5})
+    with pytest.raises(lx.MethodError, match="on the imaginary axis within rounding"):
+        lx.critical(fourbar.build(N=5), "k", (20.0, 40.0), guess=UPRIGHT5)
+    # a branch jump is a sign change without a crossing
+    with pytest.raises(lx.ConvergenceError, match="discontinuity"):
+        lx.critical(slider_crank.build(c=5.0), "x0", (0.4, 0.9))
+    with pytest.raises(lx.MethodError, match="two numbers"):
+        lx.critical(ziegler.build(), "P", (1, 2, 3))
+
+
+def test_an_infinite_bound_leaves_stability_undecided():
+    # the leaning four-bar at k = 11 N/m, beside the end of its branch: the bounds are infinite there
+    res = lx.sweep(fourbar.build(N=5, c=1.0), lx.grid(k=np.linspace(25.0, 5.0, 21)), "mcs")
+    t = res.table[np.isinf(res.table["bound"].astype(float))]
+    assert len(t) and set(t["stability"]) == {"undecided"}
+
+
+def test_workers_refuse_a_factory_with_other_equations(tmp_path):
+    # the same names, another force: the rebuilt model is not this mechanism
+    src = tmp_path / "carts.py"
+    src.write_text("from linexport.models import cartpole\n\n"
+                   "def build():\n    b = cartpole.model()\n"
+                   "    b.force('C', (-5.0 * b.coordinate('x'), 0))  # a hard-coded spring, no parameter\n"
+                   "    return b.build()\n")
+    from linexport.models import cartpole
+
+    with pytest.raises(lx.ModelError, match="other coordinates, parameters or equations"):
+        lx.sweep(cartpole.build(), lx.grid(b=[0.1, 0.2]), executor="processes", model=f"{src}:build")

@@ -68,7 +68,10 @@ def run_sweep(args, build, options) -> int:
     """Run ``linexport sweep``; ``build(args)`` returns (model, mechanism, guess) as for every command and
     ``options(args)`` the method options of -O."""
     model, mech, guess = build(args)
-    axes = dict(parse_axis(a) for a in args.sweep)
+    pairs = [parse_axis(a) for a in args.sweep]
+    axes = dict(pairs)
+    if len(axes) != len(pairs):
+        raise ParameterError("--sweep: each parameter may be swept once (the grid is the product of the axes)")
     coords = tuple(c for c in (args.coordinates or "").split(",") if c)
     values = {k: v for k, v in (p.split("=", 1) for p in (args.param or []))}
     res = sweep(mech, grid(**axes), args.method, eigs="all" if args.eigs is None else args.eigs, guess=guess,

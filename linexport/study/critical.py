@@ -17,11 +17,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..equilibrium import static_equilibrium
-from ..errors import ConvergenceError, MethodError
+from ..errors import ConvergenceError, LinexportError, MethodError
 from ..model import Mechanism
 from .sensitivity import sensitivity
 
 __all__ = ["CriticalPoint", "critical"]
+
+#: A rightmost eigenvalue with |Re s| below this times the spectrum's scale sits on the axis (rounding decides
+#: its sign) at a bracket's end: refused.
+AXIS_TOL = 1e-8
+#: At convergence |Re s| must be below this times the spectrum's scale, else the sign change was a jump.
+CROSSING_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -88,7 +94,10 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
     names = [p.name for p in mech.parameters]
     if parameter not in names:
         raise MethodError(f"critical: unknown parameter {parameter!r}; expected one of {', '.join(names)}")
-    a, b = (float(x) for x in bracket)
+    try:
+        a, b = (float(x) for x in bracket)
+    except (TypeError, ValueError):
+        raise MethodError(f"critical: expected a bracket (a, b) of two numbers, received {bracket!r}") from None
     if not (math.isfinite(a) and math.isfinite(b)) or a == b:
         raise MethodError(f"critical: expected a bracket of two different finite values, received {bracket!r}")
     q_last = [mech.guess(guess)]
@@ -96,16 +105,27 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
 
     def evaluate(p):
         m = mech.with_parameters(**{parameter: p})
-        op = static_equilibrium(m, q_last[0])
+        try:
+            op = static_equilibrium(m, q_last[0])
+        except LinexportError as exc:
+            raise type(exc)(f"critical: at {parameter} = {p:.15g}: {exc}") from None
         if not fixed:
             q_last[0] = np.asarray(op.q)
         S = sensitivity(m, op, (parameter,))
         k = int(np.argmax(S.eigenvalues.real))
+        scale[0] = max(scale[0], float(np.max(np.abs(S.eigenvalues), initial=0.0)))
         return S.eigenvalues[k], S.d_eigenvalues[k, 0], op
 
+    scale = [0.0]
     sa, _, _ = evaluate(a)
     sb, dsb, opb = evaluate(b)
     ga, gb = sa.real, sb.real
+    noise = AXIS_TOL * max(scale[0], 1e-300)
+    for end, g, z in ((a, ga, sa), (b, gb, sb)):
+        if abs(g) <= noise:
+            raise MethodError(f"critical: at {parameter} = {end:g} the rightmost eigenvalue {z.real:.3g}{z.imag:+.3g}i is "
+                              "on the imaginary axis within rounding (a free coordinate's zero, or an undamped mode): "
+                              "its sign decides nothing; add damping, or bracket a point where it is clearly off the axis")
     if np.sign(ga) == np.sign(gb):
         raise MethodError(f"critical: max Re s is {ga:.6g} at {parameter} = {a:g} and {gb:.6g} at {b:g}, of the "
                           "same sign: no crossing bracketed")
@@ -125,6 +145,11 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
         done = abs(new - p) <= tol * max(1.0, abs(new)) or s.real == 0.0
         p = new
         if done:
+            if abs(s.real) > CROSSING_TOL * scale[0]:
+                raise ConvergenceError(
+                    f"critical: max Re s jumps from one sign to the other between {parameter} = {min(lo, hi):.15g} "
+                    f"and {max(lo, hi):.15g} without passing 0 (Re s = {s.real:.3g} there): a discontinuity, e.g. "
+                    "the equilibrium jumping to another branch, not a crossing")
             kind = "flutter" if abs(s.imag) > 1e3 * np.finfo(float).eps * max(abs(s), 1.0) else "divergence"
             return CriticalPoint(parameter, p, complex(s), abs(s.imag), complex(ds), (min(lo, hi), max(lo, hi)),
                                  it, kind, np.asarray(op.q))

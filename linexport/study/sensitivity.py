@@ -46,7 +46,9 @@ class Sensitivity:
     eigenvalues : ndarray of complex, (k,)
         The physical eigenvalues (sorted by modulus, then imaginary part).
     d_eigenvalues : ndarray of complex, (k, P)
-        ds/dp for each eigenvalue and parameter.
+        ds/dp for each eigenvalue and parameter.  A repeated (semi-simple) eigenvalue's members get the
+        derivatives of how the cluster splits, per parameter (the pairing with members is arbitrary); a
+        defective one (a Jordan block, e.g. a free coordinate's double zero) is not differentiable: NaN.
     d_q : ndarray, (n, P)
         dq/dp of the equilibrium.
     modes : ndarray of complex, (n, k)
@@ -72,6 +74,44 @@ def _pencil(M, K, C, G):
     return E, A
 
 
+#: Eigenvalues within this relative distance of each other are one cluster (a repeated eigenvalue).
+CLUSTER_TOL = 1e-8
+
+
+def _clusters(s: np.ndarray) -> list[np.ndarray]:
+    """Groups of (nearly) equal eigenvalues, as index arrays."""
+    scale = max(float(np.max(np.abs(s), initial=0.0)), 1e-300)
+    groups: list[list[int]] = []
+    for i, z in enumerate(s):
+        for g in groups:
+            if abs(s[g[0]] - z) <= CLUSTER_TOL * scale:
+                g.append(i)
+                break
+        else:
+            groups.append([i])
+    return [np.array(g) for g in groups]
+
+
+def _derivatives(s, V, W, E, dA, dE, clusters) -> np.ndarray:
+    """ds along one parameter: wᴴ(dA − s dE)v / wᴴEv for a simple eigenvalue; for a repeated semi-simple
+    one the eigenvalues of (W_cᴴ E V_c)⁻¹ W_cᴴ (dA − s dE) V_c (how the cluster splits; the pairing with its
+    members is arbitrary); NaN for a defective one (W_cᴴ E V_c singular: not differentiable, s ~ √p)."""
+    out = np.empty(s.size, dtype=complex)
+    for g in clusters:
+        Vc, Wc = V[:, g], W[:, g]
+        G = np.conj(Wc).T @ (E @ Vc)
+        D = np.conj(Wc).T @ (dA @ Vc - (dE @ Vc) * s[g][None, :])
+        if g.size == 1:
+            out[g] = D[0, 0] / G[0, 0] if abs(G[0, 0]) > 0 else np.nan
+            continue
+        sv = np.linalg.svd(G, compute_uv=False)
+        if sv[-1] <= 1e-8 * sv[0]:
+            out[g] = np.nan
+            continue
+        out[g] = np.sort_complex(np.linalg.eigvals(np.linalg.solve(G, D)))
+    return out
+
+
 def sensitivity(mech: Mechanism, op: OperatingPoint, parameters=None, *, rank_tol: float = 1e-8) -> Sensitivity:
     """dλ/dp of every physical eigenvalue and dq/dp of the equilibrium, for the named parameters.
 
@@ -95,8 +135,9 @@ def sensitivity(mech: Mechanism, op: OperatingPoint, parameters=None, *, rank_to
     if not isinstance(op, OperatingPoint) or not op.static or op.kind == "penalty":
         raise MethodError("sensitivity: expected a static constrained equilibrium (lx.static_equilibrium), "
                           f"received {'a penalty equilibrium' if getattr(op, 'kind', '') == 'penalty' else 'a moving state'}")
+    op.check(mech)
     names = [p.name for p in mech.parameters]
-    parameters = tuple(names if parameters is None else parameters)
+    parameters = tuple(names if parameters is None else ([parameters] if isinstance(parameters, str) else parameters))
     for p in parameters:
         if p not in names:
             raise MethodError(f"sensitivity: unknown parameter {p!r}; expected one of {', '.join(names)}")
@@ -123,7 +164,7 @@ def sensitivity(mech: Mechanism, op: OperatingPoint, parameters=None, *, rank_to
     V, W = V[:, order], W[:, order]
     keep = np.lexsort((np.round(s.imag, 12), np.abs(s)))
     s, V, W = s[keep], V[:, keep], W[:, keep]
-    denom = np.sum(np.conj(W) * (E @ V), axis=0)
+    clusters = _clusters(s)
     P = len(parameters)
     ds = np.zeros((s.size, P), dtype=complex)
     dq_all = np.zeros((n, P))
@@ -139,7 +180,7 @@ def sensitivity(mech: Mechanism, op: OperatingPoint, parameters=None, *, rank_to
         dE, dA = _pencil(to_dense(D.M), to_dense(D.H - D.f_q), to_dense(-D.f_qd), to_dense(D.phi_q[rows]))
         dE[:n, :n] = 0.0
         dA[:n, n:2 * n] = 0.0
-        ds[:, j] = np.sum(np.conj(W) * ((dA @ V) - (dE @ V) * s[None, :]), axis=0) / denom
+        ds[:, j] = _derivatives(s, V, W, E, dA, dE, clusters)
         dq_all[:, j] = dq
     modes = V[:n]
     modes = modes / np.maximum(np.linalg.norm(modes, axis=0), 1e-300)

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 from threadpoolctl import threadpool_limits
 
 from ..equilibrium import static_equilibrium
@@ -132,7 +133,7 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
         except LinexportError as exc:
             out["error"] = f"{type(exc).__name__}: {exc}"
             return out
-        near = [int(np.argmin(np.abs(S.eigenvalues - z))) for z in s_phys]
+        _, near = linear_sum_assignment(np.abs(s_phys[:, None] - S.eigenvalues[None, :]))  # one to one
         out["d"] = {name: S.d_eigenvalues[near, j] for j, name in enumerate(S.parameters)}
     bounds = np.full(s_phys.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
     out.update(q=np.asarray(op.q), eigenvalues=s_phys, bounds=bounds,
@@ -154,15 +155,16 @@ def _chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings)
         for row in chunk:
             values = dict(zip(names, row))
             guess, step_size, how = start_guess, math.inf, "start"
+            if history:
+                guess, how = history[-1][1], "continued"
             if len(history) >= 2 and np.any(history[-1][0] != history[-2][0]):
                 (p1, q1), (p0, q0) = history[-1], history[-2]
-                step = row - p1
-                last = p1 - p0
+                step, last = row - p1, p1 - p0
                 ratio = float(step @ last / (last @ last)) if last @ last > 0 else 0.0
-                guess = q1 + ratio * (q1 - q0) if 0 < ratio <= 2 else q1
-                step_size, how = float(np.linalg.norm(q1 - q0, np.inf)), "continued"
-            elif history:
-                guess, how = history[-1][1], "continued"
+                collinear = abs(float(step @ last)) >= (1 - 1e-9) * np.linalg.norm(step) * np.linalg.norm(last)
+                if collinear and 0 < ratio <= 2:  # the secant predictor, and a judge of jumps, on a line only
+                    guess = q1 + ratio * (q1 - q0)
+                    step_size = ratio * float(np.linalg.norm(q1 - q0, np.inf))
             res = _point(mech, values, guess, s)
             if res["q"] is not None:
                 moved = float(np.linalg.norm(res["q"] - guess, np.inf))
@@ -202,10 +204,22 @@ def _recipe(mech: Mechanism, model) -> tuple[str, tuple]:
     except LinexportError as exc:
         raise ModelError(f"sweep: processes and Dask workers rebuild the model by name, and {name!r} does not "
                          f"build ({exc}); pass model='module:function' (or a gallery name)") from None
-    if rebuilt.coordinates != mech.coordinates or [p.name for p in rebuilt.parameters] != \
-            [p.name for p in mech.parameters]:
-        raise ModelError(f"sweep: model {name!r} rebuilt is not this mechanism (other coordinates or "
-                         "parameters); pass model= naming the factory that built it, with its values")
+    same = rebuilt.coordinates == mech.coordinates and [p.name for p in rebuilt.parameters] == \
+        [p.name for p in mech.parameters]
+    if same:  # and the same equations: M, f and Φ at a state near the guess, with this mechanism's parameters
+        from ..terms import first_order_terms
+
+        other = rebuilt.with_parameters(**{p.name: float(v) for p, v in zip(mech.parameters, mech.parameter_values)})
+        k = np.arange(1, mech.n + 1)  # a state off the guess (a force that vanishes there would hide)
+        q, qd, u = mech.q_guess + 1e-2 * np.sin(k), 1e-2 * np.cos(k), np.zeros(mech.n_inputs)
+        a = first_order_terms(mech, q, qd, u, 0.0, np.zeros(mech.m))
+        b = first_order_terms(other, q, qd, u, 0.0, np.zeros(mech.m))
+        for x, y in ((a.M.toarray(), b.M.toarray()), (a.f, b.f), (a.phi, b.phi)):
+            if x.shape != y.shape or not np.allclose(x, y, rtol=1e-12, atol=1e-12 * (np.max(np.abs(x), initial=0) + 1e-300)):
+                same = False
+    if not same:
+        raise ModelError(f"sweep: model {name!r} rebuilt is not this mechanism (other coordinates, parameters or "
+                         "equations); pass model= naming the factory that built it, with its values")
     return name, tuple(sorted(values.items()))
 
 
@@ -262,6 +276,8 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
             raise MethodError(f"sweep: {mech.name!r} has no parameter {name!r}; expected one of {', '.join(sorted(known))}")
     for c in coordinates:
         mech.index(c)
+    if not (eigs == "all" or (isinstance(eigs, (int, np.integer)) and not isinstance(eigs, bool) and eigs >= 1)):
+        raise MethodError(f"sweep: eigs must be 'all' or a positive number of modes, received {eigs!r}")
     if not isinstance(chunk, int) or chunk < 1:
         raise MethodError(f"sweep: chunk must be a positive integer, received {chunk!r}")
     settings = _Settings(method, eigs, tuple(sorted(options.items())), tuple(coordinates), bool(bounds),
@@ -340,6 +356,9 @@ def _run_dask(args, workers, scheduler, bar):
 def _table(pd, flat: list[dict], grid: Grid, method: str):
     """Rows point × mode with tracked identities (see :func:`.tracking.match`)."""
     rows = []
+    columns = ["point", *grid.names, "continuation", "mode", "eigenvalue", "real", "imag", "frequency_hz",
+               "damping_ratio", "bound", "stability", "method", "notes", "seconds_equilibrium", "seconds_linearize",
+               "error"]
     prev = None  # (eigenvalues, shapes, ids) of the last point with modes
     next_id = 0
     for i, res in enumerate(flat):
@@ -359,7 +378,7 @@ def _table(pd, flat: list[dict], grid: Grid, method: str):
         for k in np.argsort(ids):
             z = complex(s[k])
             mod = abs(z)
-            margin = b[k] if np.isfinite(b[k]) else 1e3 * np.finfo(float).eps * mod  # no bound: rounding only
+            margin = b[k] if not np.isnan(b[k]) else 1e3 * np.finfo(float).eps * mod  # no bound: rounding only
             stability = "stable" if z.real + margin < 0 else "unstable" if z.real - margin > 0 else "undecided"
             rows.append({**base, **res["coords"], "mode": int(ids[k]), "eigenvalue": z, "real": z.real, "imag": z.imag,
                          "frequency_hz": mod / (2 * math.pi), "damping_ratio": -z.real / mod if mod > 0 else math.nan,
@@ -367,4 +386,8 @@ def _table(pd, flat: list[dict], grid: Grid, method: str):
                          "seconds_equilibrium": res["t_eq"], "seconds_linearize": res["t_lin"], "error": None,
                          **{f"d{name}_{part}": float(getattr(d[k], part)) for name, d in res.get("d", {}).items()
                             for part in ("real", "imag")}})
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    for c in columns:  # every column, even when every point failed
+        if c not in table:
+            table[c] = None
+    return table
