@@ -167,6 +167,12 @@ def constraint_rank(phi_q, rank_tol: float) -> int:
     return int(np.sum(s > rank_tol * s[0])) if s.size and s[0] > 0 else 0
 
 
+#: A static equilibrium whose forces the minimum-norm multipliers leave unbalanced by more than this times the
+#: force scale is no equilibrium (the four-bar flat past its leaning branch's fold: 1.4 of 10; a legitimate
+#: near-singular one, tilted 1e-9 from the singular configuration: 2e-9).
+UNBALANCED_MAX = 1e-6
+
+
 #: Rows of Φ_q dependent to this relative size at the initial guess are redundant (dropped from Newton's
 #: system): exact redundancy (Bricard's loop at a consistent guess: 1e-16), not a near-singular configuration
 #: (a tilt of 1e-9 from the four-bar's singular one: 1e-9), whose rank the bounds must judge instead.
@@ -543,6 +549,13 @@ def static_equilibrium(
     q = x[:n]
     T = terms(q, np.zeros(m))
     lam = min_norm_multipliers(T.phi_q, T.f, rank_tol)
+    unbalanced = float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf))
+    if unbalanced > UNBALANCED_MAX * float(np.max(fscale)):
+        raise ConvergenceError(
+            f"{what}: Newton converged to q where Φ_q has rank {constraint_rank(T.phi_q, rank_tol)} of {m} and the "
+            f"constraint forces cannot carry the load (force residual {unbalanced:.3e} with the multipliers of "
+            f"minimum norm; Newton's own grew to {np.max(np.abs(x[n:]), initial=0.0):.3g}): a singular configuration "
+            "with no equilibrium, e.g. past the end of a branch (a fold)")
     correction = F(-res)[:n]
     uncertainty = least_determined(J, res, x, n)
     if m:

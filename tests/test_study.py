@@ -294,10 +294,21 @@ def test_critical_refuses_what_rounding_decides_and_jumps():
 
 
 def test_an_infinite_bound_leaves_stability_undecided():
-    # the leaning four-bar at k = 11 N/m, beside the end of its branch: the bounds are infinite there
-    res = lx.sweep(fourbar.build(N=5, c=1.0), lx.grid(k=np.linspace(25.0, 5.0, 21)), "mcs")
-    t = res.table[np.isinf(res.table["bound"].astype(float))]
-    assert len(t) and set(t["stability"]) == {"undecided"}
+    # the four-bar tilted 1e-9 from its singular configuration: the rank of Φ_q is not decided by the
+    # equilibrium's own error, so the bounds are infinite (tests/test_bounds.py)
+    t = 1e-9
+    mech = fourbar.build(N=1, k=0.0, gx=9.81 * math.cos(t), gy=9.81 * math.sin(t))
+    res = lx.sweep(mech, lx.grid(l=[1.0]), "rcs", guess=fourbar.configuration(1, 0.1))
+    rows = res.table
+    assert np.all(np.isinf(rows["bound"].astype(float))) and set(rows["stability"]) == {"undecided"}
+
+
+def test_the_end_of_a_branch_is_an_error_not_a_flat_equilibrium():
+    # below k ≈ 11.1 N/m the leaning four-bar (N = 5) has no equilibrium; Newton used to stop flat (φ = π)
+    # with a force residual of 14 N and multipliers of 5e8, reported as an equilibrium
+    res = lx.sweep(fourbar.build(N=5, c=1.0), lx.grid(k=np.linspace(25.0, 11.0, 15)), "mcs")
+    assert res.failures["point"].tolist() == [14]  # k = 11
+    assert "cannot carry the load" in res.failures["error"].iloc[0]
 
 
 def test_workers_refuse_a_factory_with_other_equations(tmp_path):
