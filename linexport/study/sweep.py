@@ -239,7 +239,7 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
         As for :func:`linexport.linearize` (``eigs``: "all" or k modes).
     bounds : bool
         Every eigenvalue's error bound (the ``bound`` column, and ``stability`` judged against it).  They
-        are most of a small model's time (the four-bar N = 5: 54 of 61 ms a point); ``bounds=False`` leaves
+        are most of a small model's time (the four-bar N = 5: 66 of 74 ms a point); ``bounds=False`` leaves
         the column NaN and judges stability by the sign against rounding alone.
     sensitivities : bool
         Add each eigenvalue's exact derivative with respect to each swept parameter (:func:`.sensitivity`:
