@@ -293,6 +293,14 @@ def test_critical_refuses_what_rounding_decides_and_jumps():
         lx.critical(ziegler.build(), "P", (1, 2, 3))
 
 
+def test_a_jump_at_a_chunks_first_point_is_flagged_too():
+    # chunks of 3: k = 10 starts a chunk, where Newton lands on the upright branch after the leaning one ended
+    res = lx.sweep(fourbar.build(N=5), lx.grid(k=np.linspace(25.0, 5.0, 21)), "mcs", coordinates=("phi",), chunk=3)
+    rows = res.table.drop_duplicates("point").set_index("k")
+    assert rows.loc[10.0, "continuation"] == "jumped" and abs(rows.loc[10.0, "phi"] - math.pi / 2) < 1e-9
+    assert rows.loc[13.0, "continuation"] == "start"  # a chunk start on the branch
+
+
 def test_an_infinite_bound_leaves_stability_undecided():
     # the four-bar tilted 1e-9 from its singular configuration: the rank of Φ_q is not decided by the
     # equilibrium's own error, so the bounds are infinite (tests/test_bounds.py)

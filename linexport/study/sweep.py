@@ -49,8 +49,9 @@ class Sweep:
         One row per point × mode: the point's position in the grid (``point``, in visiting order) and its
         parameters, the equilibrium coordinates asked for, ``mode`` (a tracked identity, stable through
         crossings), ``eigenvalue`` (complex), ``real``, ``imag``, ``frequency_hz`` (|s|/2π), ``damping_ratio``
-        (−Re s/|s|), ``continuation`` (``"start"`` at a chunk's first point, ``"continued"``, or ``"jumped"``
-        where the equilibrium landed far from its predictor: another branch), ``bound`` (the eigenvalue's
+        (−Re s/|s|), ``continuation`` (``"start"``, ``"continued"``, or ``"jumped"`` where the equilibrium
+        landed farther from its secant predictor than twice the step it predicted: another branch, or a
+        fold; judged along lines of the grid, a chunk's first point along the chunk starts), ``bound`` (the eigenvalue's
         error bound), ``notes`` (the kinds of the linearization's notes, e.g. ``"accuracy"``: its warnings
         are not repeated on stderr point by point), ``stability`` (``"stable"`` where Re s + bound
         < 0, ``"unstable"`` where Re s − bound > 0, else ``"undecided"``), ``method``, the seconds spent on the
@@ -148,27 +149,39 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
 JUMP_FACTOR = 2.0
 
 
+def _predict(history: list, row: np.ndarray, default) -> tuple[np.ndarray, float]:
+    """The next equilibrium guess from the last ones (parameter row, q): the secant predictor where the
+    last two steps are collinear (with the step it predicts, which judges jumps), else the last q."""
+    if not history:
+        return default, math.inf
+    guess, step_size = history[-1][1], math.inf
+    if len(history) >= 2 and np.any(history[-1][0] != history[-2][0]):
+        (p1, q1), (p0, q0) = history[-1], history[-2]
+        step, last = row - p1, p1 - p0
+        ratio = float(step @ last / (last @ last)) if last @ last > 0 else 0.0
+        collinear = abs(float(step @ last)) >= (1 - 1e-9) * np.linalg.norm(step) * np.linalg.norm(last)
+        if collinear and 0 < ratio <= 2:
+            guess = q1 + ratio * (q1 - q0)
+            step_size = ratio * float(np.linalg.norm(q1 - q0, np.inf))
+    return guess, step_size
+
+
+def _jumped(q: np.ndarray, guess: np.ndarray, step_size: float) -> bool:
+    moved = float(np.linalg.norm(q - guess, np.inf))
+    return moved > JUMP_FACTOR * step_size + 1e-6 * max(float(np.linalg.norm(guess, np.inf)), 1.0)
+
+
 def _chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings) -> list[dict]:
     """A chunk of consecutive points, each continued from the last (secant predictor), on one BLAS thread."""
     results, history = [], []
     with threadpool_limits(1):
         for row in chunk:
             values = dict(zip(names, row))
-            guess, step_size, how = start_guess, math.inf, "start"
-            if history:
-                guess, how = history[-1][1], "continued"
-            if len(history) >= 2 and np.any(history[-1][0] != history[-2][0]):
-                (p1, q1), (p0, q0) = history[-1], history[-2]
-                step, last = row - p1, p1 - p0
-                ratio = float(step @ last / (last @ last)) if last @ last > 0 else 0.0
-                collinear = abs(float(step @ last)) >= (1 - 1e-9) * np.linalg.norm(step) * np.linalg.norm(last)
-                if collinear and 0 < ratio <= 2:  # the secant predictor, and a judge of jumps, on a line only
-                    guess = q1 + ratio * (q1 - q0)
-                    step_size = ratio * float(np.linalg.norm(q1 - q0, np.inf))
+            guess, step_size = _predict(history, row, start_guess)
+            how = "continued" if history else "start"
             res = _point(mech, values, guess, s)
             if res["q"] is not None:
-                moved = float(np.linalg.norm(res["q"] - guess, np.inf))
-                if moved > JUMP_FACTOR * step_size + 1e-6 * max(float(np.linalg.norm(guess, np.inf)), 1.0):
+                if _jumped(res["q"], guess, step_size):
                     how = "jumped"
                 history.append((row, res["q"]))
             res["continuation"] = how
@@ -285,15 +298,19 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
     start = time.perf_counter()
     starts = list(range(0, len(grid), chunk))
     # the coarse pass: each chunk's first equilibrium, continued along the chunk starts
-    first_guess, seeds = mech.guess(guess), []
+    default, seeds, history, start_jumped = mech.guess(guess), [], [], []
     with threadpool_limits(1):
         for i in starts:
+            trial, step_size = _predict(history, grid.values[i], default)
+            jumped = False
             try:
-                op = static_equilibrium(mech.with_parameters(**grid.point(i)), first_guess)
-                first_guess = np.asarray(op.q)
+                op = static_equilibrium(mech.with_parameters(**grid.point(i)), trial)
+                jumped = bool(history) and _jumped(np.asarray(op.q), trial, step_size)
+                history.append((grid.values[i], np.asarray(op.q)))
             except LinexportError:
                 pass  # that chunk starts from the last good one; its first point reports its own error
-            seeds.append(first_guess)
+            seeds.append(history[-1][1] if history else default)
+            start_jumped.append(jumped)
     pieces = [(grid.values[i:i + chunk], seed) for i, seed in zip(starts, seeds)]
     bar = progress_bar(len(grid), f"sweep {mech.name}", terminal() if progress is None else bool(progress))
     results: list[list[dict]] = [None] * len(pieces)
@@ -310,6 +327,9 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
         else:
             results = _run_dask(args, workers, scheduler, bar)
     bar.close()
+    for piece, jumped in zip(results, start_jumped):  # a chunk's start judged by the coarse pass
+        if jumped and piece and piece[0]["continuation"] == "start":
+            piece[0]["continuation"] = "jumped"
     flat = [r for piece in results for r in piece]
     table = _table(pd, flat, grid, method)
     return Sweep(table=table, grid=grid, executor=executor, chunks=len(pieces), seconds=time.perf_counter() - start)
