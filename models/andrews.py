@@ -60,7 +60,7 @@ def points(angles) -> dict[str, np.ndarray]:
 def model() -> Planar:
     """The builder of Andrews' mechanism (unbuilt)."""
     b = Planar(NAME)
-    mom, c0, l0 = (b.parameter(p.name, p.default, p.description, lower=p.lower) for p in PARAMETERS)
+    mom, c0, l0 = b.parameters(PARAMETERS)
     P = points(ANGLES0)
     O, A, B, C = b.ground("O", (0, 0)), b.ground("A", (xa, ya)), b.ground("B", (xb, yb)), b.ground("C", (xc, yc))
     F, E, D, G, H = (b.point(k, tuple(P[k])) for k in "FEDGH")

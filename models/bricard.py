@@ -82,7 +82,7 @@ def _inertia(axis: int, m):
 def model() -> Spatial:
     """The builder of Bricard's mechanism (unbuilt)."""
     b = Spatial(NAME)
-    m, g = (b.parameter(p.name, p.default, p.description, lower=p.lower, positive=p.positive) for p in PARAMETERS)
+    m, g = b.parameters(PARAMETERS)
     gp, gu = configuration(PHI_GUESS)
     P, u = [], []
     for i, (pt, ax) in enumerate(zip(_POINTS, _AXES), start=1):

@@ -34,8 +34,7 @@ PARAMETERS = (
 def model() -> Planar:
     """The builder of the cart-pole (unbuilt)."""
     bld = Planar(NAME)
-    m_cart, m_pole, L, g, b = (bld.parameter(p.name, p.default, p.description, lower=p.lower,
-                                             positive=p.positive) for p in PARAMETERS)
+    m_cart, m_pole, L, g, b = bld.parameters(PARAMETERS)
     F = bld.input("F")
     C = bld.point("C", (0, 0))
     T = bld.point("T", (0, L))

@@ -52,7 +52,7 @@ def _box(m: float, axis: np.ndarray, length: float, side: float) -> np.ndarray:
 def model(free: int = 1) -> Spatial:
     """The builder of the flyball governor (unbuilt)."""
     b = Spatial(NAME)
-    omega, K, C, g = (b.parameter(p.name, p.default, p.description, lower=p.lower) for p in PARAMETERS)
+    omega, K, C, g = b.parameters(PARAMETERS)
     c30, s30 = math.cos(math.pi / 6), math.sin(math.pi / 6)
     O, uz = b.ground("O", (0, 0, 0)), b.ground_vector("uz", (0, 0, 1))
     w, v = b.vector("w", (1, 0, 0)), b.vector("v", (0, 1, 0))

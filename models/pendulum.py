@@ -29,8 +29,7 @@ PARAMETERS = (
 def model() -> Planar:
     """The builder of the A01 pendulum (unbuilt, for users who extend it)."""
     b = Planar(NAME)
-    m, L, g = (b.parameter(p.name, p.default, p.description, lower=p.lower, positive=p.positive)
-               for p in PARAMETERS)
+    m, L, g = b.parameters(PARAMETERS)
     O = b.ground("O", (0, 0))
     P1 = b.point("P1", (-L, 0), guess=(0.1, -1.0))  # the benchmark's initial state; the guess: near hanging
     b.point_mass("bob", P1, mass=m)

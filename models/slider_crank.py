@@ -43,8 +43,7 @@ THETA_REF = 1.0
 def model() -> Planar:
     """The builder of the slider-crank (unbuilt)."""
     bld = Planar(NAME)
-    r, l, m1, m2, m3, k, x0, c, g = (bld.parameter(p.name, p.default, p.description, lower=p.lower,
-                                                   positive=p.positive) for p in PARAMETERS)
+    r, l, m1, m2, m3, k, x0, c, g = bld.parameters(PARAMETERS)
     tau = bld.input("tau")
     ca_, sa = math.cos(THETA_REF), math.sin(THETA_REF)
     O = bld.ground("O", (0, 0))

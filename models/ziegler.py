@@ -33,8 +33,7 @@ PARAMETERS = (
 def model() -> Planar:
     """The builder of Ziegler's pendulum (unbuilt)."""
     b = Planar(NAME)
-    P, k, c, m, l = (b.parameter(p.name, p.default, p.description, lower=p.lower, positive=p.positive)
-                     for p in PARAMETERS)
+    P, k, c, m, l = b.parameters(PARAMETERS)
     O, J, T = b.ground("O", (0, 0)), b.point("J", (0, l)), b.point("T", (0, 2 * l))
     b.body("link1", [O, J], mass=2 * m, com=(0, l))  # massless link, 2m lumped at the knee
     b.body("link2", [J, T], mass=m, com=(0, 2 * l))

@@ -133,7 +133,7 @@ def check_inertia(body: Body, mass: float, inertia: np.ndarray, dim: int) -> Non
                          f"{I.tolist()}")
 
 
-def second_moment(inertia: ca.SX, dim: int, slender_length2=None) -> ca.SX:
+def second_moment(inertia: ca.SX, dim: int) -> ca.SX:
     """Ī = ½ tr(I)·1 − I about the centre of mass (planar: the isotropic 2×2 with trace I_z, which gives
     the same mass matrix as any other with that trace)."""
     if dim == 2:

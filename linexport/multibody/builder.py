@@ -51,7 +51,6 @@ class Builder:
         self._names: set[str] = set()
         self._elements: dict[str, Element] = {}
         self._ref: dict[str, ca.SX] = {}  # reference position / direction (may depend on parameters)
-        self._guess: dict[str, np.ndarray | None] = {}
         self._offset: dict[str, int] = {}  # first coordinate of a moving element or scalar coordinate
         self._coord_names: list[str] = []
         self._coord_ref: list[Any] = []  # ("element", name, k) or a reference value (number or expression)
@@ -62,7 +61,7 @@ class Builder:
         self._bodies: dict[str, Body] = {}
         self._joints: dict[str, dict] = {}
         self._constraints: list[tuple[str, Callable]] = []  # (owner, q -> SX rows), in declaration order
-        self._forces: list[Callable] = []  # () -> (position expression, force vector)
+        self._forces: list[tuple[ca.SX, ca.SX]] = []  # (position expression, force vector)
         self._torques: list[tuple[ca.SX, ca.SX]] = []  # (angle expression, torque about it)
         self._outputs: dict[str, Any] = {}
         self._gravity: ca.SX | None = None
@@ -90,12 +89,22 @@ class Builder:
 
         Returns the CasADi symbol, to be used in positions, masses, forces.
         """
-        self._new_name(name, "parameter")
-        spec = Parameter(name, default, description, lower=lower, upper=upper, positive=positive)
-        spec.check(default)
-        sym = ca.SX.sym(name)
-        self._params.append((spec, sym))
-        return sym
+        return self.parameters([Parameter(name, default, description, lower=lower, upper=upper,
+                                          positive=positive)])[0]
+
+    def parameters(self, specs) -> tuple[ca.SX, ...]:
+        """Symbols for a sequence of :class:`linexport.Parameter` specs (a model's ``PARAMETERS``), with
+        their defaults, descriptions and bounds as given."""
+        out = []
+        for spec in specs:
+            if not isinstance(spec, Parameter):
+                raise ModelError(f"parameters: expected linexport.Parameter specs, received {type(spec).__name__}")
+            self._new_name(spec.name, "parameter")
+            spec.check(spec.default)
+            sym = ca.SX.sym(spec.name)
+            self._params.append((spec, sym))
+            out.append(sym)
+        return tuple(out)
 
     def input(self, name: str) -> ca.SX:
         """A named input u (a force, torque or drive), returned as its CasADi symbol."""
@@ -178,9 +187,6 @@ class Builder:
         return self._bodies[key]
 
     # ---------------------------------------------------------------- bodies
-    def _defaults(self) -> dict:
-        return {spec.name: spec.default for spec, _ in self._params}
-
     def _numeric(self, expr) -> np.ndarray:
         """An expression of the parameters at their defaults."""
         syms = [s for _, s in self._params]
@@ -248,8 +254,6 @@ class Builder:
         if self.dim == 3 and 0 < len(b.basis) < 3 and not b.slender:
             raise ModelError(f"body {b.name!r}: a spatial body with an inertia tensor needs 3 independent directions "
                              "(points and unit vectors); on two points only, use rod()")
-        if b.basis and len(b.elements) > 1 + len(b.basis) and self.dim == 3 and b.slender:
-            raise ModelError(f"body {b.name!r}: a slender rod has exactly two points")
         self._bodies[b.name] = b
         self._constraints.append((f"body {b.name}", lambda q, b=b: self._rigid(b, q)))
 
@@ -376,8 +380,6 @@ class Builder:
             vec = self._elements[e].kind == "vector"
             c = self._local(b, self._ref[e], vector=vec)
             rows.append(self._value(e, qs) - self._material(b, c, qs, vector=vec))
-        if self.dim == 3 and b.slender and len(b.elements) > 2:
-            raise ModelError(f"rod {b.name!r} has more than two points")
         return rows
 
     def link(self, name: str, a, b, *, length: Real | None = None) -> None:
@@ -409,7 +411,7 @@ class Builder:
         material point given as an expression from :meth:`marker`."""
         F = self._vector3(value, "force")
         r = self.position(at) if not isinstance(at, ca.SX) else at
-        self._forces.append(lambda: (r, F))
+        self._forces.append((r, F))
 
     def spring(self, name: str, a, b, *, k: Real = 0.0, l0: Real | None = None, c: Real = 0.0,
                law: Callable | None = None) -> None:
@@ -431,8 +433,7 @@ class Builder:
         rate = self._velocity_of(L)
         tension = law(L, rate) if law is not None else ca.SX(k) * (L - l0) + ca.SX(c) * rate
         self._joints[name] = {"kind": "spring", "tension": tension, "length": L}
-        self._forces.append(lambda: (rb, -tension * d / L))
-        self._forces.append(lambda: (ra, tension * d / L))
+        self._forces += [(rb, -tension * d / L), (ra, tension * d / L)]
 
     def tension(self, spring: str) -> ca.SX:
         """The tension of a spring-damper (positive when it pulls its points together)."""
@@ -720,12 +721,11 @@ class Builder:
 
     def _mass_matrix(self, qs, n: int) -> ca.SX:
         entries: dict[tuple[int, int], ca.SX] = {}
-        index = {s.name(): i for i, s in enumerate(qs)}
         for b in self._bodies.values():
-            local = [s for e in b.elements if not self._elements[e].ground for s in self._value(e, qs).nz]
-            if not local:
+            ids = [self._offset[e] + k for e in b.elements if not self._elements[e].ground for k in range(self.dim)]
+            if not ids:
                 continue
-            xl = ca.vertcat(*local)
+            xl = ca.vertcat(*[qs[i] for i in ids])
             o = self._value(b.elements[0], qs)
             es = self._basis_now(b, qs)
             J0 = ca.jacobian(o, xl)
@@ -737,8 +737,7 @@ class Builder:
             if Js:
                 es0 = self._basis_ref(b)
                 if b.slender and self.dim == 3:
-                    L2 = ca.sumsqr(es0[0])
-                    Pi = ca.reshape(m / 3 * L2 / L2, 1, 1)  # uniform rod: ∫c² dm = m/3
+                    Pi = ca.reshape(m / 3, 1, 1)  # a uniform rod: ∫c² dm = m/3
                 else:
                     X0 = ca.horzcat(*es0)
                     Xi = ca.inv(X0)
@@ -747,7 +746,6 @@ class Builder:
                     Mb += m * cbar[k] * (ca.mtimes(J0.T, Jk) + ca.mtimes(Jk.T, J0))
                     for l_, Jl in enumerate(Js):
                         Mb += Pi[k, l_] * ca.mtimes(Jk.T, Jl)
-            ids = [index[s.name()] for s in local]
             for a, ia in enumerate(ids):
                 for c, ic in enumerate(ids):
                     v = Mb[a, c]
@@ -766,8 +764,7 @@ class Builder:
             for b in self._bodies.values():
                 r = self._material(b, self._local(b, b.com), qs)
                 f += ca.mtimes(ca.jacobian(r, q).T, b.mass * self._gravity)
-        for make in self._forces:
-            r, F = make()
+        for r, F in self._forces:
             f += ca.mtimes(ca.jacobian(r, q).T, F)
         for angle, torque in self._torques:
             f += ca.jacobian(angle, q).T * torque

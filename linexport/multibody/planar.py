@@ -96,9 +96,7 @@ class Planar(Builder):
         else:
             raise ModelError(f"angle: {about!r} is not a revolute joint, body or scalar coordinate")
         ea0, eb0 = self._direction(A, qs, True), self._direction(B, qs, True)
-        ref = ca.atan2(_cross(ea0, eb0), ca.dot(ea0, eb0))
-        if A is None:
-            ref = ca.atan2(eb0[1], eb0[0])
+        ref = ca.atan2(_cross(ea0, eb0), ca.dot(ea0, eb0))  # the ground's direction is (1, 0)
         ea, eb = self._direction(A, qs), self._direction(B, qs)
         turned = ca.cos(ref) * ea + ca.sin(ref) * perp(ea)  # a's direction turned by the reference angle
         return ref + ca.atan2(_cross(turned, eb), ca.dot(turned, eb))
