@@ -330,3 +330,15 @@ def test_workers_refuse_a_factory_with_other_equations(tmp_path):
 
     with pytest.raises(lx.ModelError, match="other coordinates, parameters or equations"):
         lx.sweep(cartpole.build(), lx.grid(b=[0.1, 0.2]), executor="processes", model=f"{src}:build")
+
+
+def test_a_defective_eigenvalue_has_no_derivative_and_says_so():
+    # a 2x2 Jordan block: right and left eigenvectors are orthogonal (wᴴEv = 0), s ~ √Δp is not differentiable
+    from scipy.linalg import eig
+
+    from linexport.study.sensitivity import _clusters, _derivatives
+
+    A, E = np.array([[0.0, 1.0], [0.0, 0.0]]), np.eye(2)
+    s, W, V = eig(A, E, left=True, right=True)
+    d = _derivatives(s, V, W, E, np.array([[0.0, 0.0], [1.0, 0.0]]), np.zeros((2, 2)), _clusters(s))
+    assert np.all(np.isnan(d))

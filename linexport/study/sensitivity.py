@@ -27,8 +27,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..equilibrium import OperatingPoint, independent_constraints
-from ..errors import MethodError
-from ..matrices import DENSE_MAX, to_dense
+from ..errors import AccuracyWarning, MethodError, Note, note
+from ..matrices import DENSE_MAX, first_order_pencil, to_dense
 from ..model import Mechanism
 from ..terms import first_order_terms, first_order_terms_derivative
 
@@ -53,6 +53,8 @@ class Sensitivity:
         dq/dp of the equilibrium.
     modes : ndarray of complex, (n, k)
         The right eigenvectors' coordinate parts (mode shapes in q), unit 2-norm.
+    notes : tuple of Note
+        ``"defective"`` when some derivatives are NaN (with an AccuracyWarning).
     """
 
     parameters: tuple[str, ...]
@@ -60,20 +62,17 @@ class Sensitivity:
     d_eigenvalues: np.ndarray
     d_q: np.ndarray
     modes: np.ndarray
+    notes: tuple[Note, ...] = ()
 
 
-def _pencil(M, K, C, G):
-    n, r = M.shape[0], G.shape[0]
-    E = np.zeros((2 * n + r, 2 * n + r))
-    A = np.zeros_like(E)
-    E[:n, :n] = np.eye(n)
-    E[n:2 * n, n:2 * n] = M
-    A[:n, n:2 * n] = np.eye(n)
-    A[n:2 * n, :n], A[n:2 * n, n:2 * n], A[n:2 * n, 2 * n:] = -K, -C, -G.T
-    A[2 * n:, :n] = -G
-    return E, A
+def _pencil(M, K, C, G) -> tuple[np.ndarray, np.ndarray]:
+    """Dense (E, A) of the descriptor of Eq. 9 (:func:`linexport.matrices.first_order_pencil`)."""
+    E, A, _ = first_order_pencil(M, C, K, np.zeros((M.shape[0], 0)), G)
+    return to_dense(E), to_dense(A)
 
 
+#: A cluster whose |wᴴEv| is below this times |w| |Ev| is defective (a Jordan block): no derivative.
+DEFECTIVE_TOL = 1e-8
 #: Eigenvalues within this relative distance of each other are one cluster (a repeated eigenvalue).
 CLUSTER_TOL = 1e-8
 
@@ -99,14 +98,15 @@ def _derivatives(s, V, W, E, dA, dE, clusters) -> np.ndarray:
     out = np.empty(s.size, dtype=complex)
     for g in clusters:
         Vc, Wc = V[:, g], W[:, g]
-        G = np.conj(Wc).T @ (E @ Vc)
+        EV = E @ Vc
+        G = np.conj(Wc).T @ EV
         D = np.conj(Wc).T @ (dA @ Vc - (dE @ Vc) * s[g][None, :])
-        if g.size == 1:
-            out[g] = D[0, 0] / G[0, 0] if abs(G[0, 0]) > 0 else np.nan
-            continue
-        sv = np.linalg.svd(G, compute_uv=False)
-        if sv[-1] <= 1e-8 * sv[0]:
+        # defective where wᴴEv vanishes beside |w| |Ev| (an eigenvalue condition number beyond 1e8)
+        if np.linalg.svd(G, compute_uv=False)[-1] <= DEFECTIVE_TOL * np.linalg.norm(Wc) * np.linalg.norm(EV):
             out[g] = np.nan
+            continue
+        if g.size == 1:
+            out[g] = D[0, 0] / G[0, 0]
             continue
         out[g] = np.sort_complex(np.linalg.eigvals(np.linalg.solve(G, D)))
     return out
@@ -184,4 +184,9 @@ def sensitivity(mech: Mechanism, op: OperatingPoint, parameters=None, *, rank_to
         dq_all[:, j] = dq
     modes = V[:n]
     modes = modes / np.maximum(np.linalg.norm(modes, axis=0), 1e-300)
-    return Sensitivity(parameters, s, ds, dq_all, modes)
+    notes = ()
+    if np.any(np.isnan(ds)):
+        notes = (note("defective", f"sensitivity: {int(np.sum(np.isnan(ds).any(axis=1)))} eigenvalue(s) belong to a "
+                      "Jordan block (a defective eigenvalue, e.g. a free coordinate's double zero): not "
+                      "differentiable (s moves as √Δp), their derivatives are NaN", AccuracyWarning),)
+    return Sensitivity(parameters, s, ds, dq_all, modes, notes)

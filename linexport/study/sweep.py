@@ -136,9 +136,10 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
             return out
         _, near = linear_sum_assignment(np.abs(s_phys[:, None] - S.eigenvalues[None, :]))  # one to one
         out["d"] = {name: S.d_eigenvalues[near, j] for j, name in enumerate(S.parameters)}
+        out["sensitivity_notes"] = [n.kind for n in S.notes]
     bounds = np.full(s_phys.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
     out.update(q=np.asarray(op.q), eigenvalues=s_phys, bounds=bounds,
-               shapes=shapes, t_eq=t1 - t0, t_lin=t2 - t1, notes=",".join(sorted({n.kind for n in lin.notes})) or None,
+               shapes=shapes, t_eq=t1 - t0, t_lin=t2 - t1, notes=",".join(sorted({n.kind for n in lin.notes} | set(out.get("sensitivity_notes", ())))) or None,
                coords={c: float(op.q[m.index(c)]) for c in s.coordinates})
     return out
 
