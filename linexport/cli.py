@@ -39,6 +39,7 @@ from .equilibrium import static_equilibrium
 from .errors import ExportError, LinexportError, LinexportWarning, MethodError, ModelClashWarning, ParameterError
 from .linearize import get_method, linearize, methods
 from .model import Mechanism
+from .export.atomic import check_writable
 from .progress import progress_bar, terminal
 from .version import __version__
 
@@ -462,22 +463,6 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _check_writable(option: str, target: str | None, folder: bool) -> None:
-    """An ExportError unless ``target`` (a directory if ``folder``, else a file) can be written."""
-    if not target:
-        return
-    path = os.path.abspath(target)
-    place = path if folder and os.path.isdir(path) else os.path.dirname(path)
-    if folder and os.path.exists(path) and not os.path.isdir(path):
-        raise ExportError(f"{option} {target}: expected a directory, it is a file")
-    if not folder and not os.path.isdir(place):
-        raise ExportError(f"{option} {target}: the directory {place} does not exist")
-    while not os.path.exists(place):  # a folder to be made: its nearest existing parent must be writable
-        place = os.path.dirname(place)
-    if not os.access(place, os.W_OK):
-        raise ExportError(f"{option} {target}: {place} is not writable; expected a writable location")
-
-
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -537,7 +522,7 @@ def _run(args) -> int:
                 print(json.dumps(res, indent=1)) if args.json else print(format_throughput(res))
                 return 0
             for option, target, folder in (("--plot", args.plot, True), ("--csv", args.csv, False)):
-                _check_writable(option, target, folder)  # before minutes of measuring, not after
+                check_writable(option, target, folder)  # before minutes of measuring, not after
             res = bench(repeats=max(1, args.repeats), large=args.large, peers=not args.no_peers,
                         show_progress=terminal() and not args.json)
             try:

@@ -342,3 +342,16 @@ def test_a_defective_eigenvalue_has_no_derivative_and_says_so():
     s, W, V = eig(A, E, left=True, right=True)
     d = _derivatives(s, V, W, E, np.array([[0.0, 0.0], [1.0, 0.0]]), np.zeros((2, 2)), _clusters(s))
     assert np.all(np.isnan(d))
+
+
+def test_sweep_files_are_written_atomically_or_refused_clearly(tmp_path, capsys):
+    from linexport.cli import main
+
+    res = lx.sweep(fourbar.build(), lx.grid(k=[25.0]), "mcs")
+    res.to_csv(tmp_path / "t.csv")
+    assert (tmp_path / "t.csv").read_text().startswith("point,k,") and not list(tmp_path.glob(".*.tmp"))
+    with pytest.raises(lx.ExportError, match="cannot write"):
+        res.to_csv(tmp_path / "missing" / "t.csv")
+    # the command line checks its output paths before sweeping
+    assert main(["sweep", "fourbar", "--sweep", "k=20,30", "--csv", str(tmp_path / "missing" / "t.csv")]) == 1
+    assert "does not exist" in capsys.readouterr().err

@@ -11,7 +11,7 @@ import shutil
 import tempfile
 from typing import BinaryIO, Iterator
 
-__all__ = ["atomic_target", "build_directory", "default_file_mode"]
+__all__ = ["atomic_target", "build_directory", "check_writable", "default_file_mode", "write_atomically"]
 
 _TAG = "linexport"
 
@@ -86,3 +86,34 @@ def build_directory(kind: str) -> Iterator[str]:
         yield build
     finally:
         shutil.rmtree(build, ignore_errors=True)
+
+
+def check_writable(option: str, target: str | None, folder: bool) -> None:
+    """An ExportError unless ``target`` (a directory if ``folder``, else a file) can be written: checked
+    before long work whose results go there."""
+    from ..errors import ExportError
+
+    if not target:
+        return
+    path = os.path.abspath(target)
+    place = path if folder and os.path.isdir(path) else os.path.dirname(path)
+    if folder and os.path.exists(path) and not os.path.isdir(path):
+        raise ExportError(f"{option} {target}: expected a directory, it is a file")
+    if not folder and not os.path.isdir(place):
+        raise ExportError(f"{option} {target}: the directory {place} does not exist")
+    while not os.path.exists(place):  # a folder to be made: its nearest existing parent must be writable
+        place = os.path.dirname(place)
+    if not os.access(place, os.W_OK):
+        raise ExportError(f"{option} {target}: {place} is not writable; expected a writable location")
+
+
+def write_atomically(path, data: bytes, what: str) -> None:
+    """Write ``data`` to ``path`` with :func:`atomic_target`; an OSError becomes an ExportError naming ``what``."""
+    from ..errors import ExportError
+
+    try:
+        with atomic_target(pathlib.Path(path)) as fh:
+            fh.write(data)
+    except OSError as exc:
+        raise ExportError(f"{what}: cannot write {path} ({exc.strerror or exc}); expected a writable file path") \
+            from None

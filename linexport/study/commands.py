@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import io
 import json
 import math
 
 from ..errors import ParameterError
+from ..export.atomic import check_writable, write_atomically
 from ..progress import terminal
 from .critical import critical
 from .grid import grid, parse_axis
@@ -67,6 +69,8 @@ def _complex(z: complex) -> str:
 def run_sweep(args, build, options) -> int:
     """Run ``linexport sweep``; ``build(args)`` returns (model, mechanism, guess) as for every command and
     ``options(args)`` the method options of -O."""
+    for option, target in (("--csv", args.csv), ("--plot", args.plot)):
+        check_writable(option, target, False)  # before the sweep, not after
     model, mech, guess = build(args)
     pairs = [parse_axis(a) for a in args.sweep]
     axes = dict(pairs)
@@ -83,7 +87,9 @@ def run_sweep(args, build, options) -> int:
     if args.plot:
         from .plots import plot_modes
 
-        plot_modes(res, res.grid.names[0]).savefig(args.plot, dpi=120)
+        buf = io.BytesIO()
+        plot_modes(res, res.grid.names[0]).savefig(buf, format="png", dpi=120)
+        write_atomically(args.plot, buf.getvalue(), "--plot")
     if args.json:
         print(res.to_json())
         return 0

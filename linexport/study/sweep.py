@@ -12,6 +12,7 @@ points are in (:mod:`.tracking`).  A point that fails keeps its row, with the er
 from __future__ import annotations
 
 import functools
+import io
 import math
 import threading
 import time
@@ -25,6 +26,7 @@ from scipy.optimize import linear_sum_assignment
 from threadpoolctl import threadpool_limits
 
 from ..equilibrium import static_equilibrium
+from ..export.atomic import write_atomically
 from ..errors import LinexportError, LinexportWarning, MethodError, ModelError
 from ..model import Mechanism
 from ..progress import progress_bar, terminal
@@ -74,20 +76,29 @@ class Sweep:
         """The rows of the points that failed."""
         return self.table[self.table["error"].notna()]
 
+    def _records(self):
+        return self.table.drop(columns=["eigenvalue"])  # as its real and imaginary columns
+
     def to_csv(self, path) -> None:
-        """Write the table as CSV (the complex eigenvalue as its real and imaginary columns)."""
-        self.table.drop(columns=["eigenvalue"]).to_csv(path, index=False)
+        """Write the table as CSV, atomically (the complex eigenvalue as its ``real`` and ``imag`` columns)."""
+        write_atomically(path, self._records().to_csv(index=False).encode(), "Sweep.to_csv")
 
     def to_json(self, path=None) -> str | None:
-        """The table as JSON records (to ``path``, or returned)."""
-        return self.table.drop(columns=["eigenvalue"]).to_json(path, orient="records")
+        """The table as JSON records: written atomically to ``path``, or returned."""
+        text = self._records().to_json(orient="records")
+        if path is None:
+            return text
+        write_atomically(path, text.encode(), "Sweep.to_json")
+        return None
 
     def to_parquet(self, path) -> None:
-        """Write the table as Parquet (needs pyarrow or fastparquet)."""
+        """Write the table as Parquet, atomically (needs pyarrow or fastparquet)."""
+        buf = io.BytesIO()
         try:
-            self.table.drop(columns=["eigenvalue"]).to_parquet(path, index=False)
+            self._records().to_parquet(buf, index=False)
         except ImportError as exc:
             raise ModelError(f"to_parquet: {exc} (pip install pyarrow); to_csv and to_json need nothing more") from None
+        write_atomically(path, buf.getvalue(), "Sweep.to_parquet")
 
 
 def _pandas():
