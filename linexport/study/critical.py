@@ -100,27 +100,27 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
         raise MethodError(f"critical: expected a bracket (a, b) of two numbers, received {bracket!r}") from None
     if not (math.isfinite(a) and math.isfinite(b)) or a == b:
         raise MethodError(f"critical: expected a bracket of two different finite values, received {bracket!r}")
-    q_last = [mech.guess(guess)]
+    q_last, scale = mech.guess(guess), 0.0  # the last equilibrium, the spectrum's largest |s| so far
     fixed = guess is not None
 
     def evaluate(p):
+        nonlocal q_last, scale
         m = mech.with_parameters(**{parameter: p})
         try:
-            op = static_equilibrium(m, q_last[0])
+            op = static_equilibrium(m, q_last)
         except LinexportError as exc:
             raise type(exc)(f"critical: at {parameter} = {p:.15g}: {exc}") from None
         if not fixed:
-            q_last[0] = np.asarray(op.q)
+            q_last = np.asarray(op.q)
         S = sensitivity(m, op, (parameter,))
         k = int(np.argmax(S.eigenvalues.real))
-        scale[0] = max(scale[0], float(np.max(np.abs(S.eigenvalues), initial=0.0)))
+        scale = max(scale, float(np.max(np.abs(S.eigenvalues), initial=0.0)))
         return S.eigenvalues[k], S.d_eigenvalues[k, 0], op
 
-    scale = [0.0]
     sa, _, _ = evaluate(a)
     sb, dsb, opb = evaluate(b)
     ga, gb = sa.real, sb.real
-    noise = AXIS_TOL * max(scale[0], 1e-300)
+    noise = AXIS_TOL * max(scale, 1e-300)
     for end, g, z in ((a, ga, sa), (b, gb, sb)):
         if abs(g) <= noise:
             raise MethodError(f"critical: at {parameter} = {end:g} the rightmost eigenvalue {z.real:.3g}{z.imag:+.3g}i is "
@@ -145,7 +145,7 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
         done = abs(new - p) <= tol * max(1.0, abs(new)) or s.real == 0.0
         p = new
         if done:
-            if abs(s.real) > CROSSING_TOL * scale[0]:
+            if abs(s.real) > CROSSING_TOL * scale:
                 raise ConvergenceError(
                     f"critical: max Re s jumps from one sign to the other between {parameter} = {min(lo, hi):.15g} "
                     f"and {max(lo, hi):.15g} without passing 0 (Re s = {s.real:.3g} there): a discontinuity, e.g. "
