@@ -345,7 +345,9 @@ def slider_crank(r=0.2, l=0.5, m1=1.0, m2=1.5, m3=2.0, k=1000.0, x0=0.5, c=0.0, 
 # 3. Bricard's mechanism (IFToMM A04)
 # ----------------------------------------------------------------------------------------------------
 
-#: Joint points P1..P6 in the assembly configuration (m), from /work/shared/mbs-benchmarks/README.md, A04.
+#: Joint points P1..P6 in the assembly configuration (m), as specified by the IFToMM
+#: benchmark A04 in its OpenSim re-implementation (repo RehabEngGroup/MBSbenchmarksInOpenSim, src/A04) and
+#: the Chrono course model (repo taylome/ME751_Fall2016, ME751_HW9_P3.cpp), which agree.
 BRICARD_POINTS = ((0, 0, 0), (1, 0, 0), (1, -1, 0), (1, -1, 1), (0, -1, 1), (0, 0, 1))
 #: Joint axes 1..6 (unit vectors, right-hand positive rotation) in the assembly configuration.
 BRICARD_AXES = ((0, 1, 0), (0, 0, 1), (1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 0, 0))

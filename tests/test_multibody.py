@@ -2,7 +2,7 @@
 
 References: the hand-written gallery four-bar (a model written independently of the builder) and its
 mpmath closed form; the independent minimal-coordinate closed forms of tests/closed_forms_mbs.py (cart-pole,
-slider-crank, Bricard); the MBS benchmark library's published A01 trajectory (shared/mbs-benchmarks).
+slider-crank, Bricard); the MBS benchmark library's published A01 and A02 trajectories (tests/data).
 """
 
 import importlib.util
@@ -20,7 +20,8 @@ from linexport import multibody as mb
 from linexport.models import andrews, bricard, cartpole, flyball, fourbar, pendulum, slider_crank
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-A01 = ROOT.parent / "shared" / "mbs-benchmarks" / "A01_reference_P1.txt"
+DATA = pathlib.Path(__file__).resolve().parent / "data"  # reference data and its provenance: data/README.md
+A01 = DATA / "A01_reference_P1.txt"
 spec = importlib.util.spec_from_file_location("fourbar_builder", ROOT / "examples" / "fourbar_builder.py")
 example = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(example)
@@ -426,7 +427,7 @@ def test_fourbar_A02_follows_the_published_N40_trajectory_to_the_first_singular_
     qd0 = np.zeros(mech.n)
     qd0[0 : 2 * 41 : 2] = 1.0  # every B_i moves at +1 m/s along x: each crank turns at −1 rad/s
     qd0[mech.index("phi")] = -1.0
-    ref = np.loadtxt(ROOT.parent / "shared" / "mbs-benchmarks" / "A02_reference_B0_N40.txt")
+    ref = np.loadtxt(DATA / "A02_reference_B0_N40.txt")
     ref = ref[ref[:, 0] <= 0.65]
     sol = solve_ivp(index1(mech, 20.0), (0, 0.65), np.concatenate([q0, qd0]), method="DOP853", rtol=1e-10,
                     atol=1e-12, t_eval=ref[:, 0])
