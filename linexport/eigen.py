@@ -60,7 +60,6 @@ Steps, in order:
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,7 +67,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .errors import ConvergenceError, FallbackWarning, MethodError
+from .errors import ConvergenceError, FallbackWarning, MethodError, note
 from .matrices import DENSE_MAX, equilibrate, one_blas_thread, to_csc, to_dense
 
 __all__ = [
@@ -84,6 +83,7 @@ __all__ = [
     "Classifier",
     "Spectrum",
     "eigenpairs",
+    "qz",
     "symmetric_eigenpairs",
     "is_symmetric_undamped",
     "equilibrate_pencil",
@@ -196,6 +196,9 @@ class Spectrum:
         Right (A v = s E v) and left (wᴴA = s wᴴE) eigenvectors of the
         physical eigenvalues, columns in the same order, in the pencil's own
         (unscaled) coordinates; None unless asked for.
+    notes : tuple of Note
+        How the solution was reached where it was not the first way: a QZ that LAPACK did not converge and
+        an exactly equivalent pencil solved instead (:func:`qz`), a shift-invert that fell back to QZ.
     """
 
     physical: np.ndarray
@@ -209,6 +212,7 @@ class Spectrum:
     sigma: complex | None = None
     right: np.ndarray | None = None
     left: np.ndarray | None = None
+    notes: tuple = ()
 
 
 def error_bounds(A, E, s: np.ndarray, V: np.ndarray, W: np.ndarray, absA=None, absE=None) -> np.ndarray:
@@ -345,6 +349,80 @@ def _violation_count(measure: np.ndarray) -> int:
     return int(np.sum(v < VIOLATION_TOL))
 
 
+def _ggev(A, E, right: bool, left: bool):
+    """LAPACK's ggev (QZ with eigenvectors): (α, β, V, W); a failure is a LinAlgError or a ValueError."""
+    with one_blas_thread():  # the matrix layer's thread policy (measured, see linexport.matrices)
+        out = sla.eig(A, E, left=left, right=right, homogeneous_eigvals=True, check_finite=False)
+    if not (left or right):
+        return out[0], out[1], None, None
+    (alpha, beta), *vecs = out
+    return alpha, beta, (vecs[-1] if right else None), (vecs[0] if left else None)
+
+
+def qz(A, E, right: bool = False, left: bool = False):
+    r"""The generalized eigenvalues (α, β) of the dense pencil (A, E), and eigenvectors if asked: LAPACK's QZ
+    (ggev), retried on exactly equivalent pencils where it does not converge.
+
+    ggev can stop without convergence (``info > 0``: the QZ iteration exhausted its sweeps; seen on the
+    penalty pencil of a stiff UCS model under one OpenBLAS kernel and not under another).  The same
+    eigenproblem has other exact forms, with other rounding paths and the same zero structure (an RCS
+    pencil's infinite eigenvalues stay exactly infinite), tried in turn:
+
+    1. the transposed pencil (Aᵀ, Eᵀ): the same eigenvalues; its right eigenvectors are the conjugated
+       left ones of (A, E) and vice versa (Aᵀȳ = s Eᵀȳ ⟺ yᴴA = s yᴴE);
+    2. the reversed pencil (E, A): the pairs (β, α), the same eigenvectors (E v = (1/s) A v);
+    3. the reversed pencil transposed.
+
+    Each retry adds a :class:`~linexport.Note` (kind ``"qz-retry"``) and a
+    :class:`~linexport.FallbackWarning`.  The eigenvectors are returned for (A, E) itself, so error bounds
+    computed from them (:func:`error_bounds`, from their residual in the original pencil) account for
+    whatever rounding the retry had.
+
+    Returns
+    -------
+    alpha, beta : ndarray
+        s = α/β.
+    V, W : ndarray or None
+        Right and left eigenvectors (columns), None unless asked for.
+    notes : tuple of Note
+
+    Raises
+    ------
+    ConvergenceError
+        If every form fails; the message names each failure.
+    """
+    A, E = np.asarray(A, float), np.asarray(E, float)
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(E))):
+        raise ConvergenceError("the linearized matrices contain non-finite entries; check the operating point")
+
+    def transposed(A, E):
+        alpha, beta, Vt, Wt = _ggev(A.T, E.T, right=left, left=right)
+        return alpha, beta, (np.conj(Wt) if right else None), (np.conj(Vt) if left else None)
+
+    def reversed_(solve):
+        beta, alpha, V, W = solve(E, A)
+        return alpha, beta, V, W
+
+    forms = (("the pencil", lambda: _ggev(A, E, right, left)),
+             ("the transposed pencil", lambda: transposed(A, E)),
+             ("the reversed pencil (E, A)", lambda: reversed_(lambda X, Y: _ggev(X, Y, right, left))),
+             ("the reversed pencil transposed", lambda: reversed_(transposed)))
+    failures = []
+    for what, solve in forms:
+        try:
+            alpha, beta, V, W = solve()
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            failures.append(f"{what}: {exc}")
+            continue
+        notes = ()
+        if failures:
+            notes = (note("qz-retry", f"LAPACK's QZ did not converge ({'; '.join(failures)}); {what} was solved "
+                          "instead (exactly equivalent; the error bounds check its eigenvectors in the original "
+                          "pencil)", FallbackWarning, stacklevel=4),)
+        return alpha, beta, V, W, notes
+    raise ConvergenceError(f"the QZ eigen-solution failed on every equivalent form ({'; '.join(failures)})")
+
+
 def _qz(A, E, right: bool, left: bool, k: int | None = None):
     if A.shape[0] > DENSE_EIG_MAX:
         if k is not None:
@@ -353,19 +431,7 @@ def _qz(A, E, right: bool, left: bool, k: int | None = None):
                               "request fewer modes")
         raise MethodError(f"a dense QZ of a pencil of size {A.shape[0]} exceeds the limit {DENSE_EIG_MAX}; "
                           "ask for the k lowest modes instead (eigs=k)")
-    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(E))):
-        raise ConvergenceError("the linearized matrices contain non-finite entries; check the operating point")
-    try:
-        with one_blas_thread():  # the matrix layer's thread policy (measured, see linexport.matrices)
-            out = sla.eig(A, E, left=left, right=right, homogeneous_eigvals=True, check_finite=False)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ConvergenceError(f"the QZ eigen-solution failed ({exc})") from None
-    if not (left or right):
-        return out[0], out[1], None, None
-    (alpha, beta), *vecs = out
-    W = vecs[0] if left else None
-    V = vecs[-1] if right else None
-    return alpha, beta, V, W
+    return qz(A, E, right=right, left=left)
 
 
 def _factor(A, E, sigma: complex):
@@ -594,21 +660,22 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
                           "is known (RCS, UCS): pass eigs=k")
     As, Es, r, c = equilibrate_pencil(A, E, dense=solver == "qz")
     if solver == "qz":
-        alpha, beta, V, W = _qz(As, Es, right=right or cls.kind == "velocity-constraint", left=left, k=k)
+        alpha, beta, V, W, notes = _qz(As, Es, right=right or cls.kind == "velocity-constraint", left=left, k=k)
         _check_regular(alpha, beta, As, Es)
         with np.errstate(divide="ignore", invalid="ignore"):
             s = alpha / beta
         keep, drop, sep, measure = _classify(s, chordal(alpha, beta), V, cls, c, partial=False)
-        return _spectrum(s, keep, drop, sep, measure, cls, "qz", k, sigma, V, W, r, c, right, left)
+        spec = _spectrum(s, keep, drop, sep, measure, cls, "qz", k, sigma, V, W, r, c, right, left)
+        return dataclasses.replace(spec, notes=notes) if notes else spec
     # shift-invert: grow the number of eigenpairs until k physical modes (or all physical ones) are among them
     while nev < N - 2:
         try:
             s, V = _arnoldi(As, Es, nev, sigma)
         except ConvergenceError as exc:
             if requested == "auto" and k is None and N <= DENSE_EIG_MAX:
-                warnings.warn(f"the physical spectrum by shift-invert failed ({exc}); dense QZ was used",
-                              FallbackWarning, stacklevel=2)
-                return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")
+                why = note("solver-fallback", f"the physical spectrum by shift-invert failed ({exc}); dense QZ "
+                           "was used", FallbackWarning, stacklevel=3)
+                return _with_note(eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz"), why)
             raise
         keep, drop, sep, measure = _classify(s, None, V, cls, c, partial=True)
         if whole and keep.size > cls.n_physical and cls.kind == "velocity-constraint":
@@ -636,11 +703,16 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
                               "pair or one real eigenvalue)")
         nev = 2 * nev if finite_cap is None else min(2 * nev, finite_cap)
     # ARPACK needs nev < N - 2: the whole spectrum is cheaper
+    spec = eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")
     if requested == "shift-invert":
-        warnings.warn(f"solver='shift-invert': {'all physical' if k is None else k} modes need more eigenpairs "
-                      f"than ARPACK can give for a pencil of size {N}; dense QZ was used (the result's solver says 'qz')", FallbackWarning,
-                      stacklevel=2)
-    return eigenpairs(A, E, classifier, k, sigma, right=right, left=left, solver="qz")
+        return _with_note(spec, note("solver-fallback", f"solver='shift-invert': {'all physical' if k is None else k} "
+                                     f"modes need more eigenpairs than ARPACK can give for a pencil of size {N}; dense "
+                                     "QZ was used (the result's solver says 'qz')", FallbackWarning, stacklevel=3))
+    return spec
+
+
+def _with_note(spec: Spectrum, why) -> Spectrum:
+    return dataclasses.replace(spec, notes=(why, *spec.notes))
 
 
 #: K, M count as symmetric when |K − Kᵀ| ≤ SYMMETRY_TOL · max|K| entrywise (likewise M).

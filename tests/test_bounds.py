@@ -9,6 +9,7 @@ import pytest
 
 import linexport as lx
 from closed_forms import fourbar as closed_form
+from rounding import rounding_floor
 from linexport.models import fourbar
 
 
@@ -26,10 +27,10 @@ def test_bounds_cover_the_closed_form(N, c, method):
     err, bound = errors(lin, closed_form(N, c=c)[1]), lin.eigenvalue_bounds
     assert bound.shape == lin.eigenvalues().shape
     assert np.all(err <= bound)
-    # not vacuous: within ~100x of the truth (the issue's measure; the truth taken as at least one ulp of s),
-    # measured 26-141x for MCS and RCS, 12-22x for UCS
-    ulp = np.finfo(float).eps * np.abs(lin.eigenvalues())
-    assert np.all(bound <= 150 * np.maximum(err, ulp))
+    # not vacuous: within 150x of the truth (the paper cases' measure), the truth taken as at least the
+    # rounding floor (tests/rounding.py: one ulp of every pencil entry, propagated), which no kernel is
+    # promised to beat; measured 26-105x for MCS and RCS, 12-19x for UCS
+    assert np.all(bound <= 150 * np.maximum(err, rounding_floor(lin)))
 
 
 def test_equilibrium_is_polished_to_double_precision():
@@ -138,7 +139,9 @@ def test_alpha_auto_is_near_the_best_alpha(units, N):
 
     auto = error()
     best = min(error(alpha=a) for a in 10.0 ** np.arange(0, 16) if a * (2 * l) ** 2 / (2 / 3) < 1e12)
-    assert auto <= 10 * best and auto < 1e-6
+    # as below: the best of many rounding-level errors is one kernel's luck, so the floor of the default counts
+    floor = np.max(rounding_floor(lx.linearize(mech, op, "ucs", bounds=False))) / np.max(np.abs(exact))
+    assert auto <= 10 * max(best, floor) and auto < 1e-6
 
 
 @pytest.mark.parametrize("units", ["m", "mm"])
@@ -161,7 +164,11 @@ def test_default_xi_omega_are_near_the_best(units):
 
     best = min(error(xi=x, omega=w) for x, w in itertools.product((0.1, 0.5, 1.0, 2.0, 10.0),
                                                                   (1.0, 3.0, 10.0, 30.0, 100.0, 1000.0)))
-    assert error() <= 10 * best
+    # the best of 30 rounding-level errors is one kernel's luck (1.1e-8 on one, 1.5e-7 at the default on
+    # another): the default is judged against the larger of it and its own rounding floor (tests/rounding.py)
+    default = lx.linearize(mech, op, "ucs", bounds=False)
+    floor = np.max(rounding_floor(default)) / np.max(np.abs(exact))
+    assert error() <= 10 * max(best, floor)
 
 
 def test_ucs_bound_covers_the_stabilisation_error_away_from_equilibrium():
@@ -179,5 +186,8 @@ def test_ucs_bound_covers_the_stabilisation_error_away_from_equilibrium():
         with pytest.warns(lx.AccuracyWarning):
             lin = lx.linearize(mech, op, "ucs", omega=omega)
         err = errors(lin, exact)
-        assert np.all(err <= lin.eigenvalue_bounds) and np.all(lin.eigenvalue_bounds < 300 * err)
+        # not vacuous: within 300x of the error or of its rounding floor, whichever is larger (at omega = 1000
+        # the floor, 7e-4, exceeds one kernel's error, 6e-5 or 1.6e-5): measured 3-25x
+        assert np.all(err <= lin.eigenvalue_bounds)
+        assert np.all(lin.eigenvalue_bounds < 300 * np.maximum(err, rounding_floor(lin)))
         assert "accuracy" in {n.kind for n in lin.notes}

@@ -162,6 +162,7 @@ def linearize(
             # with bounds, one solution gives the eigenvalues and both eigenvectors (the bounds need them)
             spec = eigenpairs(A, E, cls, k, sigma, right=bounds or vectors, left=bounds or vectors, solver=solver)
         times["eigen"] = time.perf_counter() - t1
+        notes.extend(spec.notes)
         if spec.separation < SEPARATION_MIN:
             notes.append(note("separation", f"spurious and physical eigenvalues are not clearly separated "
                               f"(criterion ratio {spec.separation:.3g}); for UCS the penalty parameters may not "
@@ -171,7 +172,9 @@ def linearize(
         t2 = time.perf_counter()
         with warnings.catch_warnings():  # its re-evaluations repeat what the result's notes already say
             warnings.simplefilter("ignore", LinexportWarning)
-            errs = _bounds(meth, mech, terms, opts, spec, A, E, formulas == "general" or not lop.static)
+            errs, bound_notes = _bounds(meth, mech, terms, opts, spec, A, E, formulas == "general" or not lop.static)
+        for n in bound_notes:  # issued here, outside the filter that quietens the re-evaluations
+            notes.append(note(n.kind, n.message, AccuracyWarning))
         if not vectors:
             spec = dataclasses.replace(spec, right=None, left=None)
         times["bounds"] = time.perf_counter() - t2
@@ -191,8 +194,12 @@ def linearize(
     )
 
 
-def _bounds(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
-    """The three parts of ``eigenvalue_bounds`` (see :func:`linearize`), added.
+def _bounds(meth, mech, terms, opts, spec, A, E, general) -> tuple[np.ndarray, tuple]:
+    """The three parts of ``eigenvalue_bounds`` (see :func:`linearize`), added, and the notes on them.
+
+    A part whose own re-evaluation fails (a linearization at 2α whose QZ does not converge on any
+    equivalent form, say) is infinite, with a note saying which part and why: the bound never ends a
+    call that has its answer.
 
     The operating point's possible error (its Newton correction, and ± each least determined displacement,
     their effects added in quadrature) is propagated to first order with the eigenvectors,
@@ -250,5 +257,11 @@ def _bounds(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
                 along += np.maximum(change(d), change(-d)) ** 2
         propagated = np.maximum(propagated, np.sqrt(along))
     propagated = PROPAGATION_SAFETY * propagated
-    truncation = meth.truncation_error(mech, terms, opts, spec)
-    return solver + propagated + (0.0 if truncation is None else truncation)
+    notes = ()
+    try:
+        truncation = meth.truncation_error(mech, terms, opts, spec)
+    except LinexportError as exc:
+        truncation = np.full(spec.physical.size, np.inf)
+        notes = (note("bound-failed", f"the {meth.name.upper()} truncation error could not be estimated ({exc}); "
+                      "the error bounds are infinite"),)
+    return solver + propagated + (0.0 if truncation is None else truncation), notes

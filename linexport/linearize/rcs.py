@@ -96,10 +96,11 @@ class RCS(Method):
         if reduction == "nullspace":
             return _nullspace(lin, idx)
         try:
-            sys = lin.to_descriptor([lin.outputs[i] for i in idx]).to_statespace()
+            real = lin.to_descriptor([lin.outputs[i] for i in idx]).realization()
         except ConvergenceError as exc:
             if reduction == "qz":
-                raise
+                raise ConvergenceError(f"{exc}; reduction='nullspace' is the other exact realization (without "
+                                       "reaction-force outputs), and reduction='auto' falls back to it") from None
             if any(lin.outputs[i] in lin.lambda_outputs for i in idx):
                 raise ConvergenceError(f"{exc}; the null-space realization has no multipliers, so the "
                                        "reaction-force outputs cannot be reduced") from None
@@ -107,7 +108,7 @@ class RCS(Method):
                    "was used instead (reduction='nullspace'; pass reduction='qz' to make this an error)")
             fallback = note("reduction-fallback", msg, FallbackWarning, stacklevel=4)
             return dataclasses.replace(_nullspace(lin, idx), notes=(fallback,))
-        return Realization(sys.A, sys.B, sys.C, sys.D, tuple(sys.state_labels), "qz")
+        return real
 
 
 def _nullspace(lin, idx) -> Realization:

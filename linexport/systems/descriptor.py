@@ -30,9 +30,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..eigen import Classifier, eigenpairs, equilibrate_pencil, finite_mask
-from ..errors import ConvergenceError, MethodError
-from ..matrices import to_dense
-from .statespace import finish_statespace, named_statespace
+from ..errors import ConvergenceError, FallbackWarning, MethodError, note
+from ..matrices import one_blas_thread, to_dense
+from .statespace import Realization, finish_statespace, named_statespace
 
 __all__ = ["DescriptorSystem", "descriptor"]
 
@@ -115,59 +115,121 @@ class DescriptorSystem:
             real = modal_realization(self.E, self.A, self.B, self.C, self.D, modes, self.classifier(), sigma=sigma)
             sys = named_statespace(real.A, real.B, real.C, real.D, real.states, self.inputs, self.outputs)
             return finish_statespace(sys, dt, {**self.metadata, "modes": int(modes), "reduction": "modal"})
+        real = self.realization()
+        sys = named_statespace(real.A, real.B, real.C, real.D, real.states, self.inputs, self.outputs)
+        meta = {**self.metadata, "reduction": "qz"}
+        if real.notes:
+            meta["notes"] = [*meta.get("notes", []), *(n.as_dict() for n in real.notes)]
+        return finish_statespace(sys, dt, meta)
+
+    def realization(self) -> Realization:
+        r"""The finite subsystem as an exactly equivalent state-space realization (the module text's ordered QZ).
+
+        LAPACK's reordering (tgsen, inside scipy.linalg.ordqz) may refuse a swap whose result would leave
+        Schur form by more than its tolerance (an ill-conditioned separation of finite and infinite
+        eigenvalues; seen on the flexible pendulum's RCS pencil, n_p = 50, under one OpenBLAS kernel).  The
+        same finite subsystem then comes from another exact form, with other swaps and the same zero
+        structure, tried in turn, each retry a :class:`~linexport.Note` (kind ``"qz-retry"``) with a
+        :class:`~linexport.FallbackWarning`:
+
+        1. the infinite eigenvalues ordered first and the finite block taken from the bottom right;
+        2. the dual system (Aᵀ, Eᵀ, Cᵀ, Bᵀ, Dᵀ), whose transfer function is Gᵀ, finite first and then
+           finite last: its realization (A_d, B_d, C_d, D_d) transposed, (A_dᵀ, C_dᵀ, B_dᵀ, D_dᵀ), realizes G.
+
+        Returns
+        -------
+        Realization
+            States ``x0, x1, …`` (QZ coordinates), ``reduction="qz"``, the retries' notes.
+
+        Raises
+        ------
+        ConvergenceError
+            If every form fails; for a linearization, ``reduction="nullspace"`` is the other exact way.
+        MethodError
+            For a singular (non-regular) pencil, no finite eigenvalues, or an improper transfer function.
+        """
         # Ruiz equilibration (D1 A D2, D1 E D2, D1 B, C D2) leaves the transfer function unchanged
         As, Es, r, c = equilibrate_pencil(self.A, self.E)
         A, E = As.toarray(), Es.toarray()
-        Bs, Cs = r[:, None] * self.B, self.C * c[None, :]
-        # the finite eigenvalues first; ordqz hands the callable all eigenvalues of its unordered QZ at once
-        count = {}
+        B, C, D = r[:, None] * self.B, self.C * c[None, :], np.asarray(self.D)
 
-        def finite(a, b):
-            mask = finite_mask(a, b, self.n_finite)
-            count["nf"] = int(mask.sum())
-            return mask
+        def dual(finite_first):
+            Ad, Bd, Cd, Dd = _qz_reduction(A.T, E.T, C.T, B.T, D.T, self.n_finite, finite_first)
+            return Ad.T, Cd.T, Bd.T, Dd.T
 
-        try:
-            AA, EE, _, _, Q, Z = sla.ordqz(A, E, sort=finite, output="real")
-        except ValueError as exc:
-            raise ConvergenceError(f"the ordered QZ reordering failed ({exc})") from None
-        nf = count["nf"]
-        if nf == 0:
-            raise MethodError("the descriptor system has no finite eigenvalues")
-        A11, A12, A22 = AA[:nf, :nf], AA[:nf, nf:], AA[nf:, nf:]
-        E11, E12, E22 = EE[:nf, :nf], EE[:nf, nf:], EE[nf:, nf:]
-        Bq, Cz = Q.T @ Bs, Cs @ Z
-        if nf < A.shape[0]:
-            # decouple: [I Y; 0 I] (A, E) [I X; 0 I] block diagonal; tgsyl solves A11 R - L A22 = C, E11 R - L E22 = F
-            R, L, scale, _, info = sla.lapack.dtgsyl(A11, A22, -A12, E11, E22, -E12)
-            if info != 0:
-                raise ConvergenceError(f"the generalized Sylvester equation of the QZ reduction failed (info {info})")
-            X, Y = R / scale, -L / scale  # A11 X + Y A22 = -A12, E11 X + Y E22 = -E12
-            B1 = Bq[:nf] + Y @ Bq[nf:]
-            C1, C2 = Cz[:, :nf], Cz[:, nf:] + Cz[:, :nf] @ X
-            B2 = Bq[nf:]
+        forms = (("the system", lambda: _qz_reduction(A, E, B, C, D, self.n_finite, True)),
+                 ("the system with its infinite eigenvalues ordered first",
+                  lambda: _qz_reduction(A, E, B, C, D, self.n_finite, False)),
+                 ("its dual (transposed) system", lambda: dual(True)),
+                 ("its dual system with the infinite eigenvalues first", lambda: dual(False)))
+        failures = []
+        for what, reduce in forms:
             try:
-                A22inv_B2 = np.linalg.solve(A22, B2)
-            except np.linalg.LinAlgError:
-                raise MethodError("the descriptor system is not regular (det(sE - A) = 0)") from None
-            D = self.D - C2 @ A22inv_B2
-            N = np.linalg.solve(A22, E22)
-            term, scale_ref = A22inv_B2, max(np.abs(D).max(), np.abs(C1).max() * np.abs(B1).max(), 1e-300)
-            for _ in range(A22.shape[0]):
-                term = N @ term
-                if np.abs(C2 @ term).max() > 1e-8 * scale_ref:
-                    raise MethodError("the descriptor system has an improper transfer function "
-                                      "(outputs respond to derivatives of the inputs)")
-        else:
-            B1, C1, D = Bq, Cz, self.D
+                A_ss, B_ss, C_ss, D_ss = reduce()
+            except ConvergenceError as exc:
+                failures.append(f"{what}: {exc}")
+                continue
+            notes = ()
+            if failures:
+                notes = (note("qz-retry", f"the ordered QZ reduction failed ({'; '.join(failures)}); {what} was "
+                              "reduced instead (exactly equivalent)", FallbackWarning, stacklevel=4),)
+            return Realization(A_ss, B_ss, C_ss, D_ss, tuple(f"x{i}" for i in range(A_ss.shape[0])), "qz", notes)
+        raise ConvergenceError(f"the ordered QZ reduction failed on every equivalent form ({'; '.join(failures)})")
+
+
+def _qz_reduction(A, E, B, C, D, n_finite, finite_first: bool):
+    """(A_ss, B_ss, C_ss, D_ss) of the finite part of the dense pencil by ordered QZ (its finite eigenvalues in
+    the leading block, or with ``finite_first=False`` in the trailing one), decoupling, and the infinite
+    block's feedthrough (the module text); ConvergenceError where LAPACK fails."""
+    count = {}
+
+    def select(a, b):  # ordqz hands the callable all eigenvalues of its unordered QZ at once
+        mask = finite_mask(a, b, n_finite)
+        count["nf"] = int(mask.sum())
+        return mask if finite_first else ~mask
+
+    try:
+        with one_blas_thread():
+            AA, EE, _, _, Q, Z = sla.ordqz(A, E, sort=select, output="real")
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ConvergenceError(f"the ordered QZ reordering failed ({exc})") from None
+    nf, n = count["nf"], A.shape[0]
+    if nf == 0:
+        raise MethodError("the descriptor system has no finite eigenvalues")
+    k = nf if finite_first else n - nf  # the size of the leading block
+    A11, A12, A22 = AA[:k, :k], AA[:k, k:], AA[k:, k:]
+    E11, E12, E22 = EE[:k, :k], EE[:k, k:], EE[k:, k:]
+    Bq, Cz = Q.T @ B, C @ Z
+    if 0 < k < n:
+        # decouple: [I Y; 0 I] (A, E) [I X; 0 I] block diagonal; tgsyl solves A11 R - L A22 = C, E11 R - L E22 = F
+        R, L, scale, _, info = sla.lapack.dtgsyl(A11, A22, -A12, E11, E22, -E12)
+        if info != 0:
+            raise ConvergenceError(f"the generalized Sylvester equation of the QZ reduction failed (info {info})")
+        X, Y = R / scale, -L / scale  # A11 X + Y A22 = -A12, E11 X + Y E22 = -E12
+        Bq = np.vstack([Bq[:k] + Y @ Bq[k:], Bq[k:]])
+        Cz = np.hstack([Cz[:, :k], Cz[:, k:] + Cz[:, :k] @ X])
+    lead, trail = slice(0, k), slice(k, n)
+    fin, inf = (lead, trail) if finite_first else (trail, lead)
+    Af, Ef, Bf, Cf = AA[fin, fin], EE[fin, fin], Bq[fin], Cz[:, fin]
+    Ai, Ei, Bi, Ci = AA[inf, inf], EE[inf, inf], Bq[inf], Cz[:, inf]
+    if nf < n:
         try:
-            A_ss = np.linalg.solve(E11, A11)
-            B_ss = np.linalg.solve(E11, B1)
+            Ai_inv_Bi = np.linalg.solve(Ai, Bi)
         except np.linalg.LinAlgError:
-            raise MethodError(f"the descriptor system's finite part is singular: n_finite = {self.n_finite} does not "
-                              "match its pencil") from None
-        sys = named_statespace(A_ss, B_ss, C1, D, [f"x{i}" for i in range(nf)], self.inputs, self.outputs)
-        return finish_statespace(sys, dt, {**self.metadata, "reduction": "qz"})
+            raise MethodError("the descriptor system is not regular (det(sE - A) = 0)") from None
+        D = D - Ci @ Ai_inv_Bi
+        N = np.linalg.solve(Ai, Ei)
+        term, scale_ref = Ai_inv_Bi, max(np.abs(D).max(), np.abs(Cf).max() * np.abs(Bf).max(), 1e-300)
+        for _ in range(Ai.shape[0]):
+            term = N @ term
+            if np.abs(Ci @ term).max() > 1e-8 * scale_ref:
+                raise MethodError("the descriptor system has an improper transfer function "
+                                  "(outputs respond to derivatives of the inputs)")
+    try:
+        return np.linalg.solve(Ef, Af), np.linalg.solve(Ef, Bf), Cf, D
+    except np.linalg.LinAlgError:
+        raise MethodError(f"the descriptor system's finite part is singular: n_finite = {n_finite} does not "
+                          "match its pencil") from None
 
 
 def descriptor(E, A, B, C, D=None, *, states=None, inputs=None, outputs=None, n_finite=None,
