@@ -5,8 +5,13 @@
   ``python3 -m pip install ... && COMMAND`` (CI has installed the package that way already; COMMAND runs),
   and the test command itself (this test is part of it).
 * A ```text block right after either is the output it prints.  It is compared token by token: words
-  exactly, numbers to one unit of their last printed digit (a last digit that rounds the other way on
-  another machine passes), and ``…`` stands for any one token or any part of one (timings).
+  exactly, numbers to one unit of the last printed digit of either side (a last digit that rounds the other
+  way on another machine passes, and so does a number printed to one digit fewer where its error bound
+  crossed a decade: linexport prints no digit below a result's bound, :mod:`linexport.display`), and ``…``
+  stands for any one token or any part of one (timings).
+* Every block runs twice in the same folder, as a user re-running the README would: a block that wrote or
+  changed a file there runs again and must succeed and print the same (a block that wrote nothing meets the
+  same folder the second time, so its first run says it all).
 
 The README's own words say how long things take; the timings in its tables come from ``linexport bench``.
 """
@@ -53,7 +58,7 @@ def same_token(expected: str, actual: str) -> bool:
     e_nums, a_nums = NUMBER.findall(expected), NUMBER.findall(actual)
     if not e_nums or NUMBER.sub("#", expected) != NUMBER.sub("#", actual) or len(e_nums) != len(a_nums):
         return False
-    return all(abs(float(a) - float(e)) <= _unit(e) * (1 + 1e-9) for e, a in zip(e_nums, a_nums))
+    return all(abs(float(a) - float(e)) <= max(_unit(e), _unit(a)) * (1 + 1e-9) for e, a in zip(e_nums, a_nums))
 
 
 def compare(expected: str, actual: str, where: str) -> None:
@@ -99,15 +104,31 @@ def test_readme_has_blocks():
     assert langs.count("python") >= 4 and langs.count("sh") >= 4
 
 
-@pytest.mark.parametrize("lang, body, expected, line", BLOCKS, ids=[f"line{b[3]}" for b in BLOCKS])
-def test_readme_block(workdir, lang, body, expected, line):
-    where = f"README.md line {line}"
+def folder_state(folder):
+    """{relative path: (size, mtime_ns)} of every file below ``folder``."""
+    return {str(f.relative_to(folder)): (f.stat().st_size, f.stat().st_mtime_ns)
+            for f in folder.rglob("*") if f.is_file()}
+
+
+def run_block(workdir, lang, body, line, where):
     if lang == "python":
         script = workdir / f"block_{line}.py"
         script.write_text(body)
-        out = run([sys.executable, script.name], workdir, where)
-    else:
-        out = "".join(run(["bash", "-e", "-o", "pipefail", "-c", cmd], workdir, f"{where}: {cmd}")
-                      for cmd in shell_lines(body))
+        return run([sys.executable, script.name], workdir, where)
+    return "".join(run(["bash", "-e", "-o", "pipefail", "-c", cmd], workdir, f"{where}: {cmd}")
+                   for cmd in shell_lines(body))
+
+
+@pytest.mark.parametrize("lang, body, expected, line", BLOCKS, ids=[f"line{b[3]}" for b in BLOCKS])
+def test_readme_block(workdir, lang, body, expected, line):
+    where = f"README.md line {line}"
+    before = folder_state(workdir)
+    out = run_block(workdir, lang, body, line, where)
     if expected is not None:
         compare(expected, out, where)
+    script = f"block_{line}.py"
+    changed = {k for k, v in folder_state(workdir).items() if before.get(k) != v and k != script}
+    if changed:  # run it again in the folder it left: it must not trip over its own files
+        again = run_block(workdir, lang, body, line, f"{where} (second run; it wrote {', '.join(sorted(changed))})")
+        if expected is not None:
+            compare(expected, again, f"{where} (second run)")
