@@ -4,7 +4,8 @@ Every case linearizes the mechanism in a way whose answer is known to be the sam
 exactly) and checks that the numbers agree **within their reported error bounds**; a case whose numbers
 disagree beyond them is a failure (exit status 1 on the command line).  A case that cannot be carried out
 (a clear linexport error, e.g. no equilibrium for a fuzzed parameter set) is reported as ``error`` and is
-not a failure if that error is one of linexport's own.
+not a failure if that error is one of linexport's own.  A case whose bound is infinite (the result says it
+cannot tell, with a note) is ``unbounded``: it checked nothing, and says so.
 
 Cases:
 
@@ -18,7 +19,8 @@ Cases:
 * ``fuzz``: seeded random parameter values (each default times a log-uniform factor in [1/2, 2],
   clipped to its documented range): equilibrium and MCS/RCS agreement within bounds, or a clear error;
 * ``singular`` (the gallery's four-bar): gravity tilted by t from Section 5.1's singular configuration,
-  where s1 = ±i√11.772 for every t (closed form below): the error stays within the bound as t → 0;
+  where s1 = ±i√11.772 for every t (closed form below): the error stays within the bound as t → 0,
+  or the bound is infinite where the data no longer decide the rank of Φ_q;
 * ``units`` (the gallery's four-bar): lengths in millimetres and in kilometres (l, l0 and g in the new
   unit; k, in kg/s², keeps its value): the eigenvalues are the same, MCS and RCS to 1e-9 relative and
   within their bounds;
@@ -53,7 +55,15 @@ SINGULAR_S1 = math.sqrt(9.81 * 2.0 / (2.0 / 3.0 + 1.0))
 
 
 def _row(case: str, detail: str, value: float, bound: float, ok: bool | None, seconds: float) -> dict:
-    verdict = "ok" if ok else ("error" if ok is None else "FAIL")
+    """One row; its verdict ``ok`` (within a finite bound), ``FAIL``, ``error`` (a clear linexport error) or
+    ``unbounded`` (the result's own bound is infinite: it says it cannot tell, e.g. a rank that the data
+    do not decide near a singular configuration; no check was made, and none failed)."""
+    if ok is None:
+        verdict = "error"
+    elif not math.isfinite(bound):
+        verdict = "unbounded"
+    else:
+        verdict = "ok" if ok else "FAIL"
     return {"case": case, "detail": detail, "difference": float(value), "bound": float(bound), "verdict": verdict,
             "seconds": seconds}
 

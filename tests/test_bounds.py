@@ -12,6 +12,8 @@ from closed_forms import fourbar as closed_form
 from rounding import rounding_floor
 from linexport.models import fourbar
 
+pytestmark = pytest.mark.uses_bounds
+
 
 def errors(lin, exact):
     return np.array([np.min(np.abs(exact - s)) for s in lin.eigenvalues()])

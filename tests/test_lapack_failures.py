@@ -17,6 +17,8 @@ from closed_forms import fourbar as closed_form
 from linexport import eigen
 from linexport.models import flexible_pendulum, fourbar
 
+pytestmark = pytest.mark.uses_bounds
+
 GGEV_FAILURE = np.linalg.LinAlgError("generalized eig algorithm (ggev) did not converge (LAPACK info=6)")
 
 

@@ -26,8 +26,20 @@ def test_gallery_passes_its_stress_suite(mech):
 def test_singular_approach_is_covered_by_the_bounds():
     res = stress(fourbar.build(N=1), samples=0)
     rows = [r for r in res["rows"] if r["case"] == "singular"]
-    assert len(rows) == 4 and all(r["verdict"] == "ok" for r in rows)
-    assert rows[-1]["difference"] > 0.1  # at a tilt of 1e-8 the truth is far off, and the bound says so
+    assert len(rows) == 4 and all(r["verdict"] == "ok" for r in rows[:3])
+    # at a tilt of 1e-8 the truth is far off, and the bound says so: it covers it, or (on kernels where the
+    # rank of Phi_q is within the equilibrium's own error) it is infinite, and the row says 'unbounded'
+    last = rows[-1]
+    assert last["difference"] > 0.1 and (last["verdict"] == "ok" or (last["verdict"] == "unbounded"
+                                                                      and last["bound"] == float("inf")))
+
+
+def test_an_infinite_bound_is_unbounded_not_ok():
+    from linexport.stress import _row
+
+    assert _row("c", "d", 0.2, float("inf"), True, 0.0)["verdict"] == "unbounded"
+    assert _row("c", "d", 0.2, 0.3, True, 0.0)["verdict"] == "ok"
+    assert _row("c", "d", 0.4, 0.3, False, 0.0)["verdict"] == "FAIL"
 
 
 def test_cli_stress_json(capsys):
