@@ -132,8 +132,8 @@ def test_nonlinear_fmu_matches_solve_ivp(nonlinear):
         qdd = np.array(acc(x[: mech.n], x[mech.n:], [0.0], mech.parameter_values, 0.0)).ravel()
         return np.concatenate([x[mech.n:], qdd])
 
-    # the penalty right-hand side carries rounding noise of order eps * alpha, so tolerances below ~1e-9
-    # only make the step size collapse; 1e-8 is the integration tolerance both sides meet
+    # the accelerations carry relative rounding of up to eps cond(M_p) = 7e-9 (the FMU's DefaultExperiment
+    # tolerance, see penalty_tolerance); 1e-8 is the integration tolerance both sides meet
     ref = solve_ivp(rhs, (0.0, 1.0), np.concatenate([q0, qd0]), method="DOP853", rtol=1e-8, atol=1e-10,
                     dense_output=True)
     res = simulate_fmu(str(nl), stop_time=1.0, output_interval=0.01, relative_tolerance=1e-8,
@@ -158,7 +158,11 @@ def test_default_experiment_and_naming_rule(fmu, nonlinear):
     """Both FMUs declare a DefaultExperiment and follow one naming rule: a state named like an output gets x_."""
     lin_md, nl_md = read_model_description(fmu[0]), read_model_description(nonlinear[2])
     for md in (lin_md, nl_md):
-        assert md.defaultExperiment.stopTime == "10.0" and md.defaultExperiment.tolerance == "1e-12"
+        assert md.defaultExperiment.stopTime == "10.0"
+    assert lin_md.defaultExperiment.tolerance == "1e-12"
+    # the nonlinear one: eps cond(M_p) rounded up to one digit (M_p of the UCS linearization, at the same point)
+    noise = np.finfo(float).eps * np.linalg.cond(nonlinear[1].terms.M.toarray())
+    assert noise <= float(nl_md.defaultExperiment.tolerance) <= 2 * noise
     lin_names = {v.name for v in lin_md.modelVariables}
     nl_names = {v.name for v in nl_md.modelVariables}
     assert {"x_phi", "phi_dot", "phi"} <= lin_names and {"x_phi", "phi_dot", "phi", "xB0"} <= nl_names
@@ -166,12 +170,16 @@ def test_default_experiment_and_naming_rule(fmu, nonlinear):
 
 
 def test_nonlinear_fmu_stays_at_rest_at_its_default_experiment(nonlinear):
-    """Simulated as declared (FMPy takes the DefaultExperiment's stop time and tolerance), it stays at rest."""
+    """Simulated as declared (FMPy takes the DefaultExperiment's stop time and tolerance), it stays at rest
+    within what the tolerance admits (tests/test_fmu_gallery.py's rest_bound)."""
+    from test_fmu_gallery import rest_bound
+
     mech, lin, nl, _, _ = nonlinear
+    md = read_model_description(nl)
     res = simulate_fmu(str(nl), output=["phi", "xBN", "yBN"])
     assert res["time"][-1] == pytest.approx(10.0)
     for key in ("phi", "xBN", "yBN"):
-        assert np.max(np.abs(res[key] - res[key][0])) < 1e-9
+        assert np.ptp(res[key]) <= rest_bound(md, res[key][0], 2 * mech.n)
 
 
 def test_files_get_a_normal_files_permissions(plant, tmp_path):
@@ -192,12 +200,14 @@ def test_mx_model_nonlinear_fmu(tmp_path):
     """The flexible pendulum (an MX graph) as a nonlinear FMU: valid, and at rest at its penalty equilibrium."""
     from linexport.models import flexible_pendulum
 
+    from test_fmu_gallery import rest_bound
+
     mech = flexible_pendulum.build(n_p=2)
     path = lx.export_nonlinear_fmu(mech, tmp_path / "pendulum.fmu", alpha=1e7)
     assert validate_fmu(str(path)) == []
-    res = simulate_fmu(str(path), output=["th1", "tip_deflection"])  # its DefaultExperiment: 10 s, tol 1e-12
+    res = simulate_fmu(str(path), output=["th1", "tip_deflection"])  # its DefaultExperiment: 10 s, tol 6e-7
     for key in ("th1", "tip_deflection"):
-        assert np.max(np.abs(res[key] - res[key][0])) < 1e-9
+        assert np.ptp(res[key]) <= rest_bound(read_model_description(path), res[key][0], 2 * mech.n)
 
 
 def test_relative_target_lands_where_asked(plant, tmp_path, monkeypatch):

@@ -21,7 +21,16 @@ DefaultExperiment, all made on the generated ``modelDescription.xml`` before pac
    plant; the penalty equilibrium for a mechanism);
 3. linexport's metadata (operating point, method, model) is added as the
    ``description`` and as an ``Annotations`` element;
-4. a ``DefaultExperiment`` (:data:`DEFAULT_STOP_TIME`, :data:`DEFAULT_TOLERANCE`).
+4. a ``DefaultExperiment``: :data:`DEFAULT_STOP_TIME`, and the tolerance
+   :data:`DEFAULT_TOLERANCE` for a linear plant, :func:`penalty_tolerance` for a
+   mechanism (the rounding level of its accelerations; see there).
+
+FMPy's CVode, like most importers, takes the DefaultExperiment's tolerance as
+its relative tolerance and the tolerance times each state's nominal value as
+the absolute one.  CasADi's generated ``fmi3GetNominalsOfContinuousStates``
+returns 1 for every state (a ``nominal`` attribute in the model description
+would not reach the binary), so the absolute tolerance is the tolerance in the
+model's own units (m, rad, m/s).
 
 Limits of the exporter, as found: FMI 3.0 model exchange only (no FMU 2, no
 co-simulation), no event handling, binaries for the building platform only;
@@ -44,7 +53,7 @@ import numpy as np
 from ..errors import ExportError
 from .atomic import atomic_target, build_directory
 
-__all__ = ["export_fmu", "export_nonlinear_fmu", "sanitize_identifier"]
+__all__ = ["export_fmu", "export_nonlinear_fmu", "penalty_tolerance", "sanitize_identifier"]
 
 _IDENT = re.compile(r"[^A-Za-z0-9_]")
 
@@ -79,9 +88,98 @@ def _fmi3_headers() -> str:
     return str(root)
 
 
-#: The DefaultExperiment of every FMU: the stop time and a tolerance at which the FMUs stay at rest.
+#: The DefaultExperiment's stop time [s], the same for every FMU.
 DEFAULT_STOP_TIME = 10.0
-DEFAULT_TOLERANCE = 1e-12  # measured: the nonlinear four-bar FMU drifts 1.2e-10 in 10 s (1.6e-8 at 1e-8)
+#: The DefaultExperiment's tolerance of a linear FMU, and the tightest one :func:`penalty_tolerance` gives.  A
+#: linear FMU's derivatives A x + B δu are sums of products, accurate to a few ulps of |A||x| + |B||δu|: four
+#: orders of magnitude below this tolerance for plants of up to hundreds of states.
+DEFAULT_TOLERANCE = 1e-12
+
+
+def penalty_tolerance(M_p, penalty_error: float) -> tuple[float, float]:
+    r"""The DefaultExperiment tolerance of a nonlinear FMU with penalty mass matrix ``M_p``, and κ₂(M_p).
+
+    Parameters
+    ----------
+    M_p : array or sparse matrix
+        M + Φ_qᵀΞΦ_q at the FMU's start state (symmetric positive definite).
+    penalty_error : float
+        The penalty formulation's own relative error, 1/R with R = α max|Φ_q|² / max|M| the penalty mass
+        ratio (``inf`` without constraints).  Measured on the four-bar (UCS's eigenvalue errors): 1.1e-7 to
+        2.8e-7 at R = 1e7 (``alpha="auto"``), 1.9e-5 to 6.6e-5 at α = 1e4 (R = 6e4).
+
+    Returns
+    -------
+    tolerance : float
+        max(eps · κ₂(M_p), :data:`DEFAULT_TOLERANCE`), rounded up to one significant digit.
+    kappa : float
+        κ₂(M_p), the 2-norm condition number.
+
+    Raises
+    ------
+    ExportError
+        If M_p is singular (the penalty ODE has no unique acceleration), or if eps · κ₂(M_p) exceeds
+        ``penalty_error``.
+
+    Notes
+    -----
+    The FMU computes q̈ = −M_p⁻¹ H3 with a backward-stable solve (Householder QR,
+    :func:`linexport.penalty_ode`), so the relative rounding error of its accelerations is of order
+    eps · κ₂(M_p) (Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., Ch. 7 and 19), and
+    M_p is ill-conditioned by design: ``alpha="auto"`` makes the penalty mass
+    :data:`~linexport.linearize.ucs.ALPHA_RATIO` = 1e7 times the mechanism's.  Measured at moving states,
+    the rounding was 0.4–0.7 times eps · κ₂ on the four-bar, the slider-crank and the cart-pole.
+
+    CVode's error test asks the local error of each velocity, of order h |δq̈| for rounding δq̈ in q̈, to
+    stay within tol (|v| + 1) (FMPy's absolute tolerance is tol times the nominal value, 1 in CasADi's
+    FMUs).  With tol below the relative rounding eps κ₂ only steps h shorter than (tol / eps κ₂) times the
+    motion's time scale |v| / |q̈| pass, and the 500 steps FMPy allows per output interval run out
+    (``mxstep steps taken before reaching tout``): at 1e-12, the former tolerance of every FMU, the
+    cart-pole (κ₂ = 4.3e8) stopped at t = 1.08 s under a force step of 0.1 N.  At tol ≥ eps κ₂ rounding
+    never asks for steps shorter than the motion's own time scale, whatever the importer's step limits.
+    This costs none of the accuracy the FMU has: the penalty formulation differs from the constrained
+    mechanism by ``penalty_error``, 1e-7 with ``alpha="auto"``, and eps κ₂ is 2e-9 to 1e-7 on the rigid
+    gallery models.  Where eps κ₂ exceeds ``penalty_error`` the FMU's accelerations are rounded more than
+    the model is approximate, and the export is refused: the flexible pendulum (n_p = 2) at
+    ``alpha="auto"`` (1.4e9, κ₂ = 3.2e11, eps κ₂ = 7e-5) drifted 4e-4 m at rest at tolerance 1e-6 in
+    24 000 steps and 2e-7 m at 1e-9, where at α = 1e7 (eps κ₂ = 5e-7, penalty error 1.4e-5) it stays at
+    rest to 3e-11 m at every tolerance from 2e-7 to 1e-12.  Lowering α lowers κ₂ in proportion and raises
+    the penalty error as 1/α.
+
+    κ₂ is that of the start state; evaluated densely (singular values) up to
+    :data:`~linexport.matrices.DENSE_MAX` rows, else from the extreme eigenvalues of the symmetric M_p
+    (ARPACK, shift-invert at 0 for the smallest).
+    """
+    import scipy.sparse.linalg as spla
+
+    from ..matrices import to_csc, to_dense, use_dense
+
+    n = M_p.shape[0]
+    try:
+        if use_dense(n):
+            sv = np.linalg.svd(to_dense(M_p), compute_uv=False)
+            largest, smallest = sv[0], sv[-1]
+        else:
+            A, v0 = to_csc(M_p), np.ones(n)
+            largest = abs(spla.eigsh(A, k=1, which="LM", v0=v0, return_eigenvectors=False)[0])
+            smallest = abs(spla.eigsh(A, k=1, sigma=0.0, which="LM", v0=v0, return_eigenvectors=False)[0])
+    except (np.linalg.LinAlgError, RuntimeError) as exc:  # ARPACK's errors and a singular shift-invert
+        raise ExportError(f"nonlinear FMU export: the condition of the penalty mass matrix M_p could not be "
+                          f"computed ({exc})") from None
+    kappa = float(largest / smallest) if smallest > 0 else np.inf
+    noise = np.finfo(float).eps * kappa
+    if not noise < 1.0:
+        raise ExportError(f"nonlinear FMU export: the penalty mass matrix M_p = M + Φ_qᵀΞΦ_q is singular "
+                          f"(condition {kappa:.1e}): the penalty ODE has no unique acceleration; every coordinate "
+                          "without mass must be fixed by the constraints")
+    if noise > penalty_error:
+        raise ExportError(f"nonlinear FMU export: the accelerations carry a relative rounding error of up to "
+                          f"eps·cond(M_p) = {noise:.1e}, more than the penalty formulation's own error "
+                          f"({penalty_error:.1e}): no integration tolerance is both meaningful and attainable; "
+                          "lower alpha (the rounding falls in proportion, the penalty error rises as 1/alpha)")
+    exponent = int(np.floor(np.log10(noise)))
+    rounded = float(f"{np.ceil(noise / 10.0**exponent):.0f}e{exponent}")  # one digit, up: 6.8e-9 -> 7e-9
+    return max(rounded, DEFAULT_TOLERANCE), kappa
 
 
 def state_names(states, inputs, outputs) -> list[str]:
@@ -91,10 +189,11 @@ def state_names(states, inputs, outputs) -> list[str]:
     return [f"x_{s}" if s in taken else s for s in states]
 
 
-def _repair(xml: str, states: list[str], x0: np.ndarray, description: str, annotation: str) -> str:
+def _repair(xml: str, states: list[str], x0: np.ndarray, description: str, annotation: str,
+            tolerance: float) -> str:
     xml = xml.replace('variableNamingConvention="structured"', 'variableNamingConvention="flat"')
     experiment = (f'    <DefaultExperiment startTime="0.0" stopTime="{DEFAULT_STOP_TIME!r}" '
-                  f'tolerance="{DEFAULT_TOLERANCE!r}"/>\n    <ModelVariables>')
+                  f'tolerance="{tolerance!r}"/>\n    <ModelVariables>')
     xml = xml.replace("    <ModelVariables>", experiment, 1)
     for name, value in zip(states, x0):
         pattern = re.compile(r'<Float64 initial="calculated" name="%s" valueReference="(\d+)"/>' % re.escape(name))
@@ -173,7 +272,7 @@ def export_fmu(system, path, *, overwrite: bool = False, absolute: bool = False,
         for i in range(ny):
             dae.eq(y[i], row(C, i, x) + row(D, i, du) + float(y0[i]))
 
-    return _build(ident, equations, snames, x_start, description, annotation, path)
+    return _build(ident, equations, snames, x_start, description, annotation, DEFAULT_TOLERANCE, path)
 
 
 def _check_target(path, overwrite) -> pathlib.Path:
@@ -189,7 +288,7 @@ def _check_target(path, overwrite) -> pathlib.Path:
     return path
 
 
-def _build(ident, equations, snames, x_start, description, annotation, path) -> pathlib.Path:
+def _build(ident, equations, snames, x_start, description, annotation, tolerance, path) -> pathlib.Path:
     """Export, compile, repair and pack in a temporary directory; then move the FMU into place atomically."""
     import casadi as ca
 
@@ -202,7 +301,7 @@ def _build(ident, equations, snames, x_start, description, annotation, path) -> 
             files = dae.export_fmu({"no_warning": True})
             files = dae.compile_fmu(files, {"include_dirs": [_fmi3_headers()]})
             md = pathlib.Path("modelDescription.xml")
-            md.write_text(_repair(md.read_text(), snames, x_start, description, annotation))
+            md.write_text(_repair(md.read_text(), snames, x_start, description, annotation, tolerance))
             tmp_fmu = os.path.join(build, f"{ident}.fmu")
             dae.pack_fmu(files, {"path": tmp_fmu})
             with open(tmp_fmu, "rb") as packed, atomic_target(path) as fh:
@@ -231,18 +330,47 @@ def export_nonlinear_fmu(mech, path, *, op=None, overwrite: bool = False, name: 
     Parameters
     ----------
     mech : Mechanism
-        SX or MX graph (for MX the generated code solves M_p q̈ = −H3 by QR).
+        SX or MX graph (the generated code solves M_p q̈ = −H3 by Householder QR).
+    path : str or Path
+        The ``.fmu`` file (written atomically; ``overwrite`` to replace one).
+    op : OperatingPoint, optional
+        The constrained (or penalty) equilibrium to start from; default: :func:`linexport.static_equilibrium`.
+    name : str, optional
+        Model identifier (sanitised to a C identifier); default: the model name.
     penalty : alpha, xi, omega
         Penalty parameters (:class:`linexport.UCSOptions`).
+
+    Returns
+    -------
+    Path
+        The FMU written.
+
+    Raises
+    ------
+    ExportError
+        A time-dependent model; names that clash after sanitising; a penalty mass matrix that is singular or
+        so ill-conditioned that its rounding exceeds the penalty error (:func:`penalty_tolerance`: the
+        flexible pendulum at ``alpha="auto"``; lower alpha); no C compiler.
+    ConvergenceError
+        No penalty equilibrium near the constrained one (Andrews' mechanism up to alpha = 1e8).
+
+    Notes
+    -----
+    The DefaultExperiment is 10 s at the tolerance of :func:`penalty_tolerance`, eps · cond(M_p) at the
+    start (7e-9 for the four-bar, N = 1; 2e-9 to 1e-7 on the rigid gallery models), recorded with cond(M_p)
+    in the description and the annotation.  At rest the FMU stays within what that tolerance admits: CVode
+    keeps each step's local error within tol (|y| + 1) in the root mean square over the 2n states, and at
+    rest takes FMPy's largest step, T/50, so a drift up to 50 √(2n) tol (|y| + 1) is integration error
+    (measured on the four-bar, N = 5, tolerance 9e-9: 1.6e-9 to 5e-8 rad under four OpenBLAS kernels,
+    against 6.6e-6).
     """
     import casadi as ca
 
-    from ..equilibrium import penalty_equilibrium, static_equilibrium
+    from ..equilibrium import OperatingPoint, penalty_equilibrium, static_equilibrium
     from ..errors import LinexportError
     from ..linearize import get_method, penalty_ode
-
-    from ..equilibrium import OperatingPoint
     from ..model import Mechanism
+    from ..terms import first_order_terms, penalty_function
 
     if not isinstance(mech, Mechanism):
         raise ExportError(f"nonlinear FMU export: expected a linexport.Mechanism, received {type(mech).__name__}")
@@ -273,6 +401,12 @@ def export_nonlinear_fmu(mech, path, *, op=None, overwrite: bool = False, name: 
     h = ca.Function("h", [mech.graph.q, mech.graph.qd, mech.graph.u, mech.graph.p, mech.graph.t],
                     [ca.vertcat(*[mech.graph.outputs[k] for k in outs]) if outs else g.sym(0, 1)])
     x_start = np.concatenate([op_p.q, np.zeros(mech.n)])
+    zeros = np.zeros(mech.n)
+    M_p = penalty_function(mech)(op_p.q, zeros, zeros, op_p.u, mech.parameter_values, 0.0,
+                                 *opts.matrices(mech.m))[3]
+    T = first_order_terms(mech, op_p.q, zeros, op_p.u, 0.0, np.zeros(mech.m))
+    ratio = opts.alpha * float(abs(T.phi_q).max()) ** 2 / float(abs(T.M).max()) if mech.m else 0.0
+    tolerance, kappa = penalty_tolerance(M_p, 1.0 / ratio if ratio > 0 else np.inf)
 
     def equations(dae):
         x = [dae.add(s, "local", "continuous", {}) for s in snames]
@@ -295,7 +429,9 @@ def export_nonlinear_fmu(mech, path, *, op=None, overwrite: bool = False, name: 
                 dae.eq(yi, Y[i])
 
     description = (f"linexport: nonlinear {mech.name} as the penalty ODE of Eq. 12 "
-                   f"(alpha={opts.alpha:g}, xi={opts.xi:g}, omega={opts.omega:g})")
+                   f"(alpha={opts.alpha:g}, xi={opts.xi:g}, omega={opts.omega:g}; tolerance {tolerance:g} = "
+                   f"eps cond(M_p), cond(M_p) = {kappa:.2e})")
     annotation = json.dumps({"model": mech.name, "parameters": mech.parameter_dict, "penalty": {
-        "alpha": opts.alpha, "xi": opts.xi, "omega": opts.omega}, "q0": op_p.q.tolist()})
-    return _build(ident, equations, snames, x_start, description, annotation, path)
+        "alpha": opts.alpha, "xi": opts.xi, "omega": opts.omega}, "q0": op_p.q.tolist(),
+        "tolerance": tolerance, "cond_M_p": kappa})
+    return _build(ident, equations, snames, x_start, description, annotation, tolerance, path)

@@ -258,8 +258,10 @@ def penalty_ode(mech: Mechanism, options: UCSOptions | None = None) -> ca.Functi
     H3 is linear in q̈: H3 = M_p q̈ + H3(q̈ = 0), so q̈ = −M_p⁻¹ H3(q, q̇, 0, u, t)
     with M_p = M + Φ_qᵀΞΦ_q.  Built from the same exact expressions as the UCS
     linearizer, so that its Jacobians are exactly UCS's matrices.  Used by the
-    nonlinear FMU exporter.  For MX graphs the solve is a CasADi linear-solver
-    node (QR), which code generation supports.
+    nonlinear FMU exporter.  The solve is a CasADi linear-solver node
+    (Householder QR, backward stable: q̈'s relative rounding error is of order
+    eps·cond(M_p)), for SX graphs too; code generation supports it.  The
+    Function is an MX Function (call it with numbers or MX).
     """
     if not isinstance(mech, Mechanism):
         raise MethodError(f"penalty_ode: expected a linexport.Mechanism, received {type(mech).__name__}")
@@ -270,10 +272,14 @@ def penalty_ode(mech: Mechanism, options: UCSOptions | None = None) -> ca.Functi
         raise MethodError("penalty_ode: resolve alpha='auto' first (UCSOptions.resolved(mech, op))")
     g = mech.graph
     pm = opts.matrices(mech.m)
-    out = penalty_casadi_function(mech)(g.q, g.qd, g.sym.zeros(mech.n), g.u, g.p, g.t, *pm)
+    names = ("q", "qd", "u", "p", "t")
+    args = [ca.MX.sym(name, x.sparsity()) for name, x in zip(names, (g.q, g.qd, g.u, g.p, g.t))]
+    q, qd, u, p, t = args
+    out = penalty_casadi_function(mech)(q, qd, ca.MX.zeros(mech.n), u, p, t, *pm)
     H3_0, M_p = out[0], out[3]
-    return ca.Function("qdd", [g.q, g.qd, g.u, g.p, g.t], [-ca.solve(M_p, H3_0)], ["q", "qd", "u", "p", "t"],
-                       ["qdd"])
+    # SX's own solve is a symbolic QR without pivoting: on the four-bar's M_p (condition 3e7) its q'' was
+    # 1.7e-6 off where a backward-stable solve is 1e-11 off, and CVode could not pass its error test at 1e-12
+    return ca.Function("qdd", args, [-ca.solve(M_p, H3_0, "qr")], list(names), ["qdd"])
 
 
 register_method(UCS())

@@ -1,0 +1,171 @@
+"""Every gallery model's nonlinear FMU, simulated as declared: FMPy's CVode with the FMU's own DefaultExperiment.
+
+Issue 18: at the former tolerance of every FMU, 1e-12, CVode stopped within the first second of any motion
+(``mxstep steps taken before reaching tout``).  Here each model is excited for the DefaultExperiment's 10 s:
+a step of its input, or, without an input, a velocity of 0.1 along its free direction (MCS's first column
+of R); the run must reach the stop time with finite outputs.  Where the model has an input and a stable
+equilibrium, the response to a small step is compared with the UCS linearization (python-control, an
+independent integration): their difference must fall as the step squared.
+"""
+
+import warnings
+
+import control as ct
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+
+import linexport as lx
+from linexport.export.fmu import DEFAULT_STOP_TIME, penalty_tolerance
+from linexport.models import resolve
+
+#: Gallery models whose nonlinear FMU is exported: their structure (the flexible pendulum small), penalty
+#: options (the flexible pendulum at alpha = 1e7: at "auto" its export is refused, see test_refused_exports)
+#: and excitation: the input step [N, N m] or the initial speed [m/s] (the flexible pendulum's links weigh
+#: 424 kg each).
+EXPORTED = {
+    "fourbar": ({"N": 1}, {}, 0.1), "pendulum": ({}, {}, 0.1), "slider_crank": ({}, {}, 0.1),
+    "cartpole": ({}, {}, 0.1), "ziegler": ({}, {}, 0.1), "bricard": ({}, {}, 0.1), "flyball": ({}, {}, 0.1),
+    "flexible_pendulum": ({"n_p": 2}, {"alpha": 1e7}, 100.0),
+}
+SLOW = {"bricard", "flyball", "flexible_pendulum"}  # exports of 4-9 s, and the flexible pendulum's 3-6 s run
+
+
+def build(name, structure):
+    return resolve(name).build(**structure)
+
+
+def rest_bound(md, y0: float, n_states: int) -> float:
+    """The drift at rest that the DefaultExperiment admits for an output of start value y0.
+
+    CVode keeps each step's local error within tol (|y| + 1) in the root mean square over the 2n states
+    (FMPy's absolute tolerance is tol times the nominal value, 1 here), so one state may carry sqrt(2n)
+    times that; at rest it takes steps of FMPy's largest, T/50 (53 steps measured on the rigid models), so
+    50 steps' worth of local errors is what integration alone explains.
+    """
+    tol = float(md.defaultExperiment.tolerance)
+    return 50 * np.sqrt(n_states) * tol * (abs(y0) + 1)
+
+
+def excitation(mech, op, size):
+    if mech.inputs:
+        signal = np.array([(0.0, size), (DEFAULT_STOP_TIME, size)],
+                          dtype=[("time", float), (mech.inputs[0], float)])
+        return {"input": signal}
+    with warnings.catch_warnings():  # the flyball's eigenvalue bounds warn; R is what is used here
+        warnings.simplefilter("ignore", lx.AccuracyWarning)
+        R = lx.linearize(mech, op, "mcs").R.toarray()[:, 0]
+    v = size * R / np.linalg.norm(R)
+    return {"start_values": {f"{c}_dot": float(vi) for c, vi in zip(mech.coordinates, v) if vi != 0}}
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    """Built lazily, once per model."""
+    d, cache = tmp_path_factory.mktemp("gallery"), {}
+
+    def get(name):
+        if name not in cache:
+            structure, penalty, _ = EXPORTED[name]
+            mech = build(name, structure)
+            op = lx.static_equilibrium(mech)
+            path = lx.export_nonlinear_fmu(mech, d / f"{name}.fmu", op=op, **penalty)
+            cache[name] = mech, op, path, read_model_description(str(path))
+        return cache[name]
+
+    return get
+
+
+def params(names):
+    return [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in names]
+
+
+@pytest.mark.parametrize("name", params(EXPORTED))
+def test_finishes_its_default_experiment_under_excitation(fmus, name):
+    mech, op, path, md = fmus(name)
+    res = simulate_fmu(str(path), **excitation(mech, op, EXPORTED[name][2]))  # FMPy's defaults: as declared
+    assert res["time"][-1] == pytest.approx(DEFAULT_STOP_TIME)
+    outputs = [k for k in res.dtype.names if k != "time"]
+    assert outputs and all(np.isfinite(res[k]).all() for k in outputs)
+    assert max(np.ptp(res[k]) / rest_bound(md, res[k][0], 2 * mech.n) for k in outputs) > 10  # it moved
+
+
+@pytest.mark.parametrize("name", params(n for n in EXPORTED if n != "cartpole"))  # the cart-pole is upright
+def test_stays_at_rest_at_its_default_experiment(fmus, name):
+    mech, _, path, md = fmus(name)
+    res = simulate_fmu(str(path))
+    for key in (k for k in res.dtype.names if k != "time"):
+        assert np.ptp(res[key]) <= rest_bound(md, res[key][0], 2 * mech.n), key
+
+
+def test_tolerance_is_the_rounding_of_the_accelerations(fmus):
+    """The declared tolerance is eps cond(M_p) rounded up to one digit, M_p from the UCS linearization (the
+    same penalty equilibrium, computed independently of the exporter's own evaluation)."""
+    for name in ("fourbar", "pendulum", "cartpole"):
+        mech, op, _, md = fmus(name)
+        with warnings.catch_warnings():  # the cart-pole's zero eigenvalues have no relative error bound
+            warnings.simplefilter("ignore", lx.AccuracyWarning)
+            M_p = lx.linearize(mech, op, "ucs").terms.M.toarray()
+        noise = np.finfo(float).eps * np.linalg.cond(M_p)
+        assert noise <= float(md.defaultExperiment.tolerance) <= 2 * noise  # one digit, rounded up
+
+
+@pytest.mark.parametrize("name, size", [("fourbar", 0.1), ("slider_crank", 0.4)])  # responses 0.025, 0.004 rad
+def test_small_step_matches_the_linearization_quadratically(fmus, name, size):
+    """Nonlinear minus linear response to a step of size eps is O(eps²): halving eps quarters it.  The
+    integration error at the DefaultExperiment (rest_bound's argument: tol (|y| + 1) per step) is kept below
+    10 % of the smaller difference, which keeps a true ratio of 4 within (4 · 0.9/1.1, 4 · 1.1/0.9) ⊂ (3, 5)."""
+    mech, op, path, md = fmus(name)
+    lin = lx.linearize(mech, op, "ucs")  # at the penalty equilibrium, where the FMU starts
+    out = mech.outputs[0]
+    sys = lin.to_statespace([out])
+    y0 = float(lin.y0[0])
+    diffs = []
+    for eps in (size, size / 2):
+        res = simulate_fmu(str(path), output=[out], **excitation(mech, op, eps))
+        ref = ct.forced_response(sys, T=res["time"], U=np.full(res["time"].size, eps))
+        diffs.append(np.max(np.abs(res[out] - y0 - np.ravel(ref.outputs))))
+    assert diffs[1] > 10 * rest_bound(md, y0, 2 * mech.n)
+    assert 3.0 < diffs[0] / diffs[1] < 5.0
+
+
+@pytest.mark.slow
+def test_refused_exports(tmp_path):
+    """No nonlinear FMU where no tolerance can work: linexport's own errors, each saying why.
+
+    The flexible pendulum at alpha = "auto" (1.4e9): eps cond(M_p) = 7e-5 exceeds its penalty error 1e-7
+    (at tolerances of 1e-6 to 1e-9 it drifted 2e-7 to 4e-4 m at rest, in up to 24 000 steps).  Andrews'
+    mechanism: up to alpha = 1e8 its penalty formulation has no equilibrium near the constrained one, and at
+    1e10, where it has, eps cond(M_p) = 7.5e-5 against a penalty error of 5e-12."""
+    flexible = build("flexible_pendulum", {"n_p": 2})
+    with pytest.raises(lx.ExportError, match="more than the penalty formulation's own error"):
+        lx.export_nonlinear_fmu(flexible, tmp_path / "flexible.fmu")
+    andrews = build("andrews", {})
+    with pytest.raises(lx.ConvergenceError, match="penalty equilibrium"):
+        lx.export_nonlinear_fmu(andrews, tmp_path / "andrews.fmu")
+    with pytest.raises(lx.ExportError, match="more than the penalty formulation's own error"):
+        lx.export_nonlinear_fmu(andrews, tmp_path / "andrews.fmu", alpha=1e10)
+    assert not list(tmp_path.iterdir())
+
+
+def test_penalty_tolerance_rule():
+    """The rule on matrices of known condition: eps kappa rounded up, the floor, and the two refusals."""
+    eps = np.finfo(float).eps
+    tol, kappa = penalty_tolerance(np.diag([1.0, 3e7]), penalty_error=1e-7)
+    assert kappa == pytest.approx(3e7) and tol == 7e-9 and tol >= eps * kappa  # 6.66e-9 rounded up
+    assert penalty_tolerance(np.eye(3), penalty_error=np.inf) == (1e-12, 1.0)  # the floor: a linear FMU's
+    with pytest.raises(lx.ExportError, match="own error"):
+        penalty_tolerance(np.diag([1.0, 1e10]), penalty_error=1e-7)
+    with pytest.raises(lx.ExportError, match="singular"):
+        penalty_tolerance(np.diag([1.0, 0.0]), penalty_error=1e-7)
+
+
+def test_penalty_tolerance_sparse_route(monkeypatch):
+    """Beyond DENSE_MAX rows the condition comes from ARPACK's extreme eigenvalues: the same κ."""
+    import scipy.sparse as sp
+
+    M = sp.diags(np.linspace(1.0, 3e7, 40)).tocsc()
+    dense = penalty_tolerance(M, penalty_error=1e-7)
+    monkeypatch.setattr("linexport.matrices.use_dense", lambda size: False)
+    tol, kappa = penalty_tolerance(M, penalty_error=1e-7)
+    assert tol == dense[0] and kappa == pytest.approx(dense[1], rel=1e-8)
