@@ -24,8 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
+from ..eigen import qz
 from ..equilibrium import OperatingPoint, independent_constraints
 from ..errors import AccuracyWarning, MethodError, Note, note
 from ..matrices import DENSE_MAX, first_order_pencil, to_dense
@@ -156,8 +156,7 @@ def sensitivity(mech: Mechanism, op: OperatingPoint, parameters=None, *, rank_to
     K, C, M = to_dense(T.H - T.f_q), to_dense(-T.f_qd), to_dense(T.M)
     J = np.block([[to_dense(T.f_q - T.H), -G.T], [G, np.zeros((r, r))]])
     E, A = _pencil(M, K, C, G)
-    s_all, W, V = sla.eig(A, E, left=True, right=True, homogeneous_eigvals=True)
-    alpha, beta = s_all
+    alpha, beta, V, W, qz_notes = qz(A, E, right=True, left=True)  # retried on equivalent pencils if need be
     dof = n - r
     order = np.argsort(-np.abs(beta) / (np.abs(alpha) + np.abs(beta)))[: 2 * dof]  # the finite ones
     s = alpha[order] / beta[order]
@@ -184,9 +183,9 @@ def sensitivity(mech: Mechanism, op: OperatingPoint, parameters=None, *, rank_to
         dq_all[:, j] = dq
     modes = V[:n]
     modes = modes / np.maximum(np.linalg.norm(modes, axis=0), 1e-300)
-    notes = ()
+    notes = qz_notes
     if np.any(np.isnan(ds)):
-        notes = (note("defective", f"sensitivity: {int(np.sum(np.isnan(ds).any(axis=1)))} eigenvalue(s) belong to a "
+        notes += (note("defective", f"sensitivity: {int(np.sum(np.isnan(ds).any(axis=1)))} eigenvalue(s) belong to a "
                       "Jordan block (a defective eigenvalue, e.g. a free coordinate's double zero): not "
                       "differentiable (s moves as √Δp), their derivatives are NaN", AccuracyWarning),)
     return Sensitivity(parameters, s, ds, dq_all, modes, notes)
