@@ -55,8 +55,23 @@ class MCSOptions(MethodOptions):
     Parameters
     ----------
     independent : tuple of str or None
-        Independent coordinates z for coordinate partitioning (the paper uses
-        ``("phi",)`` for the four-bar); None picks them by pivoted QR of Φ_q.
+        Independent coordinates z for coordinate partitioning: the states of
+        the MCS model (the paper uses ``("phi",)`` for the four-bar).  None
+        chooses them (:mod:`linexport.linearize.partition`): the dependent
+        coordinates are taken in the model's declared order as far as Φ_q
+        allows without ill-conditioning, so the independent ones are the
+        last declared; the choice is deterministic and changes with the
+        parameters only near configurations where keeping it would be ill
+        conditioned (a sweep's ``notes`` say where it changed).  It is
+        ``Linearization.states``; ``linexport linearize`` prints it as
+        ``independent:``.  Joint angles as states: declare an angle
+        coordinate per joint with the builder
+        (:meth:`linexport.multibody.Planar.angle_coordinate`, e.g.
+        ``b.angle_coordinate("th1", "A", "B")`` for the crank from ground
+        point A to point B) and name them here,
+        ``independent=("th1", "th2")`` (``-O independent=th1,th2``); a
+        choice that is not valid at the operating point is re-selected or
+        refused, as ``on_singular`` says.
     basis : {"partition", "nullspace"}
         R by coordinate partitioning (sparse, exact ∂R/∂z at any operating
         point) or an orthonormal basis of the null space of Φ_q (dense; static

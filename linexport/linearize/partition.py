@@ -1,10 +1,24 @@
 r"""Choice of independent constraint rows and of independent coordinates.
 
-Both use QR factorisation with column pivoting (rank revealing), so that the
-dependent block Φ_{r,d} that the MCS method inverts is as well conditioned as
-the Jacobian allows.  At a singular configuration (rank r < m) the m − r
-constraint rows that are linear combinations of the others are dropped: the
-linearized constraint Φ_q δq = 0 is the same with or without them.
+The rows are chosen by QR factorisation with column pivoting of Φ_qᵀ (rank
+revealing).  At a singular configuration (rank r < m) the m − r constraint
+rows that are linear combinations of the others are dropped: the linearized
+constraint Φ_q δq = 0 is the same with or without them.
+
+The dependent coordinates are chosen by threshold pivoting in the model's
+declared order: with each row of Φ_q scaled by its largest entry (so that the
+units of the constraints do not matter), a coordinate is taken as dependent if
+its column's residual against the span of those taken before it is at least
+:data:`PIVOT_THRESHOLD` times the pivot that QR with column pivoting (the best
+conditioned choice) has at that step.  The independent coordinates z are the
+ones left: the last declared that the constraints allow (the builder's angle
+coordinates, declared after the points, and the four-bar's φ).  The choice is
+deterministic and changes with the parameters only where a preferred column
+falls below that threshold — where keeping it would make the dependent block
+Φ_{r,d} that MCS inverts ill conditioned.  If the declared order yields fewer
+than r such columns, pivoted QR's choice is used.  Large sparse Jacobians
+(beyond :data:`DENSE_ENTRIES`) are partitioned by SuperLU's partial pivoting
+instead (:func:`~linexport.matrices.sparse_pivots`).
 """
 
 from __future__ import annotations
@@ -32,6 +46,11 @@ class Partition:
 
 #: A Φ_q whose involved columns hold at most this many entries is partitioned densely (pivoted QR).
 DENSE_ENTRIES = 4_000_000
+#: A coordinate is taken as dependent, in declared order, if its column's residual against those taken
+#: before it is at least this fraction of the pivot that QR with column pivoting has at that step (the
+#: threshold of threshold pivoting, as in sparse LU; on the gallery models the dependent block is then at
+#: most 3.2 times worse conditioned than pivoted QR's).
+PIVOT_THRESHOLD = 0.1
 
 
 def _pivoted_rank(A: np.ndarray, rank_tol: float) -> tuple[int, np.ndarray]:
@@ -42,6 +61,50 @@ def _pivoted_rank(A: np.ndarray, rank_tol: float) -> tuple[int, np.ndarray]:
     d = np.abs(np.diag(R))
     r = int(np.sum(d > rank_tol * d[0])) if d.size and d[0] > 0 else 0
     return r, piv
+
+
+def _declared_order(A: np.ndarray, reference: np.ndarray, floor: float) -> list[int] | None:
+    """The first columns of A, in order, whose residual against the span of those taken before is at least
+    :data:`PIVOT_THRESHOLD` times ``reference[k]`` (k taken so far) and above ``floor``, until
+    ``len(reference)`` are taken; None if fewer qualify.
+
+    Unpivoted QR of the columns taken followed by the candidates gives each candidate's residual against
+    those before it, |R_kk|: the leading candidates that pass are taken, and the QR is redone without the
+    first that fails (one LAPACK call per refused coordinate, none in the common case).
+    """
+    r = reference.size
+    taken: list[int] = []
+    norms = np.linalg.norm(A, axis=0)  # a residual is at most the column's norm: the rest cannot pass
+    candidates = [int(j) for j in np.flatnonzero((norms > floor) & (norms >= PIVOT_THRESHOLD * reference[-1]))]
+    while len(taken) + len(candidates) >= r:
+        order = taken + candidates
+        R = sla.qr(A[:, order], mode="r")[0]
+        residual = np.abs(np.diag(R))
+        k = len(taken)
+        while k < r and residual[k] > floor and residual[k] >= PIVOT_THRESHOLD * reference[k]:
+            k += 1
+        taken = order[:k]
+        if k == r:
+            return taken
+        candidates = order[k + 1:]  # order[k] is refused: too close to the span of those taken
+    return None
+
+
+def _dependent_columns(A: np.ndarray, r: int, rank_tol: float) -> list[int] | None:
+    """Local indices of r dependent columns of A (r × k): in declared order where the conditioning allows,
+    else pivoted QR's (see the module's description); None if A has rank below r."""
+    if r == 0:
+        return []
+    big = np.abs(A).max(axis=1, keepdims=True)
+    A = A / np.where(big > 0, big, 1.0)  # each constraint in units of its largest derivative
+    with one_blas_thread():
+        _, R, piv = sla.qr(A, mode="economic", pivoting=True)
+        d = np.abs(np.diag(R))
+        rank = int(np.sum(d > rank_tol * d[0])) if d[0] > 0 else 0
+        if rank < r:
+            return None
+        chosen = _declared_order(A, d[:r], rank_tol * d[0])
+    return chosen if chosen is not None else [int(i) for i in piv[:r]]
 
 
 class _Columns:
@@ -111,14 +174,17 @@ def partition(
     ----------
     phi_q : sparse or dense (m, n)
         Constraint Jacobian at the operating point.  Only the columns it involves are searched; up to
-        :data:`DENSE_ENTRIES` entries of those by pivoted QR (rank revealing), larger ones by Gaussian
+        :data:`DENSE_ENTRIES` entries of those by threshold pivoting in declared order (the module's
+        description), larger ones by Gaussian
         elimination with partial pivoting in SuperLU (:func:`~linexport.matrices.sparse_pivots`), which
         needs Φ_q of full row rank.
     coordinates : tuple of str
         Coordinate names.
     independent : tuple of str or None
         The user's independent coordinates (the paper picks φ), or None for
-        the automatic choice (the columns left over by the pivoting).
+        the automatic choice: the dependent ones in declared order where the
+        conditioning allows (see the module's description), the independent
+        ones the rest.
     on_singular : {"reselect", "raise"}
         What to do when the user's choice is not valid here (the dependent
         block is singular, or the number of degrees of freedom has grown at a
@@ -134,8 +200,11 @@ def partition(
     else:
         r, piv = _pivoted_rank(cols.dense.T, rank_tol)
         rows = tuple(sorted(int(i) for i in piv[:r]))
-        _, piv = _pivoted_rank(cols.dense[list(rows)], rank_tol)
-        auto_dep = tuple(sorted(cols.full(piv[:r])))
+        chosen = _dependent_columns(cols.dense[list(rows)], r, rank_tol)
+        if chosen is None:  # the rows' rank is the columns' rank: only rounding can part them
+            _, piv = _pivoted_rank(cols.dense[list(rows)], rank_tol)
+            chosen = piv[:r]
+        auto_dep = tuple(sorted(cols.full(chosen)))
     r = len(rows)
 
     def split(dep, reselected: bool = False) -> Partition:
@@ -169,7 +238,7 @@ def partition(
     # keep the user's coordinates independent where possible: pick dependents among the others first
     if cols.dense is not None:
         rest_local = [int(np.searchsorted(cols.involved, j)) for j in rest if j in involved]
-        rr, piv = _pivoted_rank(cols.dense[np.ix_(list(rows), rest_local)], rank_tol)
-        if rr == r:
-            return split(cols.full([rest_local[int(i)] for i in piv[:r]]), reselected=True)
+        chosen = _dependent_columns(cols.dense[np.ix_(list(rows), rest_local)], r, rank_tol)
+        if chosen is not None:
+            return split(cols.full([rest_local[i] for i in chosen]), reselected=True)
     return split(auto_dep, reselected=True)

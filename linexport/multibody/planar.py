@@ -61,7 +61,16 @@ class Planar(Builder):
 
     def angle_coordinate(self, name: str, a, b, *, guess: float | None = None) -> None:
         """A coordinate ``name`` for the angle of the line from point ``a`` to point ``b`` (from the x axis),
-        with the constraint (b − a) × (cos θ, sin θ) = 0, regular at every angle (as the paper's φ)."""
+        with the constraint (b − a) × (cos θ, sin θ) = 0, regular at every angle (as the paper's φ).
+
+        This is how joint angles become states: the natural coordinates are the points' positions, and an
+        angle is a coordinate only once declared here.  MCS's automatic choice keeps the coordinates
+        declared last independent where it can, so an angle declared after its points is usually chosen;
+        to make sure, name the angles in the method's options,
+        ``lx.linearize(mech, op, "mcs", independent=("th1", "th2"))`` (CLI: ``-O independent=th1,th2``,
+        see :class:`linexport.MCSOptions`).  ``guess`` starts the equilibrium search (default: the
+        reference angle).
+        """
         self._new_name(name, "coordinate")
         A, B = self._get(a, f"angle {name!r}"), self._get(b, f"angle {name!r}")
         d_ref = self._ref[B.name] - self._ref[A.name]
