@@ -534,7 +534,8 @@ def static_equilibrium(
                                 tol, max_iter, rank_tol, what, n)
     except _NewtonFailure as exc:
         hint = {"line-search": "; the equations may have no solution near the initial guess (try another guess)",
-                "stagnation": "; the Newton matrix is singular there (a singular configuration?): try another guess",
+                "stagnation": "; the Newton matrix is singular there (a singular configuration, or coordinates that "
+                              "nothing holds, such as a free body's?): try another guess",
                 "iterations": ""}[exc.kind]
         raise ConvergenceError(str(exc) + hint) from None
     # one polishing Newton step (kept if it lowers the residual), then the next correction as q's error

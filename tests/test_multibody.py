@@ -234,6 +234,7 @@ def test_rotating_frame_centrifugal_force_on_a_point_mass():
     b = mb.Spatial("spinner")
     P = b.point("P", (0.5, 0, 0))
     b.point_mass("mass", P, mass=2.0)
+    b.free("flight", "mass")
     b.rotating_frame(3.0)
     mech = b.build()
     fun = ca.Function("f", [mech.graph.q, mech.graph.qd], [mech.graph.f])
@@ -337,6 +338,7 @@ def test_body_torque_gives_euler_angular_acceleration(tau, expected):
     b = mb.Spatial("spin")
     O, u, v, w = b.point("O", (0, 0, 0)), b.vector("u", (1, 0, 0)), b.vector("v", (0, 1, 0)), b.vector("w", (0, 0, 1))
     b.body("box", [O, u, v, w], mass=2.0, inertia=np.diag([0.1, 0.2, 0.3]))
+    b.free("flight", "box")
     b.body_torque("box", tau)
     mech = b.build()
     qdd = dict(zip(mech.coordinates, lx.operating_point(mech, mech.q_guess).qdd))
@@ -463,3 +465,64 @@ def test_spherical_pendulum_has_a_double_pair():
         assert lin.dof == 2 and s.size == 4
         err = np.abs(np.abs(s) - math.sqrt(9.81 / 0.8))
         assert np.all(err <= bound) and (method == "ucs" or np.all(err < 1e-12))
+
+
+def _four_bar_with(extra):
+    """The builder's one-loop four-bar, with ``extra(b)`` added before the build."""
+    b = mb.Planar("loose")
+    A0, A1 = b.ground("A0", (0, 0)), b.ground("A1", (1, 0))
+    B0, B1 = b.point("B0", (0, 1)), b.point("B1", (1, 1))
+    for name, (p, q) in {"crank0": (A0, B0), "crank1": (A1, B1), "coupler": (B0, B1)}.items():
+        b.rod(name, p, q, mass=1.0)
+    b.gravity((0, -9.81))
+    extra(b)
+    return b.build()
+
+
+def _rod(b, name="extra", at=2.0):
+    b.rod(name, b.point(f"{name}_a", (at, 0)), b.point(f"{name}_b", (at + 1, 0)), mass=1.0)
+
+
+@pytest.mark.parametrize("extra, match", [
+    (_rod, "body 'extra' is connected to nothing that holds it"),
+    (lambda b: (_rod(b, "a", 2.0), b.rod("b", "a_b", b.point("c", (4, 0)), mass=1.0)),
+     "bodies 'a', 'b' (joined only to each other) are connected to nothing"),
+    (lambda b: (_rod(b, "a", 2.0), _rod(b, "b", 5.0), b.spring("s", "a_a", "b_b", k=10.0)),
+     "bodies 'a', 'b' (joined only to each other)"),  # a spring between them holds neither
+    (lambda b: (_rod(b), b.angle_coordinate("th", "B0", "extra_a")), "body 'extra'"),  # an angle holds nothing
+    (lambda b: (_rod(b), b.force("extra_a", (b.input("F"), 0.0))), "body 'extra'"),  # nor an input force
+])
+def test_a_body_connected_to_nothing_is_named_at_build_time(extra, match):
+    """It used to surface as 'the Newton matrix is singular there (a singular configuration?)'."""
+    with pytest.raises(lx.ModelError, match=match.replace("(", r"\(").replace(")", r"\)")):
+        _four_bar_with(extra)
+
+
+@pytest.mark.parametrize("extra", [
+    lambda b: (_rod(b), b.spring("s", "A1", "extra_a", k=50.0), b.spring("t", "A1", "extra_b", k=50.0)),
+    lambda b: (_rod(b), b.link("l", "B1", "extra_a"), b.spring("s", "B1", "extra_b", k=50.0)),
+    lambda b: (_rod(b), b.constraint("on_line", b.position("extra_a")[1]),  # both ends on the x axis
+               b.constraint("on_line2", b.position("extra_b")[1])),
+    lambda b: (_rod(b), b.force("extra_a", (-10.0 * (b.position("extra_a")[0] - 2.0), 0.0))),  # a force field
+    lambda b: (_rod(b), b.free("flight", "extra")),  # declared floating
+])
+def test_what_holds_a_body(extra):
+    mech = _four_bar_with(extra)
+    assert "extra_a_x" in mech.coordinates
+
+
+def test_a_free_body_is_declared():
+    """A point mass in flight, its thrust u = m g: a hover equilibrium, double integrators."""
+    b = mb.Planar("drone")
+    P = b.point("P", (0, 0))
+    b.point_mass("m", P, mass=2.0)
+    b.force(P, (0.0, b.input("T")))
+    b.gravity((0, -9.81))
+    with pytest.raises(lx.ModelError, match="body 'm' is connected to nothing.*free\\(NAME, BODY\\)"):
+        b.build()
+    b.free("flight", "m")
+    mech = b.build()
+    op = lx.static_equilibrium(mech, u={"T": 2 * 9.81})
+    assert np.all(lx.linearize(mech, op, "rcs", bounds=False).eigenvalues() == 0)
+    with pytest.raises(lx.ModelError, match="expected a body to float, received the ground"):
+        b.free("ground_flight", "ground")

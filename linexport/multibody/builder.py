@@ -61,7 +61,9 @@ class Builder:
         self._bodies: dict[str, Body] = {}
         self._joints: dict[str, dict] = {}
         self._constraints: list[tuple[str, Callable]] = []  # (owner, q -> SX rows), in declaration order
-        self._forces: list[tuple[ca.SX, ca.SX]] = []  # (position expression, force vector)
+        # (position expression, force vector, what may hold a body: the force or torque given, None for a
+        # spring's, whose ends are in its joint record)
+        self._forces: list[tuple[ca.SX, ca.SX, ca.SX | None]] = []
         self._torques: list[tuple[ca.SX, ca.SX]] = []  # (angle expression, torque about it)
         self._outputs: dict[str, Any] = {}
         self._gravity: ca.SX | None = None
@@ -411,7 +413,7 @@ class Builder:
         material point given as an expression from :meth:`marker`."""
         F = self._vector3(value, "force")
         r = self.position(at) if not isinstance(at, ca.SX) else at
-        self._forces.append((r, F))
+        self._forces.append((r, F, F))
 
     def spring(self, name: str, a, b, *, k: Real = 0.0, l0: Real | None = None, c: Real = 0.0,
                law: Callable | None = None) -> None:
@@ -432,8 +434,8 @@ class Builder:
             l0 = ref
         rate = self._velocity_of(L)
         tension = law(L, rate) if law is not None else ca.SX(k) * (L - l0) + ca.SX(c) * rate
-        self._joints[name] = {"kind": "spring", "tension": tension, "length": L}
-        self._forces += [(rb, -tension * d / L), (ra, tension * d / L)]
+        self._joints[name] = {"kind": "spring", "tension": tension, "length": L, "ends": (ra, rb)}
+        self._forces += [(rb, -tension * d / L, None), (ra, tension * d / L, None)]
 
     def tension(self, spring: str) -> ca.SX:
         """The tension of a spring-damper (positive when it pulls its points together)."""
@@ -547,6 +549,17 @@ class Builder:
         self._joints[name] = {"kind": "fixed", "bodies": (A, B)}
         self._weld(name, A, B)
 
+    def free(self, name: str, body) -> None:
+        """A free joint: ``body`` floats, joined to nothing (no equations; all its rigid-body motions stay
+        free).  It declares a body in flight or in space that :meth:`build` would otherwise refuse as
+        connected to nothing; its static equilibrium needs forces that balance at the guess (a thrust
+        input equal to its weight), and its free motions give zero eigenvalues."""
+        self._new_name(name, "joint")
+        B = self._body(body, f"joint {name!r}")
+        if B is None:
+            raise ModelError(f"joint {name!r}: expected a body to float, received the ground")
+        self._joints[name] = {"kind": "free", "bodies": (None, B)}
+
     def coincide(self, name: str, a, b) -> None:
         """Two distinct points held together (a revolute/spherical joint cut open): its equations'
         multipliers give the joint's reaction force (:meth:`reaction`)."""
@@ -608,7 +621,8 @@ class Builder:
         ------
         ModelError
             If the description is incomplete or inconsistent: no moving coordinates, no degrees of freedom,
-            constraints violated in the reference configuration (naming the body or joint).
+            constraints violated in the reference configuration (naming the body or joint), a body that
+            nothing ties to the ground (naming it; :meth:`free` declares one that floats on purpose).
         """
         qs, qds = self._symbols()
         n = len(qs)
@@ -646,6 +660,7 @@ class Builder:
             if owner.startswith("joint "):
                 placeholders.append((owner[6:], start, size))
         phi = ca.vertcat(*rows) if rows else ca.SX(0, 1)
+        self._check_held(q, rows, owners)
         m = int(phi.numel())
         lam = ca.SX.sym("lam", m)
         M = self._mass_matrix(qs, n)
@@ -669,6 +684,86 @@ class Builder:
                          coordinates=self._coord_names, q_guess=guess, outputs=outputs, lam=lam,
                          structure={})
         return mech.with_parameters(**values)
+
+    def _check_held(self, q, rows, owners) -> None:
+        """Refuse bodies that nothing ties to the ground, directly or through other bodies (the standard
+        connectivity check of multibody codes): they have no static equilibrium, and Newton's matrix would
+        only be found singular there.
+
+        Ties: elements shared by bodies, a body's ground elements, joints (their bodies, points and slide
+        coordinates), links, springs and coinciding points between their ends; to the ground: a driving
+        constraint, a constraint of :meth:`constraint`, a spring with a fixed end, a force or torque that
+        depends on the coordinates (a field that may hold what it acts on) and a free joint (:meth:`free`,
+        the declaration that a body floats).  Gravity, inputs and constant forces hold nothing.
+        """
+        ground = ("ground",)  # no name of the user's is a tuple
+        parent: dict = {}
+
+        def find(x):
+            parent.setdefault(x, x)
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+
+        def tie(*nodes):
+            roots = [find(x) for x in nodes]
+            for r in roots[1:]:
+                parent[r] = roots[0]
+
+        def element(e):
+            return ground if self._elements[e].ground else e
+
+        def body(b):
+            return ground if b is None else element(b.elements[0])
+
+        def coordinate(i):
+            ref = self._coord_ref[i]
+            return ref[1] if isinstance(ref, tuple) else self._coord_names[i]
+
+        def moved(expr):  # the nodes whose coordinates an expression depends on
+            return [coordinate(i) for i, d in enumerate(ca.which_depends(ca.vec(ca.SX(expr)), q, 1, False)) if d]
+
+        for b in self._bodies.values():
+            tie(*(element(e) for e in b.elements))
+        for j in self._joints.values():
+            if "bodies" in j:
+                tie(body(j["bodies"][0]), body(j["bodies"][1]))
+            kind = j["kind"]
+            if kind in ("coincide", "link"):
+                tie(*(element(e) for e in j["points"]))
+            elif kind == "angle":  # the angle follows its points, and holds nothing
+                tie(self._coord_names[j["coordinate"]], *[e for e in j["points"] if not self._elements[e].ground][:1])
+            elif kind == "drive":
+                tie(ground, self._coord_names[j["coordinate"]])
+            elif kind == "spring" and "ends" in j:
+                ends = [moved(r) for r in j["ends"]]
+                tie(*ends[0], *ends[1], *([ground] if not (ends[0] and ends[1]) else []))
+            if "coordinate" in j and "bodies" in j:  # a slide moves with the joint's second body
+                tie(self._coord_names[j["coordinate"]], body(j["bodies"][1]))
+        for row, owner in zip(rows, owners):
+            if owner.startswith("constraint "):
+                tie(ground, *moved(row))
+        for r, _, hold in self._forces:
+            if hold is not None and ca.depends_on(ca.vec(hold), q):
+                tie(ground, *moved(r), *moved(hold))
+        for angle, torque in self._torques:
+            if ca.depends_on(ca.vec(torque), q):
+                tie(ground, *moved(angle))
+        groups: dict = {}
+        for name, b in self._bodies.items():
+            if find(body(b)) != find(ground):
+                groups.setdefault(find(body(b)), []).append(name)
+        if groups:
+            one = len(groups) == 1 and len(next(iter(groups.values()))) == 1
+            what = "; ".join(f"body {g[0]!r}" if len(g) == 1 else
+                             f"bodies {', '.join(map(repr, g))} (joined only to each other)" for g in groups.values())
+            it = "it" if one else "them"
+            raise ModelError(f"mechanism {self.name!r}: {what} {'is' if one else 'are'} connected to nothing that "
+                             f"holds {it}: no joint, shared point, link, constraint, spring or position-dependent "
+                             f"force ties {it} to the ground, directly or through other bodies, so there is no static "
+                             f"equilibrium; join {it} to the ground or to a body that is, or declare a body that "
+                             "floats on purpose with free(NAME, BODY)")
 
     def _fictitious(self, M, q, qd) -> ca.SX:
         """M (2 W q̇ + W² q): Coriolis and centrifugal forces of a frame turning at rate Ω about an axis
@@ -764,7 +859,7 @@ class Builder:
             for b in self._bodies.values():
                 r = self._material(b, self._local(b, b.com), qs)
                 f += ca.mtimes(ca.jacobian(r, q).T, b.mass * self._gravity)
-        for r, F in self._forces:
+        for r, F, _ in self._forces:
             f += ca.mtimes(ca.jacobian(r, q).T, F)
         for angle, torque in self._torques:
             f += ca.jacobian(angle, q).T * torque

@@ -135,7 +135,7 @@ class Spatial(Builder):
         qs, _ = self._symbols()
         es = self._basis_now(b, qs)
         dual = ca.inv(ca.horzcat(*es)).T
-        self._forces += [(e, 0.5 * ca.cross(tau, dual[:, k])) for k, e in enumerate(es)]
+        self._forces += [(e, 0.5 * ca.cross(tau, dual[:, k]), tau) for k, e in enumerate(es)]
 
     def rotating_frame(self, rate: Real, axis: Sequence[Real] = (0.0, 0.0, 1.0)) -> None:
         r"""Describe the mechanism in a frame turning at the constant ``rate`` Ω about ``axis`` through the
