@@ -8,6 +8,7 @@ model → equilibrium → linearize (one module per method behind one contract)
 → eigen → systems → export → cli.
 """
 
+from .display import format_eigenvalue, format_value
 from .eigen import Classifier, Spectrum, eigenpairs
 from .equilibrium import OperatingPoint, operating_point, penalty_equilibrium, static_equilibrium
 from .errors import (
@@ -43,6 +44,7 @@ from .linearize import (
     unregister_method,
 )
 from .model import Mechanism, Parameter, mechanism
+from .stability import Verdict, stability_verdict
 from .study import CriticalPoint, Grid, Sensitivity, Sweep, critical, grid, points, sensitivity, sweep
 from .systems import DescriptorSystem, Realization, descriptor
 from .version import __version__
@@ -80,6 +82,7 @@ __all__ = [
     "Spectrum",
     "Sweep",
     "UCSOptions",
+    "Verdict",
     "__version__",
     "critical",
     "descriptor",
@@ -87,6 +90,8 @@ __all__ = [
     "export",
     "export_fmu",
     "export_nonlinear_fmu",
+    "format_eigenvalue",
+    "format_value",
     "get_method",
     "grid",
     "linearize",
@@ -99,6 +104,7 @@ __all__ = [
     "points",
     "register_method",
     "sensitivity",
+    "stability_verdict",
     "static_equilibrium",
     "sweep",
     "unregister_method",

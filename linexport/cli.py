@@ -6,8 +6,11 @@ Commands
     The gallery models, then the entry-point models, and their parameters.
 ``linexport linearize MODEL -p NAME=VALUE ... --method mcs|rcs|ucs|all [--json]``
     Static equilibrium and linearization; ``--json`` prints one object
-    (documented in the README): ``model``, ``parameters``, ``equilibrium``
-    and ``results``, one entry per method.
+    (documented in the README): ``model``, ``structure`` (the structural
+    options), ``parameters`` (they and the parameter values), ``equilibrium``
+    and ``results``, one entry per method (its ``states``: MCS's independent
+    coordinates, printed as ``independent:``; ``stability`` and
+    ``stability_text``: :func:`linexport.stability_verdict`).
 ``linexport reproduce [--json]``
     The paper's Tables 1-5 and the singular case beside ours.
 ``linexport bench [--large] [--plot DIR] [--json]``
@@ -25,12 +28,15 @@ Errors print one line on stderr and exit with status 1 (2 for usage errors,
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
+import re
 import sys
 import warnings
 from dataclasses import fields
+from types import MappingProxyType
 
 import numpy as np
 
@@ -41,6 +47,7 @@ from .linearize import get_method, linearize, methods
 from .model import Mechanism
 from .export.atomic import check_writable
 from .progress import progress_bar, terminal
+from .stability import stability_verdict
 from .version import __version__
 
 __all__ = ["main"]
@@ -105,7 +112,16 @@ def _model(args) -> tuple[gallery.Model, Mechanism]:
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     params = {k: _number(v, f"parameter {k}") for k, v in _pairs(args.param, "-p").items()}
-    return model, model.build(**params)
+    return model, _with_structure(model, model.build(**params), params)
+
+
+def _with_structure(model: gallery.Model, mech: Mechanism, params: dict) -> Mechanism:
+    """The mechanism with every structural option of the model in its ``structure`` (the given value, else the
+    default), so that headers, JSON ``structure`` and ``parameters``, export metadata and stress reports show
+    them; a function model's int keyword arguments are not recorded by the mechanism it returns."""
+    used = {key: kind(params.get(key, default)) for key, (kind, default, _) in model.structure.items()}
+    structure = {**used, **mech.structure}  # what the mechanism records itself stands
+    return mech if structure == dict(mech.structure) else dataclasses.replace(mech, structure=MappingProxyType(structure))
 
 
 def _model_and_guess(args):
@@ -131,6 +147,7 @@ def _linearize(args) -> dict:
     bar.update()
     doc = {
         "model": mech.name,
+        "structure": dict(mech.structure),
         "parameters": mech.parameter_dict,
         "equilibrium": {
             "coordinates": list(mech.coordinates), "q0": op.q.tolist(), "lambda0": op.lam.tolist(),
@@ -145,6 +162,7 @@ def _linearize(args) -> dict:
         lin = linearize(mech, op, meth, eigs="all" if args.eigs is None else args.eigs, sigma=args.sigma,
                         **_method_options(meth, given))
         lop = lin.operating_point
+        verdict = stability_verdict(lin.eigenvalues(), lin.eigenvalue_bounds)
         times = {"equilibrium": op.seconds, **dict(lin.times)}
         spur = lin.spectrum.spurious
         doc["results"].append({
@@ -157,7 +175,7 @@ def _linearize(args) -> dict:
             "separation": lin.spectrum.separation if np.isfinite(lin.spectrum.separation) else None,
             "options": dict(lin.options),
             "eigenvalue_bounds": [float(b) for b in lin.eigenvalue_bounds],
-            "stability": _stability(_complex_pairs(lin.eigenvalues()), list(lin.eigenvalue_bounds)).split(" (")[0],
+            "stability": verdict.kind, "stability_text": verdict.text,
             "notes": [n.as_dict() for n in lin.notes], "times": times,
         })
         bar.update()
@@ -213,27 +231,6 @@ def _export(args) -> tuple[str, list]:
     return str(export(system, path, overwrite=args.overwrite)), notes
 
 
-#: Eigenvalues with real part above this fraction of their modulus are reported unstable in the text output.
-UNSTABLE_TOL = 1e-8
-
-
-def _stability(eigenvalues, bounds=None) -> str:
-    """'stable', 'marginally stable' or 'unstable equilibrium' from [re, im] pairs and their error bounds:
-    a real part counts as positive (negative) only beyond its bound, and beyond UNSTABLE_TOL of |s|."""
-    if not eigenvalues:
-        return "no eigenvalues computed"
-    size = max(max(abs(complex(a, b)) for a, b in eigenvalues), 1.0)
-    bounds = [0.0] * len(eigenvalues) if bounds is None else bounds
-    margin = [max(b, UNSTABLE_TOL * size) for b in bounds]
-    unstable = [(p, m) for p, m in zip(eigenvalues, margin) if p[0] > m]
-    if unstable:
-        (a, b), _ = max(unstable, key=lambda pm: pm[0][0])
-        return f"unstable equilibrium (eigenvalue {a:+.6g}{b:+.6g}i has a positive real part)"
-    if any(p[0] >= -m for p, m in zip(eigenvalues, margin)):
-        return "marginally stable (eigenvalues on the imaginary axis, within their error bounds: undamped)"
-    return "stable (every eigenvalue in the left half-plane)"
-
-
 #: In text output, parts below this fraction of the largest are shown as 0 (rounding noise; --json has them).
 DISPLAY_NOISE = 1e-12
 
@@ -248,6 +245,11 @@ def _coordinates(names, values, limit: int = 12) -> str:
     return shown + (f", ... ({len(names) - limit} more; --json for all)" if len(names) > limit else "")
 
 
+def _names(names, limit: int = 12) -> str:
+    shown = ", ".join(names[:limit])
+    return shown + (f", ... ({len(names) - limit} more; --json for all)" if len(names) > limit else "")
+
+
 def _print_linearize(doc: dict) -> None:
     eq = doc["equilibrium"]
     print(f"{doc['model']}  " + " ".join(f"{k}={v:g}" for k, v in doc["parameters"].items()))
@@ -259,8 +261,10 @@ def _print_linearize(doc: dict) -> None:
                          for a, b in r["eigenvalues"])
         ms = ", ".join(f"{k} {1e3 * v:.3f} ms" for k, v in r["times"].items())
         print(f"{r['method'].upper()}: n={r['n']} m={r['m']} dof={r['dof']}  eigenvalues: {vals}")
-        print(f"     error bound {max(r['eigenvalue_bounds'], default=0.0):.1e}; "
-              f"{_stability(r['eigenvalues'], r['eigenvalue_bounds'])}")
+        if r["states"] != r["coordinates"]:  # MCS: the independent coordinates it chose (or its quasi-velocities)
+            label = "independent" if set(r["states"]) <= set(r["coordinates"]) else "states"
+            print(f"     {label}: {_names(r['states'])}")
+        print(f"     error bound {max(r['eigenvalue_bounds'], default=0.0):.1e}; {r['stability_text']}")
         print(f"     spurious: {len(r['spurious'])} finite, {r['spurious_infinite']} infinite; {ms}")
         for note in r["notes"]:
             print(f"     note: {note['message']}")
@@ -463,8 +467,27 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+#: A token that begins like a negative number (-0.5:0.5, -20j, -.5, -1e3): no option of linexport's does.
+_NEGATIVE = re.compile(r"^-\.?\d")
+
+
+def _negative_values(argv: list[str]) -> list[str]:
+    """``--option -0.5:0.5`` as ``--option=-0.5:0.5``: argparse takes a token that begins with '-' for an
+    option unless it is a plain negative number, so ``--bracket -0.5:0.5`` or ``--sigma -20j`` would fail with
+    'expected one argument'.  Tokens after ``--`` are left alone."""
+    out: list[str] = []
+    for i, token in enumerate(argv):
+        if token == "--":
+            return out + argv[i:]
+        if out and out[-1].startswith("--") and "=" not in out[-1] and out[-1] != "--" and _NEGATIVE.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args = _parser().parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
     try:
         return _main(args)
     except BrokenPipeError:  # the reader (e.g. head) closed the pipe: not an error of ours

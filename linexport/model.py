@@ -232,8 +232,9 @@ class Mechanism:
         if isinstance(q, Mapping):
             out = np.array(self.q_guess, dtype=float)
             for key, value in q.items():
+                i = self.index(key)  # an unknown name is a ModelError (a ValueError) naming the known ones
                 try:
-                    out[self.index(key)] = float(value)
+                    out[i] = float(value)
                 except (TypeError, ValueError):
                     raise ModelError(f"initial guess for {key!r}: expected a real number, received {value!r}") from None
             if not np.all(np.isfinite(out)):

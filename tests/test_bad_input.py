@@ -68,6 +68,10 @@ API_CASES = [
     ("descriptor nan", lambda m, op, lin: lx.descriptor(np.eye(1), [[np.nan]], [[1.0]], [[1.0]]), lx.MethodError,
      "finite"),
     ("load None", lambda m, op, lin: lx.load(None), lx.ExportError, "file name"),
+    ("guess of no coordinate", lambda m, op, lin: m.guess({"nonsense": 1.0}), lx.ModelError,
+     "has no coordinate 'nonsense'; expected one of xB0, yB0"),
+    ("guess of no number", lambda m, op, lin: m.guess({"phi": "x"}), lx.ModelError,
+     "initial guess for 'phi': expected a real number, received 'x'"),
 ]
 
 
@@ -130,6 +134,10 @@ def test_non_finite_files_are_not_loaded(tmp_path, plant):
     (["linearize", "fourbar", "-p", "N=1e300"], "N must be an integer"),
     (["linearize", "fourbar", "-O", "alpha=nan", "--method", "ucs"], "finite"),
     (["linearize", "fourbar", "--sigma", "1", "--eigs", "0"], "positive number of modes"),
+    # a model without a guess function of its own (the four-bar has one): the unknown name, not its value
+    (["linearize", "pendulum", "--guess", "nonsense=1"], "model 'pendulum' has no coordinate 'nonsense'; "
+                                                         "expected one of P1_x, P1_y"),
+    (["critical", "ziegler", "--param", "P", "--bracket", "-0.5:x"], "--bracket: expected A:B"),
 ])
 def test_cli_bad_input(capsys, tmp_path, argv, match):
     code = main([a.replace("{tmp}", str(tmp_path)) for a in argv])

@@ -91,7 +91,7 @@ def test_text_output_shows_equilibrium_and_stability(capsys):
                        "--method", "rcs")
     assert code == 0
     assert "q0: xB0=-1, yB0=0, xB1=0, yB1=0, phi=3.14159" in out
-    assert "unstable equilibrium (eigenvalue +4.42945+0i has a positive real part)" in out
+    assert "unstable (eigenvalue +4.42945+0i has a positive real part)" in out
     code, out, _ = run(capsys, "linearize", "fourbar", "-p", "N=5", "-p", "c=1", "--method", "mcs")
     assert "stable (every eigenvalue in the left half-plane)" in out
 
@@ -142,3 +142,117 @@ def test_bench_refuses_unwritable_outputs_before_measuring(capsys, tmp_path):
     for args in (["--csv", str(tmp_path / "missing" / "b.csv")], ["--plot", str(tmp_path / "file")]):
         assert main(["bench", *args]) == 1
         assert "linexport: error:" in capsys.readouterr().err
+
+
+def test_mcs_shows_its_independent_coordinates(capsys):
+    """The coordinates MCS chose are its states: printed as 'independent:' (not for RCS, whose states are q)."""
+    code, out, _ = run(capsys, "linearize", "fourbar", "-p", "N=2", "--method", "all")
+    assert code == 0
+    mcs, rcs = out.split("MCS:", 1)[1].split("RCS:", 1)
+    assert "\n     independent: phi\n" in mcs and "independent:" not in rcs
+    code, out, _ = run(capsys, "linearize", "fourbar", "-p", "N=2", "--method", "mcs", "--json")
+    assert json.loads(out)["results"][0]["states"] == ["phi"]
+
+
+FIVEBAR = '''
+from linexport import multibody as mb
+
+
+def build(angles: int = 0):
+    """A five-bar: two cranks from the ground, two coupler rods, a spring from their joint C up to G."""
+    b = mb.Planar("fivebar")
+    k = b.parameter("k", 20.0, "spring stiffness [N/m]", positive=True)
+    A, E, G = b.ground("A", (0, 0)), b.ground("E", (2, 0)), b.ground("G", (1, 3))
+    B, C, D = b.point("B", (0, 1)), b.point("C", (1, 1.5)), b.point("D", (2, 1))
+    for name, (p, q) in {"r1": (A, B), "r2": (B, C), "r3": (C, D), "r4": (D, E)}.items():
+        b.rod(name, p, q, mass=1.0)
+    if angles:
+        b.angle_coordinate("th1", A, B)
+        b.angle_coordinate("th2", E, D)
+    b.spring("s", C, G, k=k, l0=1.0)
+    b.force(C, (b.input("F"), 0.0))
+    b.output("height", b.position(C)[1])
+    b.gravity((0, -9.81))
+    return b.build()
+'''
+
+
+@pytest.fixture
+def fivebar(tmp_path):
+    path = tmp_path / "fivebar.py"
+    path.write_text(FIVEBAR)
+    return f"{path}:build"
+
+
+def test_structural_options_of_a_function_model_are_reported(capsys, tmp_path, fivebar):
+    """A function's int keyword argument (-p angles=1) is in the header, the JSON and the export's metadata."""
+    code, out, _ = run(capsys, "linearize", fivebar, "-p", "angles=1", "--method", "mcs")
+    assert code == 0 and out.splitlines()[0] == "fivebar  angles=1 k=20"
+    assert "     independent: th1, th2\n" in out  # the joint angles, declared last, are MCS's choice
+    code, out, _ = run(capsys, "linearize", fivebar, "--method", "mcs", "--json")
+    doc = json.loads(out)
+    assert doc["structure"] == {"angles": 0} and doc["parameters"] == {"angles": 0, "k": 20.0}
+    code, out, _ = run(capsys, "linearize", "fourbar", "-p", "N=3", "--method", "rcs", "--json")
+    assert json.loads(out)["structure"] == {"N": 3}  # a gallery model's, as before
+    code, out, _ = run(capsys, "export", fivebar, "-p", "angles=1", "-o", str(tmp_path / "p.npz"))
+    assert code == 0
+    meta = __import__("linexport").load(tmp_path / "p.npz").linexport_metadata
+    assert meta["parameters"]["angles"] == 1
+
+
+def test_mcs_keeps_its_choice_across_parameter_values(capsys, fivebar):
+    """Threshold pivoting in declared order: the five-bar's choice does not follow the spring's stiffness (it
+    went B_x, D_x / C_y, D_x with plain pivoted QR)."""
+    chosen = set()
+    for k in ("1", "5", "10"):
+        code, out, _ = run(capsys, "linearize", fivebar, "-p", f"k={k}", "--method", "mcs", "--json")
+        assert code == 0
+        chosen.add(tuple(json.loads(out)["results"][0]["states"]))
+    assert chosen == {("C_y", "D_y")}
+
+
+def test_negative_values_are_values(capsys):
+    """--bracket -0.5:3 is not an option (argparse said 'expected one argument'); --bracket=-0.5:3 still works."""
+    from linexport.cli import _negative_values
+
+    assert _negative_values(["critical", "m", "--bracket", "-0.5:3", "-p", "k=-1"]) == \
+        ["critical", "m", "--bracket=-0.5:3", "-p", "k=-1"]
+    assert _negative_values(["x", "--sigma", "-20j", "--", "--a", "-1"]) == ["x", "--sigma=-20j", "--", "--a", "-1"]
+    values = []
+    for bracket in (["--bracket", "-0.5:3"], ["--bracket=-0.5:3"]):
+        code, out, err = run(capsys, "critical", "ziegler", "--param", "P", *bracket, "--json")
+        assert code == 0 and err == ""
+        values.append(json.loads(out)["value"])
+    assert values[0] == values[1] == pytest.approx(1.4655357142857, abs=1e-10)
+    code, out, _ = run(capsys, "linearize", "fourbar", "--method", "rcs", "--eigs", "1", "--sigma", "-1.5j")
+    assert code == 0 and "RCS:" in out
+
+
+def test_critical_speaks_rad_per_s_and_the_verdicts(capsys):
+    """One unit: the library's rad/s (the CLI said Hz), and the same stability words as everywhere."""
+    import linexport as lx
+    from linexport.models import ziegler
+
+    code, out, _ = run(capsys, "critical", "ziegler", "--param", "P", "--bracket", "0.5:3")
+    cp = lx.critical(ziegler.build(), "P", (0.5, 3.0))
+    assert code == 0 and "Hz" not in out
+    assert f"(flutter at {cp.frequency:.6g} rad/s; stable below, unstable above)" in out
+    assert (cp.below, cp.above) == ("stable", "unstable")
+    code, out, _ = run(capsys, "critical", "ziegler", "--param", "P", "--bracket", "0.5:3", "--json")
+    doc = json.loads(out)
+    assert doc["frequency"] == pytest.approx(cp.frequency) and (doc["below"], doc["above"]) == ("stable", "unstable")
+
+
+def test_one_stability_wording(capsys):
+    """linearize (text and JSON) and sweep say stable / marginally stable / unstable, nothing else."""
+    from linexport.stability import KINDS
+
+    code, out, _ = run(capsys, "linearize", "fourbar", "-p", "N=1", "-p", "k=0", "-p", "gx=9.81", "-p", "gy=0",
+                       "--method", "mcs", "--json")
+    (res,) = json.loads(out)["results"]
+    assert res["stability"] == "unstable" and res["stability_text"].startswith("unstable (eigenvalue +4.42945")
+    code, out, _ = run(capsys, "sweep", "fourbar", "-p", "N=2", "--sweep", "c=0,1", "--json")
+    kinds = {row["stability"] for row in json.loads(out)}
+    assert kinds == {"marginally stable", "stable"} and kinds <= set(KINDS)
+    code, out, _ = run(capsys, "sweep", "fourbar", "-p", "N=2", "--sweep", "c=0,1")
+    assert "stable at 1, marginally stable at 1, unstable at 0 of 2 points" in out

@@ -301,14 +301,17 @@ def test_a_jump_at_a_chunks_first_point_is_flagged_too():
     assert rows.loc[13.0, "continuation"] == "start"  # a chunk start on the branch
 
 
-def test_an_infinite_bound_leaves_stability_undecided():
+def test_an_infinite_bound_leaves_the_sign_open():
     # the four-bar tilted 1e-9 from its singular configuration: the rank of Φ_q is not decided by the
-    # equilibrium's own error, so the bounds are infinite (tests/test_bounds.py)
+    # equilibrium's own error, so the bounds are infinite (tests/test_bounds.py): marginally stable at best,
+    # in the words of every other verdict
     t = 1e-9
     mech = fourbar.build(N=1, k=0.0, gx=9.81 * math.cos(t), gy=9.81 * math.sin(t))
     res = lx.sweep(mech, lx.grid(l=[1.0]), "rcs", guess=fourbar.configuration(1, 0.1))
     rows = res.table
-    assert np.all(np.isinf(rows["bound"].astype(float))) and set(rows["stability"]) == {"undecided"}
+    assert np.all(np.isinf(rows["bound"].astype(float))) and set(rows["stability"]) == {"marginally stable"}
+    verdict = lx.stability_verdict(rows["eigenvalue"], rows["bound"].astype(float))
+    assert verdict.kind == "marginally stable" and "infinite error bound" in verdict.text
 
 
 def test_the_end_of_a_branch_is_an_error_not_a_flat_equilibrium():
@@ -355,3 +358,45 @@ def test_sweep_files_are_written_atomically_or_refused_clearly(tmp_path, capsys)
     # the command line checks its output paths before sweeping
     assert main(["sweep", "fourbar", "--sweep", "k=20,30", "--csv", str(tmp_path / "missing" / "t.csv")]) == 1
     assert "does not exist" in capsys.readouterr().err
+
+
+PUSHED = '''
+from linexport import multibody as mb
+
+
+def build():
+    """A pendulum (a point mass on a link) pushed sideways by a force F."""
+    b = mb.Planar("pushed")
+    F = b.parameter("F", 0.0, "horizontal push [N]")
+    O, P = b.ground("O", (0, 0)), b.point("P", (0, -1))
+    b.point_mass("bob", P, mass=1.0)
+    b.link("rod", O, P)
+    b.force(P, (F, 0.0))
+    b.force(P, (b.input("u"), 0.0))
+    b.output("x", b.position(P)[0])
+    b.gravity((0, -9.81))
+    return b.build()
+'''
+
+
+def test_a_sweep_notes_where_mcs_chose_other_coordinates(tmp_path, capsys):
+    """Hanging (F small) P_x barely moves the link's length and MCS keeps it independent; pushed out 27 degrees
+    (F = 5) P_x is the first declared coordinate that can be dependent: the states change, and a note says so."""
+    from linexport.cli import main
+
+    path = tmp_path / "pushed.py"
+    path.write_text(PUSHED)
+    namespace = {}
+    exec(compile(PUSHED, str(path), "exec"), namespace)
+    mech = namespace["build"]()
+    res = lx.sweep(mech, lx.grid(F=[0.0, 0.5, 5.0]), "mcs")
+    (note,) = res.notes
+    assert note.kind == "independent-coordinates"
+    assert "MCS chose other independent coordinates at some points: P_x at points 0-1; P_y at point 2;" in note.message
+    assert lx.sweep(mech, lx.grid(F=[0.0, 0.5, 5.0]), "mcs", independent=("P_x",)).notes == ()
+    assert lx.sweep(mech, lx.grid(F=[0.0, 0.5, 5.0]), "rcs").notes == ()  # its states are q everywhere
+    assert main(["sweep", f"{path}:build", "--sweep", "F=0,0.5,5"]) == 0
+    assert "  note: MCS chose other independent coordinates at some points" in capsys.readouterr().out
+    assert main(["sweep", f"{path}:build", "--sweep", "F=0,0.5,5", "--json"]) == 0
+    out = capsys.readouterr()
+    assert len(json.loads(out.out)) == 6 and out.err.startswith("linexport: note: MCS chose other")

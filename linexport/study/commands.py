@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import io
 import json
-import math
+import sys
 
 from ..errors import ParameterError
 from ..export.atomic import check_writable, write_atomically
 from ..progress import terminal
+from ..stability import KINDS
 from .critical import critical
 from .grid import grid, parse_axis
 from .sweep import EXECUTORS, sweep
@@ -92,19 +93,25 @@ def run_sweep(args, build, options) -> int:
         write_atomically(args.plot, buf.getvalue(), "--plot")
     if args.json:
         print(res.to_json())
+        for item in res.notes:
+            print(f"linexport: note: {item.message}", file=sys.stderr)
         return 0
     t = res.table
     ok = t[t["error"].isna()]
     worst = ok.groupby("point")["real"].max()
     print(f"sweep {mech.name}: {len(res.grid)} points ({' x '.join(f'{n} {s}' for n, s in zip(res.grid.names, res.grid.shape))}), "
           f"{t['point'][t['error'].notna()].nunique()} failed, {res.chunks} chunks, {args.executor}, {res.seconds:.2f} s")
-    unstable = ok[ok["stability"] == "unstable"]["point"].nunique()
-    print(f"  modes tracked: {ok['mode'].nunique()}; unstable at {unstable} of {worst.size} points; "
+    # a point is as unstable as its worst mode (linexport.stability_verdict)
+    verdicts = ok.groupby("point")["stability"].agg(lambda kinds: max(kinds, key=KINDS.index))
+    counts = ", ".join(f"{kind} at {int((verdicts == kind).sum())}" for kind in KINDS)
+    print(f"  modes tracked: {ok['mode'].nunique()}; {counts} of {worst.size} points; "
           f"max Re s from {worst.min():.6g} to {worst.max():.6g}")
     for name in res.grid.names:
         print(f"  {name}: {t[name].min():g} .. {t[name].max():g}")
     if args.csv:
         print(f"  table: {args.csv}")
+    for item in res.notes:
+        print(f"  note: {item.message}")
     return 0
 
 
@@ -122,11 +129,12 @@ def run_critical(args, build) -> int:
     doc = {"model": mech.name, "parameter": cp.parameter, "value": cp.value, "kind": cp.kind,
            "eigenvalue": [cp.eigenvalue.real, cp.eigenvalue.imag], "frequency": cp.frequency,
            "d_eigenvalue": [cp.d_eigenvalue.real, cp.d_eigenvalue.imag], "iterations": cp.iterations,
-           "bracket": list(cp.bracket)}
+           "bracket": list(cp.bracket), "below": cp.below, "above": cp.above}
     if args.json:
         print(json.dumps(doc, indent=1))
         return 0
-    hz = f", {cp.frequency / (2 * math.pi):.6g} Hz" if cp.kind == "flutter" else ""
-    print(f"{mech.name}: critical {cp.parameter} = {cp.value:.15g} ({cp.kind}{hz}); eigenvalue {_complex(cp.eigenvalue)}, "
-          f"d s/d {cp.parameter} = {_complex(cp.d_eigenvalue)}; {cp.iterations} iterations")
+    at = f" at {cp.frequency:.6g} rad/s" if cp.kind == "flutter" else ""
+    print(f"{mech.name}: critical {cp.parameter} = {cp.value:.15g} ({cp.kind}{at}; {cp.below} below, {cp.above} above); "
+          f"eigenvalue {_complex(cp.eigenvalue)}, d s/d {cp.parameter} = {_complex(cp.d_eigenvalue)}; "
+          f"{cp.iterations} iterations")
     return 0

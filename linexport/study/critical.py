@@ -6,7 +6,9 @@ equilibrium), safeguarded: a step that leaves the current bracket is replaced by
 shrinks around the sign change at every step.  The equilibrium is continued from one iterate to the next.
 Both a divergence (a real eigenvalue through 0: the four-bar's critical stiffness) and a flutter (a complex
 pair through the imaginary axis) are crossings of g; an undamped pair that sits on the axis is not one
-(give the model a little damping).
+(give the model a little damping).  Each end of the bracket is judged by :func:`linexport.stability_verdict`
+(rounding alone): one end stable and the other unstable, or no crossing is bracketed.  Frequencies are in
+rad/s, as everywhere in linexport.
 """
 
 from __future__ import annotations
@@ -19,13 +21,11 @@ import numpy as np
 from ..equilibrium import static_equilibrium
 from ..errors import ConvergenceError, LinexportError, MethodError
 from ..model import Mechanism
+from ..stability import stability_verdict
 from .sensitivity import sensitivity
 
 __all__ = ["CriticalPoint", "critical"]
 
-#: A rightmost eigenvalue with |Re s| below this times the spectrum's scale sits on the axis (rounding decides
-#: its sign) at a bracket's end: refused.
-AXIS_TOL = 1e-8
 #: At convergence |Re s| must be below this times the spectrum's scale, else the sign change was a jump.
 CROSSING_TOL = 1e-6
 
@@ -48,6 +48,9 @@ class CriticalPoint:
         ``"divergence"`` (a real eigenvalue crosses) or ``"flutter"`` (a complex pair crosses).
     q : ndarray
         The equilibrium at the critical value.
+    below, above : str
+        The stability verdict (:func:`linexport.stability_verdict`: ``"stable"`` or ``"unstable"``) on the
+        side of smaller and of larger parameter values.
     """
 
     parameter: str
@@ -59,6 +62,8 @@ class CriticalPoint:
     iterations: int
     kind: str
     q: np.ndarray
+    below: str
+    above: str
 
 
 def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, guess=None, tol: float = 1e-13,
@@ -87,7 +92,8 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
     Raises
     ------
     MethodError
-        If max Re s has the same sign at both ends of the bracket.
+        If both ends of the bracket have the same verdict (max Re s of the same sign), or an end is
+        marginally stable (its sign is rounding).
     ConvergenceError
         If it does not converge within ``max_iter`` steps, or an equilibrium is not found.
     """
@@ -115,20 +121,24 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
         S = sensitivity(m, op, (parameter,))
         k = int(np.argmax(S.eigenvalues.real))
         scale = max(scale, float(np.max(np.abs(S.eigenvalues), initial=0.0)))
-        return S.eigenvalues[k], S.d_eigenvalues[k, 0], op
+        return S.eigenvalues[k], S.d_eigenvalues[k, 0], op, S.eigenvalues
 
-    sa, _, _ = evaluate(a)
-    sb, dsb, opb = evaluate(b)
+    sa, _, _, spectrum_a = evaluate(a)
+    sb, dsb, opb, spectrum_b = evaluate(b)
     ga, gb = sa.real, sb.real
-    noise = AXIS_TOL * max(scale, 1e-300)
-    for end, g, z in ((a, ga, sa), (b, gb, sb)):
-        if abs(g) <= noise:
-            raise MethodError(f"critical: at {parameter} = {end:g} the rightmost eigenvalue {z.real:.3g}{z.imag:+.3g}i is "
-                              "on the imaginary axis within rounding (a free coordinate's zero, or an undamped mode): "
-                              "its sign decides nothing; add damping, or bracket a point where it is clearly off the axis")
-    if np.sign(ga) == np.sign(gb):
+    verdicts = {}
+    for end, spectrum in ((a, spectrum_a), (b, spectrum_b)):
+        verdict = stability_verdict(spectrum)
+        if verdict.kind == "marginally stable":
+            z = verdict.eigenvalue
+            raise MethodError(f"critical: at {parameter} = {end:g} the equilibrium is marginally stable: the rightmost "
+                              f"eigenvalue {z.real:.3g}{z.imag:+.3g}i is on the imaginary axis within rounding (a free "
+                              "coordinate's zero, or an undamped mode), and its sign decides nothing; add damping, or "
+                              "bracket a point where it is clearly off the axis")
+        verdicts[end] = verdict.kind
+    if verdicts[a] == verdicts[b]:
         raise MethodError(f"critical: max Re s is {ga:.6g} at {parameter} = {a:g} and {gb:.6g} at {b:g}, of the "
-                          "same sign: no crossing bracketed")
+                          f"same sign (both {verdicts[a]}): no crossing bracketed")
     lo, hi, glo = a, b, ga
     p, s, ds, op = b, sb, dsb, opb
     for it in range(1, max_iter + 1):
@@ -137,7 +147,7 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
         new = p + step
         if not (min(lo, hi) < new < max(lo, hi)):
             new = 0.5 * (lo + hi)  # Newton left the bracket: bisect
-        s, ds, op = evaluate(new)
+        s, ds, op, _ = evaluate(new)
         if np.sign(s.real) == np.sign(glo):
             lo, glo = new, s.real
         else:
@@ -152,5 +162,5 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
                     "the equilibrium jumping to another branch, not a crossing")
             kind = "flutter" if abs(s.imag) > 1e3 * np.finfo(float).eps * max(abs(s), 1.0) else "divergence"
             return CriticalPoint(parameter, p, complex(s), abs(s.imag), complex(ds), (min(lo, hi), max(lo, hi)),
-                                 it, kind, np.asarray(op.q))
+                                 it, kind, np.asarray(op.q), verdicts[min(a, b)], verdicts[max(a, b)])
     raise ConvergenceError(f"critical: {parameter} not converged in {max_iter} steps (bracket {lo:.15g}..{hi:.15g})")

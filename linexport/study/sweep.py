@@ -27,9 +27,10 @@ from threadpoolctl import threadpool_limits
 
 from ..equilibrium import static_equilibrium
 from ..export.atomic import write_atomically
-from ..errors import LinexportError, LinexportWarning, MethodError, ModelError
+from ..errors import LinexportError, LinexportWarning, MethodError, ModelError, Note
 from ..model import Mechanism
 from ..progress import progress_bar, terminal
+from ..stability import stability_verdict
 from .grid import Grid
 from .sensitivity import sensitivity
 from .tracking import match
@@ -55,13 +56,17 @@ class Sweep:
         landed farther from its secant predictor than twice the step it predicted: another branch, or a
         fold; judged along lines of the grid, a chunk's first point along the chunk starts), ``bound`` (the eigenvalue's
         error bound), ``notes`` (the kinds of the linearization's notes, e.g. ``"accuracy"``: its warnings
-        are not repeated on stderr point by point), ``stability`` (``"stable"`` where Re s + bound
-        < 0, ``"unstable"`` where Re s − bound > 0, else ``"undecided"``), ``method``, the seconds spent on the
+        are not repeated on stderr point by point), ``stability`` (the mode's kind in
+        :func:`linexport.stability_verdict` of its point: ``"stable"``, ``"marginally stable"`` or
+        ``"unstable"``, its real part judged against its bound), ``method``, the seconds spent on the
         equilibrium and the linearization, and ``error`` (None, or why the point failed: its row has no mode).
     grid : Grid
         The grid swept.
     executor : str
         What ran it; ``chunks`` how many chunks; ``seconds`` the wall time.
+    notes : tuple of Note
+        What holds for the sweep as a whole: ``"independent-coordinates"`` where MCS chose other
+        independent coordinates at some points than at others (its states differ between those points).
     """
 
     table: Any
@@ -149,7 +154,7 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
         out["d"] = {name: S.d_eigenvalues[near, j] for j, name in enumerate(S.parameters)}
         out["sensitivity_notes"] = [n.kind for n in S.notes]
     bounds = np.full(s_phys.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
-    out.update(q=np.asarray(op.q), eigenvalues=s_phys, bounds=bounds,
+    out.update(q=np.asarray(op.q), eigenvalues=s_phys, bounds=bounds, states=tuple(lin.states),
                shapes=shapes, t_eq=t1 - t0, t_lin=t2 - t1, notes=",".join(sorted({n.kind for n in lin.notes} | set(out.get("sensitivity_notes", ())))) or None,
                coords={c: float(op.q[m.index(c)]) for c in s.coordinates})
     return out
@@ -344,7 +349,34 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
             piece[0]["continuation"] = "jumped"
     flat = [r for piece in results for r in piece]
     table = _table(pd, flat, grid, method)
-    return Sweep(table=table, grid=grid, executor=executor, chunks=len(pieces), seconds=time.perf_counter() - start)
+    return Sweep(table=table, grid=grid, executor=executor, chunks=len(pieces), seconds=time.perf_counter() - start,
+                 notes=_state_notes(flat, method))
+
+
+#: At most this many runs of points with the same states are named in the note that they change.
+STATE_RUNS_SHOWN = 4
+
+
+def _state_notes(flat: list[dict], method: str) -> tuple[Note, ...]:
+    """A note if the linearizations' states differ between points (MCS chose its independent coordinates
+    anew), naming the runs of consecutive points (in visiting order) that share them."""
+    runs = []  # [states, first point, last point]
+    for i, res in enumerate(flat):
+        if res["error"] is not None:
+            continue
+        if runs and runs[-1][0] == res["states"]:
+            runs[-1][2] = i
+        else:
+            runs.append([res["states"], i, i])
+    if len({states for states, _, _ in runs}) < 2:
+        return ()
+    shown = "; ".join(f"{', '.join(states)} at point{f's {a}-{b}' if b > a else f' {a}'}"
+                      for states, a, b in runs[:STATE_RUNS_SHOWN])
+    more = f"; ... ({len(runs) - STATE_RUNS_SHOWN} more changes)" if len(runs) > STATE_RUNS_SHOWN else ""
+    return (Note("independent-coordinates",
+                 f"{method.upper()} chose other independent coordinates at some points: {shown}{more}; the modes "
+                 "are tracked by their shapes in q, unaffected, but the states (and state-space models) of those "
+                 "points differ; pass independent=... to keep one choice"),)
 
 
 def _run_processes(args, workers, bar):
@@ -407,14 +439,13 @@ def _table(pd, flat: list[dict], grid: Grid, method: str):
             ids = np.arange(next_id, next_id + s.size)
             next_id += s.size
         prev = (s, shapes, ids)
+        kinds = stability_verdict(s, b).kinds if s.size else ()
         for k in np.argsort(ids):
             z = complex(s[k])
             mod = abs(z)
-            margin = b[k] if not np.isnan(b[k]) else 1e3 * np.finfo(float).eps * mod  # no bound: rounding only
-            stability = "stable" if z.real + margin < 0 else "unstable" if z.real - margin > 0 else "undecided"
             rows.append({**base, **res["coords"], "mode": int(ids[k]), "eigenvalue": z, "real": z.real, "imag": z.imag,
                          "frequency_hz": mod / (2 * math.pi), "damping_ratio": -z.real / mod if mod > 0 else math.nan,
-                         "bound": float(b[k]), "stability": stability, "method": method, "notes": res["notes"],
+                         "bound": float(b[k]), "stability": kinds[k], "method": method, "notes": res["notes"],
                          "seconds_equilibrium": res["t_eq"], "seconds_linearize": res["t_lin"], "error": None,
                          **{f"d{name}_{part}": float(getattr(d[k], part)) for name, d in res.get("d", {}).items()
                             for part in ("real", "imag")}})

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import MethodError, Note
 
-__all__ = ["Realization", "finish_statespace", "named_statespace"]
+__all__ = ["Realization", "finish_statespace", "named_statespace", "plant_name"]
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,10 @@ class Realization:
 
 
 def named_statespace(A, B, C, D, states, inputs, outputs):
-    """A python-control StateSpace with names; a model without inputs or outputs gets a clear error."""
+    """A python-control StateSpace with named signals; a model without inputs or outputs gets a clear error.
+
+    The system itself is named after its model and method by :func:`finish_statespace`.
+    """
     import control as ct
 
     if len(inputs) == 0 or len(outputs) == 0:
@@ -45,14 +49,29 @@ def named_statespace(A, B, C, D, states, inputs, outputs):
     return ct.ss(A, B, C, D, states=list(states), inputs=list(inputs), outputs=list(outputs))
 
 
+def plant_name(model: str, method: str) -> str:
+    """The name of a plant linexport makes: ``model_method`` (e.g. ``fourbar_mcs``) as an identifier.
+
+    python-control prefixes the signals of interconnected systems with it (``fourbar_mcs_B_x``
+    instead of ``sys[2]_B_x``); characters other than letters, digits and ``_`` become ``_``.
+    """
+    name = re.sub(r"\W", "_", "_".join(part for part in (model, method) if part), flags=re.ASCII)
+    return f"_{name}" if name[:1].isdigit() else name
+
+
 def finish_statespace(sys, dt, meta):
-    """Discretise (zero-order hold) if ``dt`` is given and attach linexport's metadata."""
+    """Name the system after ``meta``'s model and method (:func:`plant_name`; python-control's default name
+    where ``meta`` has no model), discretise (zero-order hold) if ``dt`` is given and attach linexport's
+    metadata."""
+    name = plant_name(meta["model"], meta.get("method", "")) if meta.get("model") else sys.name
     if dt is not None:
         if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not np.isfinite(dt) or dt <= 0:
             raise MethodError(f"dt: expected a positive sample time, received {dt!r}")
-        sys = sys.sample(float(dt), method="zoh", copy_names=True)
+        sys = sys.sample(float(dt), method="zoh", copy_names=True, name=name)
         if not all(np.all(np.isfinite(M)) for M in (sys.A, sys.B, sys.C, sys.D)):
             raise MethodError(f"dt = {dt:g} s: the zero-order-hold discretisation overflows (exp(A dt) is not "
                               "finite); choose a sample time of the order of the model's time constants")
+    else:
+        sys.name = name
     sys.linexport_metadata = {**dict(meta), "dt": 0.0 if dt is None else float(dt)}
     return sys
