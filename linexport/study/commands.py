@@ -59,7 +59,8 @@ def add_commands(sub, formatter, examples, model_help: str, methods: tuple) -> N
                         "--guess phi=1.5707963267948966", "linexport critical ziegler --param P --bracket 0.5:3"))
     _model_arguments(cp, model_help, long=False)  # --param is the parameter solved for here
     cp.add_argument("--param", dest="critical", required=True, metavar="NAME", help="the parameter to solve for")
-    cp.add_argument("--bracket", required=True, metavar="A:B", help="an interval where the crossing lies")
+    cp.add_argument("--bracket", required=True, metavar="A:B",
+                    help="an interval where the crossing lies (A may be negative: --bracket -1:2)")
     cp.add_argument("--json", action="store_true", help="print one JSON object")
 
 
