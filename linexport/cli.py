@@ -41,6 +41,7 @@ from types import MappingProxyType
 import numpy as np
 
 from . import models as gallery
+from .display import format_eigenvalue
 from .equilibrium import static_equilibrium
 from .errors import ExportError, LinexportError, LinexportWarning, MethodError, ModelClashWarning, ParameterError
 from .linearize import get_method, linearize, methods
@@ -257,8 +258,9 @@ def _print_linearize(doc: dict) -> None:
           f"constraint rank {eq['constraint_rank']}")
     print(f"     q0: {_coordinates(eq['coordinates'], eq['q0'])}")
     for r in doc["results"]:
-        vals = ", ".join(f"{_clean(a, abs(complex(a, b))):+.6g}{_clean(b, abs(complex(a, b))):+.6g}i"
-                         for a, b in r["eigenvalues"])
+        bounds = r["eigenvalue_bounds"] or [None] * len(r["eigenvalues"])
+        # no digit below an eigenvalue's own error bound (linexport.display); --json has every digit
+        vals = ", ".join(format_eigenvalue(complex(a, b), bound) for (a, b), bound in zip(r["eigenvalues"], bounds))
         ms = ", ".join(f"{k} {1e3 * v:.3f} ms" for k, v in r["times"].items())
         print(f"{r['method'].upper()}: n={r['n']} m={r['m']} dof={r['dof']}  eigenvalues: {vals}")
         if r["states"] != r["coordinates"]:  # MCS: the independent coordinates it chose (or its quasi-velocities)

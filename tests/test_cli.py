@@ -236,7 +236,10 @@ def test_critical_speaks_rad_per_s_and_the_verdicts(capsys):
     code, out, _ = run(capsys, "critical", "ziegler", "--param", "P", "--bracket", "0.5:3")
     cp = lx.critical(ziegler.build(), "P", (0.5, 3.0))
     assert code == 0 and "Hz" not in out
-    assert f"(flutter at {cp.frequency:.6g} rad/s; stable below, unstable above)" in out
+    assert f"flutter at {cp.frequency:.6g} rad/s; stable below, unstable above)" in out
+    # the value to the digits its uncertainty allows (linexport.display), the uncertainty beside it
+    assert f"critical P = {lx.format_value(cp.value, cp.uncertainty, significant=15)} (± {cp.uncertainty:.0e};" in out
+    assert 0 < cp.uncertainty < 1e-9 and abs(cp.value - (3.5 - 2**0.5)) > 0.5  # the damped load, far from undamped
     assert (cp.below, cp.above) == ("stable", "unstable")
     code, out, _ = run(capsys, "critical", "ziegler", "--param", "P", "--bracket", "0.5:3", "--json")
     doc = json.loads(out)

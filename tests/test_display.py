@@ -22,14 +22,15 @@ def test_decimals_follow_the_bound_and_the_significant_digits(value, bound, expe
 
 
 def test_a_part_inside_its_bound_is_zero_and_signs_are_kept():
-    assert lx.format_eigenvalue(2.26418e-08 - 1.5455218j, 2e-5) == "+0-1.5455i"
-    assert lx.format_eigenvalue(-2.8e-09 + 1.5455218j, 2e-5) == "+0+1.5455i"   # never "-0.0000"
+    assert lx.format_eigenvalue(2.26418e-08 - 1.5455218j, 2e-5) == "+0.0000-1.5455i"
+    assert lx.format_eigenvalue(-2.8e-09 + 1.5455218j, 2e-5) == "+0.0000+1.5455i"   # never "-0.0000"
+    assert lx.format_eigenvalue(-3.43103j, 1e-14) == "+0.00000-3.43103i"
     assert lx.format_eigenvalue(-0.2349832 - 1.5275544j, 1e-13) == "-0.234983-1.52755i"
-    assert lx.format_value(-4.2, None) == "-4.20000" and lx.format_value(4.2, 0.05) == "4.2"
+    assert lx.format_value(-4.2, None) == "-4.20000" and lx.format_value(0.0, 1e-3) == "0.000" and lx.format_value(4.2, 0.05) == "4.2"
 
 
 def test_an_unbounded_eigenvalue_shows_three_digits_of_its_size():
-    assert lx.format_eigenvalue(-1e-7 - 22.40541j, math.inf) == "+0-22.4i"
+    assert lx.format_eigenvalue(-1e-7 - 22.40541j, math.inf) == "+0.0-22.4i"
     assert lx.format_eigenvalue(3.0 + 4.0j, math.nan) == "+3.00+4.00i"
 
 

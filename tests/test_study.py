@@ -91,6 +91,7 @@ def test_critical_stiffness_of_the_fourbar_matches_the_closed_form():
     cp = lx.critical(fourbar.build(N=5, c=1.0), "k", (20.0, 40.0), guess=UPRIGHT5)
     assert cp.kind == "divergence"
     assert cp.value == pytest.approx(9.81 * (3 * 5 + 1) / 5, abs=1e-10)  # 31.392 N/m
+    assert abs(cp.value - 9.81 * (3 * 5 + 1) / 5) <= cp.uncertainty < 1e-10  # its own estimate covers the truth
     assert cp.d_eigenvalue.real < 0  # stiffer is more stable
 
 

@@ -6,6 +6,10 @@ import io
 import json
 import sys
 
+import numpy as np
+
+from ..display import format_eigenvalue, format_value
+from ..eigen import BOUND_ULPS
 from ..errors import ParameterError
 from ..export.atomic import check_writable, write_atomically
 from ..progress import terminal
@@ -130,12 +134,13 @@ def run_critical(args, build) -> int:
     doc = {"model": mech.name, "parameter": cp.parameter, "value": cp.value, "kind": cp.kind,
            "eigenvalue": [cp.eigenvalue.real, cp.eigenvalue.imag], "frequency": cp.frequency,
            "d_eigenvalue": [cp.d_eigenvalue.real, cp.d_eigenvalue.imag], "iterations": cp.iterations,
-           "bracket": list(cp.bracket), "below": cp.below, "above": cp.above}
+           "bracket": list(cp.bracket), "below": cp.below, "above": cp.above, "uncertainty": cp.uncertainty}
     if args.json:
         print(json.dumps(doc, indent=1))
         return 0
     at = f" at {cp.frequency:.6g} rad/s" if cp.kind == "flutter" else ""
-    print(f"{mech.name}: critical {cp.parameter} = {cp.value:.15g} ({cp.kind}{at}; {cp.below} below, {cp.above} above); "
-          f"eigenvalue {_complex(cp.eigenvalue)}, d s/d {cp.parameter} = {_complex(cp.d_eigenvalue)}; "
-          f"{cp.iterations} iterations")
+    print(f"{mech.name}: critical {cp.parameter} = {format_value(cp.value, cp.uncertainty, significant=15)} "
+          f"(± {cp.uncertainty:.0e}; {cp.kind}{at}; {cp.below} below, {cp.above} above); "
+          f"eigenvalue {format_eigenvalue(cp.eigenvalue, BOUND_ULPS * np.finfo(float).eps * max(abs(cp.eigenvalue), 1))}, "
+          f"d s/d {cp.parameter} = {_complex(cp.d_eigenvalue)}")
     return 0

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..eigen import BOUND_ULPS
 from ..equilibrium import static_equilibrium
 from ..errors import ConvergenceError, LinexportError, MethodError
 from ..model import Mechanism
@@ -44,6 +45,10 @@ class CriticalPoint:
         Its exact derivative ds/dp there.
     bracket : tuple of float
         The final bracket of the sign change; ``iterations`` the steps taken.
+    uncertainty : float
+        An estimate of the error of ``value``: the last Newton step, plus what is left of Re s there and
+        :data:`~linexport.eigen.BOUND_ULPS` ulps of the spectrum's largest |s| (the eigenvalue's rounding),
+        both divided by the slope |Re ds/dp|; ``value`` is printed to it (:func:`linexport.format_value`).
     kind : str
         ``"divergence"`` (a real eigenvalue crosses) or ``"flutter"`` (a complex pair crosses).
     q : ndarray
@@ -64,6 +69,7 @@ class CriticalPoint:
     q: np.ndarray
     below: str
     above: str
+    uncertainty: float = math.inf
 
 
 def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, guess=None, tol: float = 1e-13,
@@ -153,7 +159,7 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
         else:
             hi = new
         done = abs(new - p) <= tol * max(1.0, abs(new)) or s.real == 0.0
-        p = new
+        last_step, p = abs(new - p), new
         if done:
             if abs(s.real) > CROSSING_TOL * scale:
                 raise ConvergenceError(
@@ -161,6 +167,10 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
                     f"and {max(lo, hi):.15g} without passing 0 (Re s = {s.real:.3g} there): a discontinuity, e.g. "
                     "the equilibrium jumping to another branch, not a crossing")
             kind = "flutter" if abs(s.imag) > 1e3 * np.finfo(float).eps * max(abs(s), 1.0) else "divergence"
+            rounding = BOUND_ULPS * np.finfo(float).eps * scale
+            slope = abs(ds.real)
+            uncertainty = last_step + ((abs(s.real) + rounding) / slope if slope > 0 else math.inf)
             return CriticalPoint(parameter, p, complex(s), abs(s.imag), complex(ds), (min(lo, hi), max(lo, hi)),
-                                 it, kind, np.asarray(op.q), verdicts[min(a, b)], verdicts[max(a, b)])
+                                 it, kind, np.asarray(op.q), verdicts[min(a, b)], verdicts[max(a, b)],
+                                 float(uncertainty))
     raise ConvergenceError(f"critical: {parameter} not converged in {max_iter} steps (bracket {lo:.15g}..{hi:.15g})")
