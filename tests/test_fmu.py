@@ -196,6 +196,42 @@ def test_files_get_a_normal_files_permissions(plant, tmp_path):
         os.umask(old)
 
 
+def test_fmu_penalty_rule(monkeypatch):
+    """alpha="auto" of a nonlinear FMU: the linearization's alpha where the ODE carries it, else lowered by
+    steps of sqrt(10) until eps cond(M_p) is within the penalty error; an explicit alpha is taken as given."""
+    import json
+    import sys
+
+    from linexport.export.fmu import AUTO_ALPHA_STEP, fmu_penalty
+    from linexport.models import flexible_pendulum
+
+    rigid = fourbar.build(N=1)
+    kept = fmu_penalty(rigid)
+    assert kept.rule == "auto" and kept.alpha == kept.alpha_linearization and len(kept.trials) == 1
+    assert kept.rounding <= kept.penalty_error == pytest.approx(1e-7, rel=1e-6)  # R = ALPHA_RATIO
+    mech = flexible_pendulum.build(n_p=2)
+    op = lx.static_equilibrium(mech)
+    lowered = fmu_penalty(mech, op)
+    assert lowered.rule == "auto-lowered" and len(lowered.trials) == 4  # measured: 1.4e9 -> 4.5e7
+    assert lowered.alpha == pytest.approx(lowered.alpha_linearization / AUTO_ALPHA_STEP**3, rel=1e-12)
+    assert all(t.rounding > t.penalty_error for t in lowered.trials[:-1])
+    assert lowered.trials[-1].rounding == lowered.rounding <= lowered.penalty_error
+    assert lowered.rounding <= lowered.tolerance <= 2 * lowered.rounding
+    assert lowered.operating_point.options["alpha"] == [lowered.alpha] * mech.m  # its own penalty equilibrium
+    assert json.loads(json.dumps(lowered.annotation()))["alpha"] == lowered.alpha
+    given = fmu_penalty(mech, op, alpha=1e7)
+    assert given.rule == "given" and given.alpha == 1e7 and given.rounding <= given.penalty_error
+    with pytest.raises(lx.ExportError, match="more than the penalty formulation's own error"):
+        fmu_penalty(mech, op, alpha=lowered.alpha_linearization)  # an explicit alpha is not lowered
+    stiff = lx.penalty_equilibrium(mech, op, alpha=lowered.alpha_linearization, omega=10.0)
+    with pytest.raises(lx.ExportError, match="pass the constrained equilibrium"):
+        fmu_penalty(mech, stiff)  # a penalty equilibrium fixes alpha, also for "auto"
+    assert fmu_penalty(mech, lowered.operating_point).alpha == lowered.alpha
+    monkeypatch.setattr(sys.modules["linexport.export.fmu"], "AUTO_ALPHA_STEPS", 2)
+    with pytest.raises(lx.ExportError, match="lowered alpha 2 times by sqrt\\(10\\).*found none"):
+        fmu_penalty(mech, op)
+
+
 def test_mx_model_nonlinear_fmu(tmp_path):
     """The flexible pendulum (an MX graph) as a nonlinear FMU: valid, and at rest at its penalty equilibrium."""
     from linexport.models import flexible_pendulum

@@ -8,7 +8,9 @@ equilibrium, the response to a small step is compared with the UCS linearization
 independent integration): their difference must fall as the step squared.
 """
 
+import json
 import warnings
+import zipfile
 
 import control as ct
 import numpy as np
@@ -16,19 +18,19 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 
 import linexport as lx
-from linexport.export.fmu import DEFAULT_STOP_TIME, penalty_tolerance
+from linexport.export.fmu import AUTO_ALPHA_STEP, DEFAULT_STOP_TIME, penalty_tolerance
 from linexport.models import resolve
 
 #: Gallery models whose nonlinear FMU is exported: their structure (the flexible pendulum small), penalty
-#: options (the flexible pendulum at alpha = 1e7: at "auto" its export is refused, see test_refused_exports)
-#: and excitation: the input step [N, N m] or the initial speed [m/s] (the flexible pendulum's links weigh
-#: 424 kg each).
+#: options (all at alpha="auto": the rigid models keep the linearization's alpha, the flexible pendulum's is
+#: lowered from 1.4e9 to 4.5e7, see test_auto_alpha_is_lowered_just_far_enough) and excitation: the input
+#: step [N, N m] or the initial speed [m/s] (the flexible pendulum's links weigh 424 kg each).
 EXPORTED = {
     "fourbar": ({"N": 1}, {}, 0.1), "pendulum": ({}, {}, 0.1), "slider_crank": ({}, {}, 0.1),
     "cartpole": ({}, {}, 0.1), "ziegler": ({}, {}, 0.1), "bricard": ({}, {}, 0.1), "flyball": ({}, {}, 0.1),
-    "flexible_pendulum": ({"n_p": 2}, {"alpha": 1e7}, 100.0),
+    "flexible_pendulum": ({"n_p": 2}, {}, 100.0),
 }
-SLOW = {"bricard", "flyball", "flexible_pendulum"}  # exports of 4-9 s, and the flexible pendulum's 3-6 s run
+SLOW = {"bricard", "flyball", "flexible_pendulum"}  # exports of 4-9 s, and the flexible pendulum's 6-7 s run
 
 
 def build(name, structure):
@@ -45,6 +47,26 @@ def rest_bound(md, y0: float, n_states: int) -> float:
     """
     tol = float(md.defaultExperiment.tolerance)
     return 50 * np.sqrt(n_states) * tol * (abs(y0) + 1)
+
+
+def annotation(path) -> dict:
+    """The FMU's org.linexport annotation (JSON), read from its modelDescription.xml."""
+    import xml.etree.ElementTree as ET
+
+    with zipfile.ZipFile(path) as fmu:
+        root = ET.fromstring(fmu.read("modelDescription.xml"))
+    return json.loads(root.find("Annotations/Annotation[@type='org.linexport']").text)
+
+
+def rounding_and_penalty_error(mech, op, alpha):
+    """eps cond(M_p) and 1/R at alpha, from the UCS linearization (its own penalty equilibrium, its M_p and
+    Φ_q), not from the exporter: M = M_p − α Φ_qᵀΦ_q, R = α max|Φ_q|² / max|M|."""
+    with warnings.catch_warnings():  # a penalty mass far above M is noted; that is what is measured here
+        warnings.simplefilter("ignore", lx.AccuracyWarning)
+        terms = lx.linearize(mech, op, "ucs", eigs=None, alpha=alpha).terms
+    M_p, G = terms.M.toarray(), terms.Phi_q.toarray()
+    M = M_p - alpha * G.T @ G
+    return np.finfo(float).eps * np.linalg.cond(M_p), np.abs(M).max() / (alpha * np.abs(G).max() ** 2)
 
 
 def excitation(mech, op, size):
@@ -110,6 +132,36 @@ def test_tolerance_is_the_rounding_of_the_accelerations(fmus):
         assert noise <= float(md.defaultExperiment.tolerance) <= 2 * noise  # one digit, rounded up
 
 
+@pytest.mark.slow
+def test_auto_alpha_is_lowered_just_far_enough(fmus):
+    """The flexible pendulum (n_p = 2) at alpha="auto": the FMU records an alpha below the linearization's,
+    by a whole number of steps of sqrt(10), at which the rounding of its accelerations is within the penalty
+    error, while one step up it is not (each measured here on the UCS linearization at that alpha)."""
+    mech, op, path, md = fmus("flexible_pendulum")
+    record = annotation(path)
+    alpha, choice = record["penalty"]["alpha"], record["alpha_choice"]
+    alpha0 = lx.UCSOptions().resolved(mech, op).alpha  # the linearization's alpha="auto"
+    assert choice["rule"] == "auto-lowered" and choice["alpha"] == alpha
+    assert choice["alpha_linearization"] == pytest.approx(alpha0, rel=1e-12)
+    steps = np.log(alpha0 / alpha) / np.log(AUTO_ALPHA_STEP)
+    assert steps == pytest.approx(round(steps), abs=1e-9) and round(steps) >= 1  # measured: 3 (1.4e9 -> 4.5e7)
+    rounding, error = rounding_and_penalty_error(mech, op, alpha)
+    assert rounding <= error  # the rule: measured 2.2e-6 <= 3.2e-6
+    above = rounding_and_penalty_error(mech, op, alpha * AUTO_ALPHA_STEP)
+    assert above[0] > above[1]  # one step up it could not be carried: 7.1e-6 > 1e-6
+    tolerance = float(md.defaultExperiment.tolerance)
+    assert rounding <= tolerance <= 2 * rounding and choice["tolerance"] == tolerance  # 3e-6
+    assert "lowered" in md.description and f"alpha={alpha:g}" in md.description
+
+
+def test_rigid_models_keep_the_linearizations_alpha(fmus):
+    for name in ("fourbar", "pendulum", "cartpole"):
+        mech, op, path, md = fmus(name)
+        record = annotation(path)
+        assert record["alpha_choice"]["rule"] == "auto"
+        assert record["penalty"]["alpha"] == pytest.approx(lx.UCSOptions().resolved(mech, op).alpha, rel=1e-12)
+
+
 @pytest.mark.parametrize("name, size", [("fourbar", 0.1), ("slider_crank", 0.4)])  # responses 0.025, 0.004 rad
 def test_small_step_matches_the_linearization_quadratically(fmus, name, size):
     """Nonlinear minus linear response to a step of size eps is O(eps²): halving eps quarters it.  The
@@ -133,13 +185,15 @@ def test_small_step_matches_the_linearization_quadratically(fmus, name, size):
 def test_refused_exports(tmp_path):
     """No nonlinear FMU where no tolerance can work: linexport's own errors, each saying why.
 
-    The flexible pendulum at alpha = "auto" (1.4e9): eps cond(M_p) = 7e-5 exceeds its penalty error 1e-7
-    (at tolerances of 1e-6 to 1e-9 it drifted 2e-7 to 4e-4 m at rest, in up to 24 000 steps).  Andrews'
-    mechanism: up to alpha = 1e8 its penalty formulation has no equilibrium near the constrained one, and at
-    1e10, where it has, eps cond(M_p) = 7.5e-5 against a penalty error of 5e-12."""
+    The flexible pendulum at an explicit alpha of 1.4e9 (the linearization's "auto"): eps cond(M_p) = 7e-5
+    exceeds its penalty error 1e-7 (at tolerances of 1e-6 to 1e-9 it drifted 2e-7 to 4e-4 m at rest, in up
+    to 24 000 steps); an explicit alpha is not lowered.  Andrews' mechanism: up to alpha = 1e8 its penalty
+    formulation has no equilibrium near the constrained one (its "auto" is 4.7e5), and at 1e10, where it
+    has, eps cond(M_p) = 7.5e-5 against a penalty error of 5e-12."""
     flexible = build("flexible_pendulum", {"n_p": 2})
+    alpha0 = lx.UCSOptions().resolved(flexible, lx.static_equilibrium(flexible)).alpha
     with pytest.raises(lx.ExportError, match="more than the penalty formulation's own error"):
-        lx.export_nonlinear_fmu(flexible, tmp_path / "flexible.fmu")
+        lx.export_nonlinear_fmu(flexible, tmp_path / "flexible.fmu", alpha=alpha0)
     andrews = build("andrews", {})
     with pytest.raises(lx.ConvergenceError, match="penalty equilibrium"):
         lx.export_nonlinear_fmu(andrews, tmp_path / "andrews.fmu")
