@@ -112,7 +112,7 @@ def _linexport_rows(N: int, repeats: int) -> list[dict]:
             ms = 1e3 * _median_time(run, repeats)
             with threadpool_limits(1):
                 ms1 = 1e3 * _median_time(run, repeats)
-            lin = linearize(mech, point, meth, **opts)
+            lin = linearize(mech, point, meth, bounds=True, **opts)
         except LinexportError as exc:
             rows.append({"N": N, "case": name, "kind": "linexport", "error_message": str(exc)})
             continue
@@ -167,7 +167,7 @@ def scaling_case(model: str, size: int) -> dict:
     for meth in METHODS:
         t0 = time.perf_counter()
         try:
-            lin = linearize(mech, op, meth, eigs=eigs)
+            lin = linearize(mech, op, meth, eigs=eigs, bounds=True)
         except LinexportError as exc:
             out["methods"][meth] = {"error_message": str(exc), "seconds": time.perf_counter() - t0}
             continue

@@ -160,7 +160,7 @@ def _linearize(args) -> dict:
     }
     for meth in chosen:
         bar.set_postfix_str(meth)
-        lin = linearize(mech, op, meth, eigs="all" if args.eigs is None else args.eigs, sigma=args.sigma,
+        lin = linearize(mech, op, meth, eigs="all" if args.eigs is None else args.eigs, sigma=args.sigma, bounds=True,
                         **_method_options(meth, given))
         lop = lin.operating_point
         verdict = stability_verdict(lin.eigenvalues(), lin.eigenvalue_bounds)

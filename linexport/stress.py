@@ -145,7 +145,7 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
                 "failures": 0}
     lins = {}
     for meth in ("mcs", "rcs", "ucs"):
-        lins[meth], err, sec = _timed(lambda: linearize(mech, op, meth, eigs=eigs))
+        lins[meth], err, sec = _timed(lambda: linearize(mech, op, meth, eigs=eigs, bounds=True))
         step(f"methods: {meth}")
         if lins[meth] is None:
             rows.append(_row("methods", f"{meth}: {err}", math.nan, math.nan, None, sec))
@@ -158,7 +158,7 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
     if ref is not None and lins.get("ucs") is not None and mech.m:
         auto = float(lins["ucs"].options["alpha"])
         for factor in (1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3):
-            lin, err, sec = _timed(lambda: linearize(mech, op, "ucs", eigs=eigs, alpha=auto * factor))
+            lin, err, sec = _timed(lambda: linearize(mech, op, "ucs", eigs=eigs, alpha=auto * factor, bounds=True))
             step(f"alpha x{factor:g}")
             if lin is None:
                 rows.append(_row("alpha", f"alpha = {auto * factor:.3g}: {err}", math.nan, math.nan, None, sec))
@@ -173,7 +173,7 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
             if op2 is None or ref is None:
                 rows.append(_row("redundant", f"{meth}: {err2}", math.nan, math.nan, None, sec))
                 continue
-            lin, err, sec = _timed(lambda: linearize(twice, op2, meth, eigs=eigs))
+            lin, err, sec = _timed(lambda: linearize(twice, op2, meth, eigs=eigs, bounds=True))
             if lin is None:
                 rows.append(_row("redundant", f"{meth}: {err}", math.nan, math.nan, None, sec))
                 continue
@@ -185,7 +185,7 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
         import dataclasses
 
         moved = dataclasses.replace(op, q=op.q + op.correction)
-        lin, err, sec = _timed(lambda: linearize(mech, moved, "mcs", eigs=eigs))
+        lin, err, sec = _timed(lambda: linearize(mech, moved, "mcs", eigs=eigs, bounds=True))
         if lin is None:
             rows.append(_row("perturbed", err, math.nan, math.nan, None, sec))
         else:
@@ -204,8 +204,8 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
         try:
             fuzzed = mech.with_parameters(**values)
             op_f = static_equilibrium(fuzzed, _guess(fuzzed))
-            a = linearize(fuzzed, op_f, "mcs", eigs=eigs)
-            b = linearize(fuzzed, op_f, "rcs", eigs=eigs)
+            a = linearize(fuzzed, op_f, "mcs", eigs=eigs, bounds=True)
+            b = linearize(fuzzed, op_f, "rcs", eigs=eigs, bounds=True)
             gap, bound, ok = _agreement(b, a)
             rows.append(_row("fuzz", detail, gap, bound, ok, 0.0))
         except LinexportError as exc:
@@ -216,7 +216,7 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
 
         for t in (1e-3, 1e-5, 1e-7, 1e-8):
             base = fourbar.build(N=1, k=0.0, gx=9.81 * math.cos(t), gy=9.81 * math.sin(t), phi_guess=0.1)
-            lin, err, sec = _timed(lambda: linearize(base, static_equilibrium(base), "mcs"))
+            lin, err, sec = _timed(lambda: linearize(base, static_equilibrium(base), "mcs", bounds=True))
             step(f"singular, t = {t:g}")
             if lin is None:
                 rows.append(_row("singular", f"N = 1, tilt {t:g}: {err}", math.nan, math.nan, None, sec))
@@ -235,7 +235,8 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
             for meth in ("mcs", "rcs"):
                 guess = op.q / unit
                 guess[mech.index("phi")] = op.q[mech.index("phi")]  # an angle keeps its unit
-                lin, err, sec = _timed(lambda: linearize(scaled, static_equilibrium(scaled, guess), meth, eigs=eigs))
+                lin, err, sec = _timed(lambda: linearize(scaled, static_equilibrium(scaled, guess), meth, eigs=eigs,
+                                                         bounds=True))
                 if lin is None:
                     rows.append(_row("units", f"{meth.upper()}, lengths in {'mm' if unit < 1 else 'km'}: {err}",
                                      math.nan, math.nan,
@@ -256,7 +257,7 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
         barred, err, sec = _timed(lambda: _redundant(mech, ca.sumsqr(middle) - l**2))
         op3, err, _ = _timed(lambda: static_equilibrium(barred, op.q)) if barred is not None else (None, err, 0)
         for meth in ("mcs", "rcs", "ucs"):
-            lin, err2, sec = _timed(lambda: linearize(barred, op3, meth, eigs=eigs)) if op3 is not None \
+            lin, err2, sec = _timed(lambda: linearize(barred, op3, meth, eigs=eigs, bounds=True)) if op3 is not None \
                 else (None, err, 0.0)
             if lin is None or lins.get(meth) is None:
                 rows.append(_row("bar", f"{meth}: {err2}", math.nan, math.nan, None, sec))
@@ -273,7 +274,7 @@ def _stress(mech: Mechanism, samples: int, seed: int, show_progress: bool, large
         try:
             big = models.build(mech.name, **{key: size})
             op_b = static_equilibrium(big)
-            a, b = linearize(big, op_b, "mcs", eigs=k), linearize(big, op_b, "rcs", eigs=k)
+            a, b = linearize(big, op_b, "mcs", eigs=k, bounds=True), linearize(big, op_b, "rcs", eigs=k, bounds=True)
             gap, bound, ok = _agreement(b, a)
             rows.append(_row("large", f"{key} = {size} (n = {big.n}): RCS vs MCS, {k} modes", gap, bound, ok,
                              time.perf_counter() - t0))

@@ -97,6 +97,7 @@ def test_table5_pattern(p50):
     assert d_re == pytest.approx(TABLE5_UCS[0], rel=0.1) and d_im == pytest.approx(TABLE5_UCS[1], rel=0.1)
 
 
+@pytest.mark.uses_bounds
 def test_partial_equals_full_spectrum(p50):
     """eigs=k (sparse shift-invert) gives the k lowest modes of the full QZ spectrum within their error bounds;
     spurious ones excluded."""

@@ -19,6 +19,8 @@ import linexport as lx
 from linexport import multibody as mb
 from linexport.models import andrews, bricard, cartpole, flyball, fourbar, pendulum, slider_crank
 
+pytestmark = pytest.mark.uses_bounds  # reads the error bounds (tests/conftest.py)
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DATA = pathlib.Path(__file__).resolve().parent / "data"  # reference data and its provenance: data/README.md
 A01 = DATA / "A01_reference_P1.txt"

@@ -8,6 +8,8 @@ import linexport as lx
 from closed_forms import fourbar as closed_form
 from linexport.models import flexible_pendulum, fourbar
 
+pytestmark = pytest.mark.uses_bounds  # reads the error bounds (tests/conftest.py)
+
 CASES = {
     # (model, eigs): {method: the automatic choice}
     ("fourbar5", "all"): {"mcs": "eigh", "rcs": "qz", "ucs": "qz"},

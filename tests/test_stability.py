@@ -46,6 +46,7 @@ def test_bad_input(eigenvalues, bounds, match):
 
 @pytest.mark.parametrize("params, kind", [({"N": 2, "c": 1.0}, "stable"), ({"N": 2}, "marginally stable"),
                                           ({"N": 1, "k": 0.0, "gx": 9.81, "gy": 0.0}, "unstable")])
+@pytest.mark.uses_bounds
 def test_the_command_line_says_what_the_library_says(capsys, params, kind):
     mech = fourbar.build(**params)
     lin = lx.linearize(mech, lx.static_equilibrium(mech), "mcs")
