@@ -223,3 +223,40 @@ def test_penalty_tolerance_sparse_route(monkeypatch):
     monkeypatch.setattr("linexport.matrices.use_dense", lambda size: False)
     tol, kappa = penalty_tolerance(M, penalty_error=1e-7)
     assert tol == dense[0] and kappa == pytest.approx(dense[1], rel=1e-8)
+
+
+@pytest.mark.slow
+def test_damped_flexible_pendulum_follows_a_torque_step(tmp_path):
+    """The flexible pendulum at n_p = 10 with Rayleigh damping beta = 1e-3 s finishes its DefaultExperiment
+    under a 100 N m step, and its final tip deflection is the constrained linearization's (MCS).
+
+    Undamped (beta = 0) its structural modes up to 7.2e3 rad/s make CVode run out of steps at t = 4e-3 s;
+    measured at beta = 1e-4, 3e-4 and 5e-4 it still stops within 1e-3 s.  beta = 1e-3 overdamps the
+    7.2e3 rad/s mode (zeta = beta w / 2 = 3.6) and gives the bending modes at 9.4 and 22.4 rad/s zeta = 0.013;
+    the two swing modes (1.3, 3.5 rad/s) keep zeta <= 1.5e-4, so after 10 s the response still oscillates
+    and the static deflection (dcgain: 5e-12 m; link 2 hangs free from its hinge) is no reference: the
+    linearization's step response at the same times is.  Measured: alpha = 1.41e6 (penalty error 1e-4),
+    tolerance 3e-5, export 24-32 s, simulation 41-93 s (machine load); tip deflection up to 8e-3 m, final
+    -2.40e-3 m against -2.63e-3 m.
+
+    The bound, 30 tol = 9e-4 m: the penalty error (1e-4 relative, 1.4e-5 m between the UCS linearization
+    at this alpha and MCS over the run) is negligible; the integration error is not.  CVode admits a local
+    error of tol (|y| + 1) = tol per step (|y| << 1 m, nominal 1), and the bending modes carry it for
+    1/(zeta w) = 3-8 s: measured by the change from tolerance 1e-4 to 3e-5, 4e-4 m = 13 tol at 10 s and
+    21 tol at most over the run; plus the nonlinearity of the step (it scales as tau^2 on y_tip).  The total
+    measured at 10 s is 2.3e-4 m; the bound is 1/2.9 of the 2.6e-3 m of the response, which an FMU that did
+    not deflect would miss."""
+    mech = resolve("flexible_pendulum").build(n_p=10, beta=1e-3)
+    op = lx.static_equilibrium(mech)
+    path = lx.export_nonlinear_fmu(mech, tmp_path / "flexible_pendulum_10.fmu", op=op)
+    tol = float(read_model_description(str(path)).defaultExperiment.tolerance)
+    assert tol <= annotation(path)["alpha_choice"]["penalty_error"]  # measured 3e-5 <= 1e-4 at alpha = 1.41e6
+    tau, out = EXPORTED["flexible_pendulum"][2], "tip_deflection"
+    res = simulate_fmu(str(path), output=[out], **excitation(mech, op, tau))  # the DefaultExperiment
+    assert res["time"][-1] == pytest.approx(DEFAULT_STOP_TIME) and np.isfinite(res[out]).all()
+    lin = lx.linearize(mech, op, "mcs", eigs=None)
+    ref = np.ravel(ct.forced_response(lin.to_statespace([out]), T=res["time"],
+                                      U=np.full(res["time"].size, tau)).outputs)
+    y = res[out] - float(lin.y0[lin.outputs.index(out)])  # deviation from the constrained equilibrium
+    assert abs(ref[-1]) > 2 * 30 * tol  # the response at 10 s, 2.6e-3 m: 2.9 times the bound
+    assert abs(y[-1] - ref[-1]) <= 30 * tol  # measured 2.3e-4 m
