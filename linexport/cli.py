@@ -205,8 +205,8 @@ def _export(args) -> tuple[str, list]:
             raise MethodError(f"--nonlinear takes the penalty options alpha, xi, omega; received {', '.join(unknown)}")
         from .export import export_nonlinear_fmu
 
-        return str(export_nonlinear_fmu(mech, path, op=op, overwrite=args.overwrite,
-                                        **_method_options("ucs", {k: v for k, v in given.items()
+        return str(export_nonlinear_fmu(mech, path, op=op, overwrite=args.overwrite, fmi_version=args.fmi_version,
+                                        kind=args.fmu_kind, **_method_options("ucs", {k: v for k, v in given.items()
                                                                   if k in ("alpha", "xi", "omega")}))), []
     method = args.method or "mcs"
     lin = linearize(mech, op, method, eigs=None, **_method_options(method, given))
@@ -226,9 +226,12 @@ def _export(args) -> tuple[str, list]:
     if path.suffix.lower() == ".fmu":
         from .export import export_fmu
 
-        return str(export_fmu(system, path, overwrite=args.overwrite, absolute=args.absolute)), notes
+        return str(export_fmu(system, path, overwrite=args.overwrite, absolute=args.absolute,
+                              fmi_version=args.fmi_version, kind=args.fmu_kind)), notes
     if args.absolute:
         raise MethodError("--absolute applies to FMU export only")
+    if args.fmi_version != 2 or args.fmu_kind != "both":
+        raise MethodError("--fmi-version and --fmu-kind apply to FMU export only")
     return str(export(system, path, overwrite=args.overwrite)), notes
 
 
@@ -398,12 +401,14 @@ def _parser() -> argparse.ArgumentParser:
 
     ep = sub.add_parser(
         "export", formatter_class=_Help,
-        help="linearize a model and write it as .mat, .npz or an FMI 3.0 FMU",
+        help="linearize a model and write it as .mat, .npz or an FMU (FMI 2.0 or 3.0)",
         description="Linearize a model and write the plant (state space, descriptor, modal ROM or "
-                    "discretised) to .mat or .npz, or as an FMI 3.0 model-exchange FMU; --nonlinear writes the "
-                    "nonlinear mechanism (the penalty ODE of Eq. 12) as an FMU.",
+                    "discretised) to .mat or .npz, or as an FMU (FMI 2.0 or 3.0, model exchange and "
+                    "co-simulation); --nonlinear writes the nonlinear mechanism (the penalty ODE of Eq. 12) as "
+                    "an FMU.",
         epilog=_examples("linexport export fourbar -p N=5 --method rcs -o plant.mat",
                          "linexport export fourbar -p N=5 --method mcs -o fourbar_lin.fmu",
+                         "linexport export fourbar -p N=5 --method mcs --fmi-version 3 --fmu-kind cs -o fourbar_cs.fmu",
                          "linexport export fourbar -p N=5 --nonlinear -O alpha=1e6 -o fourbar.fmu"))
     model_options(ep, None, methods(), "linearization method (default mcs; with --nonlinear only ucs, the "
                                        "equations the nonlinear FMU integrates)")
@@ -411,6 +416,11 @@ def _parser() -> argparse.ArgumentParser:
     ep.add_argument("--format", choices=("mat", "npz", "fmu"), help="file format (default: from the file name)")
     ep.add_argument("--nonlinear", action="store_true",
                     help="FMU of the nonlinear mechanism (penalty ODE of Eq. 12) instead of its linearization")
+    ep.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                    help="FMU: FMI 2.0 (read by most importers) or 3.0")
+    ep.add_argument("--fmu-kind", choices=("me", "cs", "both"), default="both",
+                    help="FMU: model exchange (the importer integrates), co-simulation (the FMU steps: zero-order "
+                         "hold for a linear plant, Radau IIA for --nonlinear) or both in one FMU")
     ep.add_argument("--absolute", action="store_true",
                     help="FMU: absolute inputs and outputs (u0 + du, y0 + dy) instead of deviations")
     ep.add_argument("--outputs", metavar="NAMES", help="comma-separated output names (default: the model's)")

@@ -1,4 +1,5 @@
-"""FMI 3.0 FMUs of linear plants: built by CasADi, validated and simulated by FMPy."""
+"""FMUs of linear plants and of the nonlinear mechanism: validated and simulated by FMPy (model exchange with
+CVode unless a test says otherwise; tests/test_fmi.py runs the importer matrix)."""
 
 import os
 import tempfile
@@ -12,7 +13,7 @@ from fmpy.validation import validate_fmu
 import linexport as lx
 from linexport.cli import main
 from linexport.export import export_fmu
-from linexport.export.fmu import sanitize_identifier
+from linexport.export.fmi import sanitize_identifier
 from linexport.models import fourbar
 
 
@@ -202,7 +203,7 @@ def test_fmu_penalty_rule(monkeypatch):
     import json
     import sys
 
-    from linexport.export.fmu import AUTO_ALPHA_STEP, fmu_penalty
+    from linexport.export.fmu_penalty import AUTO_ALPHA_STEP, fmu_penalty
     from linexport.models import flexible_pendulum
 
     rigid = fourbar.build(N=1)
@@ -227,7 +228,7 @@ def test_fmu_penalty_rule(monkeypatch):
     with pytest.raises(lx.ExportError, match="pass the constrained equilibrium"):
         fmu_penalty(mech, stiff)  # a penalty equilibrium fixes alpha, also for "auto"
     assert fmu_penalty(mech, lowered.operating_point).alpha == lowered.alpha
-    monkeypatch.setattr(sys.modules["linexport.export.fmu"], "AUTO_ALPHA_STEPS", 2)
+    monkeypatch.setattr(sys.modules["linexport.export.fmu_penalty"], "AUTO_ALPHA_STEPS", 2)
     with pytest.raises(lx.ExportError, match="lowered alpha 2 times by sqrt\\(10\\).*found none"):
         fmu_penalty(mech, op)
 

@@ -18,7 +18,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 
 import linexport as lx
-from linexport.export.fmu import AUTO_ALPHA_STEP, DEFAULT_STOP_TIME, penalty_tolerance
+from linexport.export.fmu_penalty import AUTO_ALPHA_STEP, DEFAULT_STOP_TIME, penalty_tolerance
 from linexport.models import resolve
 
 #: Gallery models whose nonlinear FMU is exported: their structure (the flexible pendulum small), penalty
@@ -50,12 +50,8 @@ def rest_bound(md, y0: float, n_states: int) -> float:
 
 
 def annotation(path) -> dict:
-    """The FMU's org.linexport annotation (JSON), read from its modelDescription.xml."""
-    import xml.etree.ElementTree as ET
-
-    with zipfile.ZipFile(path) as fmu:
-        root = ET.fromstring(fmu.read("modelDescription.xml"))
-    return json.loads(root.find("Annotations/Annotation[@type='org.linexport']").text)
+    """The FMU's org.linexport annotation (JSON)."""
+    return lx.export.read_annotation(path)
 
 
 def rounding_and_penalty_error(mech, op, alpha):

@@ -1,6 +1,8 @@
-"""Export of linear models to files: .mat, .npz and FMI 3.0 FMUs."""
+"""Export of linear models to files: .mat, .npz, and FMUs (FMI 2.0 and 3.0) of linear plants and mechanisms."""
 
 from .files import FORMAT, export, load, metadata
-from .fmu import export_fmu, export_nonlinear_fmu
+from .fmi import export_fmu, export_nonlinear_fmu, read_annotation
+from .fmu_penalty import fmu_penalty, penalty_tolerance
 
-__all__ = ["FORMAT", "export", "export_fmu", "export_nonlinear_fmu", "load", "metadata"]
+__all__ = ["FORMAT", "export", "export_fmu", "export_nonlinear_fmu", "fmu_penalty", "load", "metadata",
+           "penalty_tolerance", "read_annotation"]

@@ -106,7 +106,7 @@ def export(system, path, *, overwrite: bool = False) -> pathlib.Path:
     path = pathlib.Path(path)
     suffix = path.suffix.lower()
     if suffix == ".fmu":
-        from .fmu import export_fmu
+        from .fmi import export_fmu
 
         return export_fmu(system, path, overwrite=overwrite)
     if suffix not in (".mat", ".npz"):

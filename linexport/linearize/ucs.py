@@ -35,7 +35,7 @@ from ..equilibrium import penalty_equilibrium, static_equilibrium
 from ..errors import AccuracyWarning, MethodError, note
 from ..matrices import gram, solve, to_csc, to_dense
 from ..model import Mechanism
-from ..terms import first_order_terms, penalty_casadi_function, penalty_first_order_terms, penalty_function
+from ..terms import first_order_terms, penalty_first_order_terms, penalty_function, penalty_ode_function
 from .method import Method, MethodOptions, MethodTerms, check_number, register_method
 from .partition import independent_rows
 
@@ -275,8 +275,7 @@ def penalty_ode(mech: Mechanism, options: UCSOptions | None = None) -> ca.Functi
     names = ("q", "qd", "u", "p", "t")
     args = [ca.MX.sym(name, x.sparsity()) for name, x in zip(names, (g.q, g.qd, g.u, g.p, g.t))]
     q, qd, u, p, t = args
-    out = penalty_casadi_function(mech)(q, qd, ca.MX.zeros(mech.n), u, p, t, *pm)
-    H3_0, M_p = out[0], out[3]
+    H3_0, M_p = penalty_ode_function(mech)(q, qd, u, p, t, *pm)
     # SX's own solve is a symbolic QR without pivoting: on the four-bar's M_p (condition 3e7) its q'' was
     # 1.7e-6 off where a backward-stable solve is 1e-11 off, and CVode could not pass its error test at 1e-12
     return ca.Function("qdd", args, [-ca.solve(M_p, H3_0, "qr")], list(names), ["qdd"])
