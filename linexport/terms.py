@@ -41,7 +41,6 @@ __all__ = [
     "constraint_rates",
     "penalty_function",
     "penalty_ode_function",
-    "penalty_residual_function",
     "projected_function",
 ]
 
@@ -378,7 +377,11 @@ def penalty_function(mech: Mechanism) -> Evaluator:
 
 def _build_penalty_ode(graph) -> ca.Function:
     """H3 of Eq. 12 at q̈ = 0 and M_p = ∂H3/∂q̈ = M + Φ_qᵀΞΦ_q: all the penalty ODE needs (no Jacobian in q or
-    q̇, so that the derivatives an integrator or a directional derivative takes of it stay first order)."""
+    q̇, so that the derivatives an integrator or a directional derivative takes of it stay first order).
+
+    ``jac_penalty`` 0: a caller's Jacobian of it (the Newton matrix of the FMU's code-generated Radau step)
+    is its one Jacobian function, with shared subexpressions, not one directional sweep per colour (for the
+    flexible pendulum, n_p = 2, 2 MB of generated C instead of 16 MB)."""
     q, qd, u, p, t, _ = _symbols(graph)
     m = graph.phi.numel()
     S = graph.sym
@@ -391,30 +394,7 @@ def _build_penalty_ode(graph) -> ca.Function:
     H3 = ca.mtimes(graph.M, qdd) + ca.mtimes(phi_q.T, lam) - graph.f
     H3_0 = ca.substitute(H3, qdd, S.zeros(q.numel()))
     return ca.Function("penalty_ode_terms", [q, qd, u, p, t, Xi, Theta, Omega], [H3_0, jacobian(H3, qdd)],
-                       ["q", "qd", "u", "p", "t", "Xi", "Theta", "Omega"], ["H3_0", "M_p"])
-
-
-def _build_penalty_residual(graph) -> ca.Function:
-    """H3 of Eq. 12 alone, a function of (q, q̇, q̈): the residual of the penalty ODE in implicit form."""
-    q, qd, u, p, t, _ = _symbols(graph)
-    m = graph.phi.numel()
-    S = graph.sym
-    qdd = S.sym("qdd", q.numel())
-    Xi, Theta, Omega = S.sym("Xi", m), S.sym("Theta", m), S.sym("Omega", m)
-    phi_dot = _time_derivative(graph.phi, q, qd, t)
-    phi_ddot = _time_derivative(phi_dot, q, qd, t, qdd=qdd, vel=qd)
-    lam = Xi * (phi_ddot + Theta * phi_dot + Omega * graph.phi)
-    H3 = ca.mtimes(graph.M, qdd) + ca.mtimes(jacobian(graph.phi, q).T, lam) - graph.f
-    # jac_penalty 0: a caller's derivatives of H3 (the Newton matrix of an implicit integrator) use its one
-    # Jacobian function, (K_p, C_p, M_p, ...) with shared subexpressions, not one directional sweep per
-    # colour of that matrix (megabytes of generated C for a flexible body)
-    return ca.Function("penalty_residual", [q, qd, qdd, u, p, t, Xi, Theta, Omega], [H3],
-                       ["q", "qd", "qdd", "u", "p", "t", "Xi", "Theta", "Omega"], ["H3"], {"jac_penalty": 0})
-
-
-def penalty_residual_function(mech: Mechanism) -> ca.Function:
-    """The symbolic CasADi Function (q, q̇, q̈, u, p, t, Ξ, Θ, Ω) -> H3 of Eq. 12 (zero along a motion)."""
-    return _cached(mech, ("penalty_residual",), _build_penalty_residual, ("H3",)).fun
+                       ["q", "qd", "u", "p", "t", "Xi", "Theta", "Omega"], ["H3_0", "M_p"], {"jac_penalty": 0})
 
 
 def penalty_ode_function(mech: Mechanism) -> ca.Function:

@@ -174,11 +174,7 @@ def export_nonlinear_fmu(mech, path, *, op=None, fmi_version: int = 2, kind: str
                   "penalty": {"alpha": opts.alpha, "xi": opts.xi, "omega": opts.omega},
                   "q0": np.asarray(op_p.q).tolist(), "tolerance": tolerance, "cond_M_p": kappa,
                   "alpha_choice": choice.annotation()}
-    from ...terms import penalty_residual_function
-
-    pm, H3 = opts.matrices(mech.m), penalty_residual_function(mech)
-    model = nonlinear_model(mech, lambda q, qd, u, p: acc(q, qd, u, p, 0.0),
-                            lambda q, qd, qdd, u, p: H3(q, qd, qdd, u, p, 0.0, *pm), op_p, tolerance, name=name,
+    model = nonlinear_model(mech, lambda q, qd, u, p: acc(q, qd, u, p, 0.0), op_p, tolerance, name=name,
                             description=description, annotation=annotation)
     return write_fmu(model, path, fmi_version, kind)
 

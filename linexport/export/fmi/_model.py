@@ -200,25 +200,24 @@ def _rename(f, name):
 #: Options of the Radau IIA step CasADi generates for a nonlinear FMU's co-simulation: one finite element of
 #: three Radau points (order 5, stiffly accurate, L-stable: the penalty ODE is stiff by design), the
 #: collocation equations solved by CasADi's code-generable Newton method (``fast_newton``, exact Jacobian)
-#: as an MX graph (``simplify``), so that the whole step is C code with no plug-in.  Newton stops at a step
-#: below 1e-13 or after 8 iterations (it converges quadratically from the previous state; its last
-#: iterates stall at the rounding of q̈, eps cond(M_p) relative, which no absolute test can see), and the
-#: step is kept: the step-doubling error test of the C layer decides whether it is accurate.
+#: as an MX graph (``simplify``), so that the whole step is C code with no plug-in.  Newton stops at a
+#: residual or step below 1e-14 or after 12 iterations, and the step is kept (its last iterates may stall at
+#: the rounding of the accelerations, eps cond(M_p) relative): the step-doubling error test of the C layer
+#: decides whether the step is accurate.
 RADAU_OPTIONS = {"simplify": True, "rootfinder": "fast_newton", "number_of_finite_elements": 1,
                  "interpolation_order": 3, "collocation_scheme": "radau",
-                 "rootfinder_options": {"abstol": 1e-13, "abstolStep": 1e-13, "max_iter": 8,
+                 "rootfinder_options": {"abstol": 1e-14, "abstolStep": 1e-14, "max_iter": 12,
                                         "error_on_fail": False}}
 
 
-def nonlinear_model(mech, acc, residual, op_p, tolerance: float, *, name: str | None, description: str,
+def nonlinear_model(mech, acc, op_p, tolerance: float, *, name: str | None, description: str,
                     annotation: dict) -> FMUModel:
-    """The FMUModel of the penalty ODE of ``mech``, starting at rest at ``op_p``.
+    """The FMUModel of the penalty ODE ``acc(q, q̇, u, p) -> q̈`` of ``mech``, starting at rest at ``op_p``.
 
-    ``acc(q, q̇, u, p) -> q̈`` is the explicit ODE (model exchange, directional derivatives);
-    ``residual(q, q̇, q̈, u, p) -> H3`` the same equations in implicit form, M_p q̈ + H3(q̈ = 0) = 0, which
-    the co-simulation's Radau step solves with q̈ as an algebraic variable: its Newton matrix then holds
-    ∂H3/∂(q, q̇, q̈) = (K_p, C_p, M_p), first derivatives, where the explicit form would differentiate the
-    solve M_p⁻¹ H3 and so M_p itself (second derivatives: 16 MB of C for the flexible pendulum, n_p = 2).
+    The Radau step integrates the explicit ODE (x = (q, q̇)).  The implicit form, with q̈ algebraic and
+    H3 = 0 as its equation, was tried: its Newton matrix mixes rows of the penalty's scale (α) with rows of
+    order h, and the unpivoted QR of CasADi's Newton solver lost the step at small h (step-doubling
+    estimates of 1e3 tolerances at h = 1e-4 s where h = 7e-4 s gave 1e-9, on the cart-pole).
     """
     import casadi as ca
 
@@ -240,15 +239,14 @@ def nonlinear_model(mech, acc, residual, op_p, tolerance: float, *, name: str | 
     q, qd = x[:n], x[n:]
     xdot = ca.vertcat(qd, acc(q, qd, u, p))  # autonomous (checked by the caller)
     y = h_out(q, qd, u, p, 0.0)
-    h, z = ca.MX.sym("h"), ca.MX.sym("qdd", n)
-    # time scaled to [0, 1]: the step h is a parameter; q̈ is algebraic (index 1: M_p is regular)
-    dae = {"x": x, "z": z, "p": ca.vertcat(u, p, h), "ode": h * ca.vertcat(qd, z), "alg": residual(q, qd, z, u, p)}
+    h = ca.MX.sym("h")
+    dae = {"x": x, "p": ca.vertcat(u, p, h), "ode": h * xdot}  # time scaled to [0, 1]: the step is a parameter
     try:
         radau = ca.integrator("radau", "collocation", dae, 0.0, 1.0, RADAU_OPTIONS)
     except RuntimeError as exc:
         raise ExportError(f"nonlinear FMU export: CasADi's collocation integrator failed "
                           f"({str(exc).strip().splitlines()[-1]})") from None
-    step = ca.Function("step", [x, u, p, h], [radau(x0=x, z0=ca.MX.zeros(n), p=ca.vertcat(u, p, h))["xf"]],
+    step = ca.Function("step", [x, u, p, h], [radau(x0=x, p=ca.vertcat(u, p, h))["xf"]],
                        ["x", "u", "p", "h"], ["xf"])
     funcs = _functions(x, u, p, xdot, y, step)
     source = _digest_source(funcs, variables, {"kind": "nonlinear", "tolerance": tolerance})
