@@ -23,6 +23,7 @@ import numpy as np
 from fmpy import read_model_description, simulate_fmu
 
 import linexport as lx
+from linexport.export import fmu_penalty
 from linexport.models import cartpole, fourbar
 
 STOP = 2.0
@@ -30,7 +31,7 @@ STOP = 2.0
 
 def nonlinear_reference(mech, op, T, u, h=None):
     """python-control's simulation of the penalty ODE the nonlinear FMU integrates (h: its Euler map)."""
-    choice = lx.export.fmu_penalty(mech, op)
+    choice = fmu_penalty(mech, op)
     acc, n, p = lx.penalty_ode(mech, choice.options), mech.n, mech.parameter_values
     x0 = np.concatenate([choice.operating_point.q, np.zeros(n)])
 

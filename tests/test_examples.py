@@ -49,3 +49,14 @@ def test_kalman_flexible_pendulum(tmp_path):
     assert res["late"] < 0.1 * res["early"]  # shrinks
     assert res["late"] < 0.15 * res["rms"]  # small against the deflection itself
     assert res["late"] < 2.0 * res["predicted"]  # near what the Riccati solution predicts
+
+
+def test_fmu_importers(tmp_path):
+    """The README's importer table: every FMPy way of running every FMU, within 1e-8 of python-control (the
+    co-simulation of a linear plant, which steps exactly, within 1e-12)."""
+    rows = load("fmu_importers").main(["--out", str(tmp_path)])
+    assert len(rows) == 6
+    for (label, version), errors in rows.items():
+        assert max(errors.values()) < 1e-8, (label, version, errors)
+        if "linear" in label and "nonlinear" not in label or "cart-pole" in label:
+            assert errors["zoh"] < 1e-12

@@ -447,3 +447,35 @@ def test_bad_options(cases, tmp_path):
         lx.export_fmu(c.sys, tmp_path / "x.fmu", kind="hybrid")
     assert not (tmp_path / "x.fmu").exists()
     assert pathlib.Path(c.fmus[2]).is_file()
+
+
+def _with_inputs():
+    import linexport.models as gallery
+
+    return [name for name in gallery.available() if gallery.build(name).inputs]
+
+
+@pytest.mark.parametrize("name", _with_inputs())
+def test_every_gallery_model_exports_both_versions_and_kinds(name, tmp_path):
+    """`linexport export MODEL -o X.fmu` at the gallery defaults (the models with inputs: a StateSpace needs
+    one): a linear FMU for FMI 2.0 and 3.0 with both interfaces, valid, whose co-simulation steps as
+    c2d(sys, 0.1, 'zoh') from a unit state, to 1e-12 or, for an ill-scaled A, to 100 eps |A h|_1: the
+    exponential's relative condition number is at least |A h| (Van Loan 1977), so two stable algorithms
+    (SciPy's and the FMU's) may differ by that much (the flexible pendulum, |A h|_1 = 4e12)."""
+    import linexport.models as gallery
+
+    mech = gallery.build(name)
+    sys_ = _linear(mech, lx.static_equilibrium(mech))
+    x0 = np.ones(sys_.nstates)
+    d = ct.c2d(sys_, 0.1, "zoh")
+    for version in VERSIONS:
+        path = lx.export_fmu(sys_, tmp_path / f"{name}{version}.fmu", fmi_version=version)
+        assert validate_fmu(str(path)) == []
+        s = Slave(path)
+        states = [v.name for v in s.md.modelVariables if v.causality == "local" and not v.name.startswith("der(")]
+        s.set(dict(zip(states, x0)))
+        s.start()
+        s.step(0.0, 0.1)
+        tol = max(1e-12, 100 * np.finfo(float).eps * 0.1 * np.linalg.norm(sys_.A, 1))
+        assert relative(s.get(states), d.A @ x0) < tol
+        s.close()

@@ -51,7 +51,9 @@ def rest_bound(md, y0: float, n_states: int) -> float:
 
 def annotation(path) -> dict:
     """The FMU's org.linexport annotation (JSON)."""
-    return lx.export.read_annotation(path)
+    from linexport.export import read_annotation
+
+    return read_annotation(path)
 
 
 def rounding_and_penalty_error(mech, op, alpha):

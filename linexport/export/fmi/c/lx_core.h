@@ -400,7 +400,7 @@ static int lx_expm(int n, const double *a, double *e, double *w) {
     double *as = w, *a2 = w + nn, *a4 = w + 2 * nn, *a6 = w + 3 * nn, *u = w + 4 * nn, *v = w + 5 * nn,
            *t = w + 6 * nn, *q = w + 7 * nn;
     int *perm = (int *)(w + 8 * nn); /* n doubles hold n ints */
-    double norm = lx_norm1(n, a), scale = 1.0;
+    double norm = lx_norm1(n, a);
     int m = 13, s = 0, i, j, k;
     const double *b;
     for (k = 0; k < 5; k++)
@@ -408,10 +408,29 @@ static int lx_expm(int n, const double *a, double *e, double *w) {
     if (m == 13 && norm > theta[4]) {
         s = (int)ceil(log2(norm / theta[4]));
         if (s < 0) s = 0;
-        scale = ldexp(1.0, -s);
     }
-    for (i = 0; i < nn; i++) as[i] = a[i] * scale;
+    for (i = 0; i < nn; i++) as[i] = ldexp(a[i], -s);
     lx_matmul(n, as, as, a2);
+    if (m == 13) {
+        /* fewer squarings where the norms of powers allow (Al-Mohy & Higham, SIAM J. Matrix Anal. Appl.
+           31(3), 2009, Thm. 4.2: the Pade error is bounded through max(|A^4|^(1/4), |A^6|^(1/6)), which for a
+           non-normal A can be far below |A|; scaling by powers of 2 is exact, so the powers are rescaled) */
+        double eta;
+        int less;
+        lx_matmul(n, a2, a2, a4);
+        lx_matmul(n, a4, a2, a6);
+        eta = pow(lx_norm1(n, a4), 0.25);
+        if (pow(lx_norm1(n, a6), 1.0 / 6.0) > eta) eta = pow(lx_norm1(n, a6), 1.0 / 6.0);
+        less = s > 0 && eta > 0.0 ? (int)floor(log2(theta[4] / eta)) : 0;
+        if (less > s) less = s;
+        if (less > 0) {
+            s -= less;
+            for (i = 0; i < nn; i++) {
+                as[i] = ldexp(as[i], less); a2[i] = ldexp(a2[i], 2 * less);
+                a4[i] = ldexp(a4[i], 4 * less); a6[i] = ldexp(a6[i], 6 * less);
+            }
+        }
+    }
     b = m == 3 ? b3 : m == 5 ? b5 : m == 7 ? b7 : m == 9 ? b9 : b13;
     if (m < 13) {
         /* u = as * sum_k b[2k+1] a2^k, v = sum_k b[2k] a2^k */
@@ -424,8 +443,6 @@ static int lx_expm(int n, const double *a, double *e, double *w) {
         }
         lx_matmul(n, as, t, u);
     } else {
-        lx_matmul(n, a2, a2, a4);
-        lx_matmul(n, a4, a2, a6);
         for (i = 0; i < nn; i++) t[i] = b[13] * a6[i] + b[11] * a4[i] + b[9] * a2[i];
         lx_matmul(n, a6, t, u);
         for (i = 0; i < nn; i++) u[i] += b[7] * a6[i] + b[5] * a4[i] + b[3] * a2[i];
