@@ -457,8 +457,8 @@ def _with_inputs():
 
 @pytest.mark.parametrize("name", _with_inputs())
 def test_every_gallery_model_exports_both_versions_and_kinds(name, tmp_path):
-    """`linexport export MODEL -o X.fmu` at the gallery defaults (the models with inputs: a StateSpace needs
-    one): a linear FMU for FMI 2.0 and 3.0 with both interfaces, valid, whose co-simulation steps as
+    """`linexport export MODEL -o X.fmu` at the gallery defaults, for the models with inputs (a StateSpace
+    needs one): a linear FMU for FMI 2.0 and 3.0 with both interfaces, valid, whose co-simulation steps as
     c2d(sys, 0.1, 'zoh') from a unit state, to 1e-12 or, for an ill-scaled A, to 100 eps |A h|_1: the
     exponential's relative condition number is at least |A h| (Van Loan 1977), so two stable algorithms
     (SciPy's and the FMU's) may differ by that much (the flexible pendulum, |A h|_1 = 4e12)."""

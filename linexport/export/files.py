@@ -91,8 +91,8 @@ def _names(x) -> np.ndarray:
 def export(system, path, *, overwrite: bool = False) -> pathlib.Path:
     """Write ``system`` to ``path`` (``.mat``, ``.npz`` or ``.fmu``, from the suffix), atomically.
 
-    ``.fmu``: an FMI 3.0 model-exchange FMU of a continuous StateSpace
-    (:func:`linexport.export.fmu.export_fmu`, which has more options).
+    ``.fmu``: an FMI 2.0 FMU (model exchange and co-simulation) of a continuous StateSpace
+    (:func:`linexport.export.fmi.export_fmu`, which has more options: FMI 3.0, one interface, absolute values).
 
     Parameters
     ----------
