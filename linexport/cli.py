@@ -407,7 +407,6 @@ def _parser() -> argparse.ArgumentParser:
                     "co-simulation); --nonlinear writes the nonlinear mechanism (the penalty ODE of Eq. 12) as "
                     "an FMU.",
         epilog=_examples("linexport export fourbar -p N=5 --method rcs -o plant.mat",
-                         "linexport export fourbar -p N=5 --method mcs -o fourbar_lin.fmu",
                          "linexport export fourbar -p N=5 --method mcs --fmi-version 3 --fmu-kind cs -o fourbar_cs.fmu",
                          "linexport export fourbar -p N=5 --nonlinear -O alpha=1e6 -o fourbar.fmu"))
     model_options(ep, None, methods(), "linearization method (default mcs; with --nonlinear only ucs, the "
