@@ -91,7 +91,7 @@ def shell_lines(body):
             continue
         if INSTALL.match(line):
             line = INSTALL.sub("", line)
-            if line.startswith("python3 -m pytest"):
+            if line == "pytest" or line.startswith("pytest "):
                 continue  # the test command: it is what runs this test
         yield line
 

@@ -39,7 +39,8 @@ def header_files(model) -> list[str]:
 
 
 class _Layout:
-    """Value references and (FMI 2.0) 1-based variable indices of a model's variables."""
+    """Value references of a model's variables.  FMI 2.0's 1-based variable indices are the same numbers:
+    ModelVariables lists every value reference from 1 in order (time has none in FMI 2.0)."""
 
     def __init__(self, model):
         v = model.variables
@@ -49,10 +50,6 @@ class _Layout:
         self.vr_u = self.vr_dx + self.nx
         self.vr_y = self.vr_u + self.nu
         self.vr_p = self.vr_y + self.ny
-
-    def index(self, vr: int) -> int:
-        """FMI 2.0 index (1-based position in ModelVariables, which lists variables in value-reference order)."""
-        return vr
 
 
 def _dependencies(model):
@@ -116,7 +113,7 @@ def _fmi2(model, lay, deps, ident, annotation, stop, tol, tool, me, cs) -> str:
     for i, name in enumerate(v.states):
         out.append(f'    <ScalarVariable name={_attr(f"der({name})")} valueReference="{lay.vr_dx + i}" '
                    f'causality="local" variability="continuous" initial="calculated">\n'
-                   f'      <Real derivative="{lay.index(lay.vr_x + i)}"/>\n    </ScalarVariable>')
+                   f'      <Real derivative="{lay.vr_x + i}"/>\n    </ScalarVariable>')
     for i, (name, u0) in enumerate(zip(v.inputs, v.u_start)):
         out.append(f'    <ScalarVariable name={_attr(name)} valueReference="{lay.vr_u + i}" causality="input" '
                    f'variability="continuous">\n      <Real start="{_num(u0)}"/>\n    </ScalarVariable>')
@@ -130,8 +127,8 @@ def _fmi2(model, lay, deps, ident, annotation, stop, tol, tool, me, cs) -> str:
     out.append("  </ModelVariables>\n  <ModelStructure>")
 
     def unknown(vr, dep):
-        idx = [lay.index(lay.vr_x + j) for j in dep[0]] + [lay.index(lay.vr_u + j) for j in dep[1]]
-        return (f'      <Unknown index="{lay.index(vr)}" dependencies="{" ".join(map(str, idx))}"/>')
+        idx = [lay.vr_x + j for j in dep[0]] + [lay.vr_u + j for j in dep[1]]
+        return (f'      <Unknown index="{vr}" dependencies="{" ".join(map(str, idx))}"/>')
 
     if v.outputs:
         out.append("    <Outputs>")

@@ -278,16 +278,18 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        const fmi2Integer order[], const fmi2Real value[]) {
     (void)vr; (void)order; (void)value;
     if (!c) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
     lx_log(CORE(c), LX_ERROR, "logStatusError", "input derivatives are not supported (inputs are held)");
-    return nvr ? fmi2Error : fmi2OK;
+    return fmi2Error;
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
     (void)vr; (void)order; (void)value;
     if (!c) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
     lx_log(CORE(c), LX_ERROR, "logStatusError", "output derivatives are not provided");
-    return nvr ? fmi2Error : fmi2OK;
+    return fmi2Error;
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,

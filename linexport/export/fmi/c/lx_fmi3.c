@@ -411,8 +411,9 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance c, const fmi3ValueReference vr[
                                     const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues) {
     (void)vr; (void)orders; (void)values; (void)nValues;
     if (!c) return fmi3Error;
+    if (nvr == 0) return fmi3OK;
     lx_log(CORE(c), LX_ERROR, "logStatusError", "output derivatives are not provided");
-    return nvr ? fmi3Error : fmi3OK;
+    return fmi3Error;
 }
 
 fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
