@@ -26,6 +26,7 @@ import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -222,8 +223,10 @@ def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progr
     for model, size in sizes:
         bar.set_postfix_str(f"{model} {size}")
         try:
+            # a neutral working directory: `python -m` puts it first on sys.path, and a source checkout there
+            # would shadow the installed package (whose gallery the checkout's linexport/ does not hold)
             proc = subprocess.run([sys.executable, "-m", "linexport.bench", model, str(size)], capture_output=True,
-                                  text=True, timeout=case_timeout)
+                                  text=True, timeout=case_timeout, cwd=tempfile.gettempdir())
         except subprocess.TimeoutExpired:
             failed.append({"model": model, "size": size, "reason": f"no answer in {case_timeout:g} s"})
         else:

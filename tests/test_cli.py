@@ -56,9 +56,9 @@ def test_errors_are_one_line(capsys, argv, match):
     assert len(err.strip().splitlines()) == 1 and match in err and "Traceback" not in err
 
 
-def test_installed_command_exit_status():
+def test_installed_command_exit_status(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "linexport.cli", "linearize", "fourbar", "-p", "N=-1"],
-                          capture_output=True, text=True)
+                          capture_output=True, text=True, cwd=tmp_path)  # not the checkout: the installed package
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert proc.stderr.startswith("linexport: error:")
 
