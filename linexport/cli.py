@@ -198,16 +198,23 @@ def _export(args) -> tuple[str, list]:
         if args.format not in (None, "fmu") or path.suffix.lower() != ".fmu":
             raise ParameterError("--nonlinear writes an FMU: give -o NAME.fmu")
         if args.method not in (None, "ucs"):
-            raise MethodError(f"--nonlinear exports the penalty ODE of Eq. 12, the UCS equations; --method "
-                              f"{args.method} cannot be honoured (omit it, or give --method ucs)")
+            raise MethodError(f"--nonlinear exports the penalty ODE of Eq. 12 (the UCS equations) or the index-1 "
+                              f"ODE (--formulation); --method {args.method} cannot be honoured (omit it, or give "
+                              "--method ucs)")
         unknown = sorted(set(given) - {"alpha", "xi", "omega"})
         if unknown:
-            raise MethodError(f"--nonlinear takes the penalty options alpha, xi, omega; received {', '.join(unknown)}")
+            raise MethodError(f"--nonlinear takes the options alpha, xi, omega; received {', '.join(unknown)}")
         from .export import export_nonlinear_fmu
 
-        return str(export_nonlinear_fmu(mech, path, op=op, overwrite=args.overwrite, fmi_version=args.fmi_version,
-                                        kind=args.fmu_kind, **_method_options("ucs", {k: v for k, v in given.items()
-                                                                  if k in ("alpha", "xi", "omega")}))), []
+        from .export import read_annotation
+
+        options = _method_options("ucs", given)
+        path = export_nonlinear_fmu(mech, path, op=op, formulation=args.formulation, overwrite=args.overwrite,
+                                    fmi_version=args.fmi_version, kind=args.fmu_kind, stop_time=model.stop_time,
+                                    **options)
+        return str(path), list(read_annotation(path).get("notes", []))
+    if args.formulation != "auto":
+        raise MethodError("--formulation applies to --nonlinear only")
     method = args.method or "mcs"
     lin = linearize(mech, op, method, eigs=None, **_method_options(method, given))
     unknown = sorted(set(given) - {f.name for f in fields(get_method(method).Options)})
@@ -216,14 +223,23 @@ def _export(args) -> tuple[str, list]:
     outputs = [s for s in args.outputs.split(",") if s] if args.outputs else None
     if args.format and path.suffix.lower() != f".{args.format}":
         raise ParameterError(f"--format {args.format} does not match the file name {path.name!r}")
+    fmu = path.suffix.lower() == ".fmu"
     if args.descriptor:
         if args.dt is not None or args.modes is not None:
             raise MethodError("--dt and --modes apply to state-space models, not to --descriptor")
         system = lin.to_descriptor(outputs)
+    elif fmu and args.modes is None and args.dt is None:
+        from .export import export_fmu  # the linearization itself: also a plant without inputs
+
+        from .export import read_annotation
+
+        path = export_fmu(lin, path, overwrite=args.overwrite, absolute=args.absolute, fmi_version=args.fmi_version,
+                          kind=args.fmu_kind, outputs=outputs, reduction=args.reduction)
+        return str(path), list(read_annotation(path).get("notes", []))
     else:
         system = lin.to_statespace(outputs, dt=args.dt, modes=args.modes, sigma=args.sigma, reduction=args.reduction)
     notes = list(metadata(system).get("notes", []))
-    if path.suffix.lower() == ".fmu":
+    if fmu:
         from .export import export_fmu
 
         return str(export_fmu(system, path, overwrite=args.overwrite, absolute=args.absolute,
@@ -415,6 +431,9 @@ def _parser() -> argparse.ArgumentParser:
     ep.add_argument("--format", choices=("mat", "npz", "fmu"), help="file format (default: from the file name)")
     ep.add_argument("--nonlinear", action="store_true",
                     help="FMU of the nonlinear mechanism (penalty ODE of Eq. 12) instead of its linearization")
+    ep.add_argument("--formulation", choices=("auto", "penalty", "baumgarte"), default="auto",
+                    help="--nonlinear: the penalty ODE of Eq. 12, the index-1 ODE with Baumgarte stabilisation, or "
+                         "auto (the penalty where an alpha can be carried, else the index-1 ODE, with a warning)")
     ep.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
                     help="FMU: FMI 2.0 (read by most importers) or 3.0")
     ep.add_argument("--fmu-kind", choices=("me", "cs", "both"), default="both",

@@ -23,7 +23,7 @@ from threadpoolctl import ThreadpoolController
 
 from .errors import ConvergenceError, FallbackWarning
 
-__all__ = ["DENSE_MAX", "use_dense", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
+__all__ = ["DENSE_MAX", "use_dense", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
            "first_order_pencil", "block", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
            "Factorization", "factorize", "sparse_pivots", "SparsePivotError"]
 
@@ -69,6 +69,24 @@ def to_dense(A) -> np.ndarray:
         D[A.indices, np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))] = A.data
         return D
     return A.toarray() if sp.issparse(A) else np.asarray(A)
+
+
+def symmetric_condition(A, what: str = "the matrix") -> float:
+    """κ₂(A) of a symmetric A (definite or not): singular values up to :data:`DENSE_MAX` rows, else the
+    largest and the smallest eigenvalue magnitudes (ARPACK; shift-invert at 0 for the smallest).  ``inf``
+    for a singular A; :class:`~linexport.ConvergenceError` naming ``what`` if ARPACK fails."""
+    n = A.shape[0]
+    try:
+        if use_dense(n):
+            sv = np.linalg.svd(to_dense(A), compute_uv=False)
+            largest, smallest = sv[0], sv[-1]
+        else:
+            B, v0 = to_csc(A), np.ones(n)
+            largest = abs(spla.eigsh(B, k=1, which="LM", v0=v0, return_eigenvectors=False)[0])
+            smallest = abs(spla.eigsh(B, k=1, sigma=0.0, which="LM", v0=v0, return_eigenvectors=False)[0])
+    except (np.linalg.LinAlgError, RuntimeError) as exc:  # ARPACK's errors and a singular shift-invert
+        raise ConvergenceError(f"the condition of {what} could not be computed ({exc})") from None
+    return float(largest / smallest) if smallest > 0 else np.inf
 
 
 def scale_rows(k: np.ndarray, A) -> sp.csc_array:

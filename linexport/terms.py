@@ -35,12 +35,14 @@ __all__ = [
     "jacobian",
     "first_order_terms",
     "first_order_terms_derivative",
+    "first_order_directions",
     "mass_acceleration_jacobian",
     "output_terms",
     "penalty_first_order_terms",
     "constraint_rates",
     "penalty_function",
     "penalty_ode_function",
+    "index1_ode_function",
     "projected_function",
 ]
 
@@ -276,6 +278,42 @@ def _build_penalty_first_order(graph) -> ca.Function:
                        ["q", "qd", "u", "p", "t", "k"], [*terms.name_out(), "lam"])
 
 
+def first_order_directions(mech: Mechanism, q, qd, u, t, lam, directions, *, penalty: bool = False
+                           ) -> list[FirstOrderTerms]:
+    """Directional derivatives of :func:`first_order_terms` along each row dq of ``directions`` (k × n), in
+    one call of CasADi's forward mode with k directions (exact; q̇, u, p, t and λ fixed).
+
+    With ``penalty``, of :func:`penalty_first_order_terms` instead (``lam`` is then its ``k`` = ΞΩ, and H
+    follows the penalty multipliers k ∘ Φ(q) as q moves).  Used by the eigenvalue bounds' propagation of
+    the operating point's possible error (:mod:`linexport.linearize.bounds`).
+    """
+    key = ("penalty_first_order",) if penalty else ("first_order",)
+    build = _build_penalty_first_order if penalty else _build_first_order
+    ev = _cached(mech, key, build, ("f", "Phi", "lam") if penalty else ("f", "Phi"))
+    D = np.atleast_2d(np.asarray(directions, dtype=float))
+    k = D.shape[0]
+    fkey = (*key, "forward", k)
+    functions = mech.graph.functions
+    if fkey not in functions:
+        functions[fkey] = ev.fun.forward(k)
+    fwd = functions[fkey]
+    args = [q, qd, u, mech.parameter_values, t, lam]
+    nominal = ev.fun.call(args)
+    seeds = [np.zeros((np.size(a), k)) for a in args]
+    seeds[0] = D.T
+    out = fwd.call([*args, *nominal, *seeds])
+    names = ev.fun.name_out()[:8]
+    result = []
+    blocks = [(_dm_to(o, False), o.shape[1] // k) for o in out[:8]]
+    for j in range(k):
+        fields = []
+        for (mat, width), name in zip(blocks, names):
+            part = mat[:, j * width:(j + 1) * width]
+            fields.append(part.toarray().ravel() if name in ("f", "Phi") else sp.csc_array(part))
+        result.append(FirstOrderTerms(*fields))
+    return result
+
+
 def penalty_first_order_terms(mech: Mechanism, q, qd, u, t, k) -> tuple[FirstOrderTerms, np.ndarray]:
     """The first-order terms with H evaluated at the penalty multipliers λ = k ∘ Φ(q), in one call.
 
@@ -400,6 +438,38 @@ def _build_penalty_ode(graph) -> ca.Function:
 def penalty_ode_function(mech: Mechanism) -> ca.Function:
     """The symbolic CasADi Function (q, q̇, u, p, t, Ξ, Θ, Ω) -> (H3(q̈ = 0), M_p) of the penalty ODE (Eq. 12)."""
     return _cached(mech, ("penalty_ode",), _build_penalty_ode, ("H3_0",)).fun
+
+
+def _build_index1_ode(graph) -> ca.Function:
+    r"""The index-1 form with Baumgarte stabilisation: f, Φ_q and the constraint acceleration term γ.
+
+    With q̈ and λ from
+
+    .. math::
+        \begin{bmatrix}\mathbf M & \boldsymbol\Phi_{\mathbf q}^{\mathrm T}\\
+        \boldsymbol\Phi_{\mathbf q} & \mathbf 0\end{bmatrix}
+        \begin{bmatrix}\ddot{\mathbf q}\\ \boldsymbol\lambda\end{bmatrix}
+        = \begin{bmatrix}\mathbf f\\ -\boldsymbol\gamma\end{bmatrix},\qquad
+        \boldsymbol\gamma = \ddot{\boldsymbol\Phi}(\ddot{\mathbf q} = \mathbf 0)
+        + \boldsymbol\Theta\dot{\boldsymbol\Phi} + \boldsymbol\Omega\boldsymbol\Phi,
+
+    the constraints obey Φ̈ + ΘΦ̇ + ΩΦ = 0 (Baumgarte 1972; Θ = 2ξω, Ω = ω², the stabilisation terms of the
+    penalty formulation, Eq. 12, without its penalty).  ``jac_penalty`` 0, as for the penalty ODE."""
+    q, qd, u, p, t, _ = _symbols(graph)
+    m = graph.phi.numel()
+    S = graph.sym
+    Theta, Omega = S.sym("Theta", m), S.sym("Omega", m)
+    phi_q = jacobian(graph.phi, q)
+    phi_dot = _time_derivative(graph.phi, q, qd, t)
+    gamma = _time_derivative(phi_dot, q, qd, t) + Theta * phi_dot + Omega * graph.phi  # Φ̈ = Φ_q q̈ + this
+    return ca.Function("index1_ode_terms", [q, qd, u, p, t, Theta, Omega], [graph.f, graph.M, phi_q, gamma],
+                       ["q", "qd", "u", "p", "t", "Theta", "Omega"], ["f", "M", "Phi_q", "gamma"],
+                       {"jac_penalty": 0})
+
+
+def index1_ode_function(mech: Mechanism) -> ca.Function:
+    """The symbolic CasADi Function (q, q̇, u, p, t, Θ, Ω) -> (f, M, Φ_q, γ) of the index-1 Baumgarte ODE."""
+    return _cached(mech, ("index1_ode",), _build_index1_ode, ("f", "gamma")).fun
 
 
 def _build_projected(rows: tuple[int, ...], dependent: tuple[int, ...], independent: tuple[int, ...]):

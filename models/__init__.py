@@ -46,6 +46,7 @@ import importlib
 import importlib.metadata
 import importlib.util
 import inspect
+import math
 import os
 import sys
 import warnings
@@ -66,7 +67,7 @@ ENTRY_POINT_GROUP = "linexport.models"
 
 _MODULES = ("fourbar", "flexible_pendulum", "pendulum", "andrews", "bricard", "flyball", "slider_crank", "cartpole", "ziegler")
 
-_PROTOCOL = "build, STRUCTURE, PARAMETERS; optionally DESCRIPTION, guess"
+_PROTOCOL = "build, STRUCTURE, PARAMETERS; optionally DESCRIPTION, guess, STOP_TIME"
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,9 @@ class Model:
     origin : str
         Where the model is defined, as a target: ``"linexport.models.fourbar"``,
         an entry point's value, or the target as written.
+    stop_time : float or None
+        The span [s] of a simulation of the model that means something, where the model says (a module's
+        ``STOP_TIME``; a nonlinear FMU's DefaultExperiment takes it, 10 s otherwise).
     """
 
     name: str
@@ -109,6 +113,7 @@ class Model:
     guesser: Callable[[Mechanism, dict], np.ndarray] | None
     source: str
     origin: str
+    stop_time: float | None = None
 
     def build(self, **values: Any) -> Mechanism:
         """Build the mechanism from structural options and parameter values.
@@ -411,8 +416,14 @@ def _protocol(name: str, obj: Any, source: str, origin: str) -> Model:
     helper = getattr(obj, "guess", None)
     if not callable(obj.build) or not (helper is None or callable(helper)):
         raise ModelError(f"model {name!r}: {origin}: build (and guess, if given) must be callable")
+    stop = getattr(obj, "STOP_TIME", None)
+    if stop is not None and (isinstance(stop, bool) or not isinstance(stop, (int, float)) or not stop > 0
+                             or not math.isfinite(stop)):
+        raise ModelError(f"model {name!r}: {origin}.STOP_TIME: expected a positive number of seconds, "
+                         f"received {stop!r}")
     return Model(name, getattr(obj, "DESCRIPTION", None) or _first_line(obj.__doc__), MappingProxyType(dict(structure)),
-                 parameters, tuple(p.name for p in parameters), obj.build, helper, source, origin)
+                 parameters, tuple(p.name for p in parameters), obj.build, helper, source, origin,
+                 None if stop is None else float(stop))
 
 
 def _function(name: str, fn: Callable, source: str, origin: str) -> Model:

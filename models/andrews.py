@@ -27,6 +27,9 @@ from ..multibody import Planar
 NAME = "andrews"
 DESCRIPTION = "Andrews' squeezing mechanism (MBS benchmark A03): seven bodies, closed loops, spring"
 STRUCTURE: dict = {}
+#: The benchmark's span [s]: under its constant torque the crank turns ever faster (it gains 2π·mom = 0.21 J a
+#: turn), so a longer simulation only asks an integrator for ever smaller steps.
+STOP_TIME = 0.03
 PARAMETERS = (
     Parameter("mom", 0.033, "drive torque on the crank [N m]"),
     Parameter("c0", 4530.0, "spring stiffness [N/m]", lower=0.0),

@@ -81,12 +81,19 @@ def test_api_bad_input(plant, what, call, error, match):
         call(*plant)
 
 
-def test_statespace_without_inputs_is_a_clear_error():
+def test_statespace_without_inputs():
+    """An input-free model is an autonomous plant (ẋ = A x, y = C x: a unit spring-mass, A = [[0, 1], [-1, 0]])
+    where python-control can hold it, two outputs or more; with one output a clear error names the ways
+    out, and the FMU of the Linearization itself is written."""
     q, qd = ca.SX.sym("q", 1), ca.SX.sym("qd", 1)
     mech = lx.mechanism("spring", q=q, qd=qd, M=ca.SX.eye(1), f=-q, phi=None, coordinates=["a"], q_guess=[0.1],
-                        outputs={"a": q[0]})
-    with pytest.raises(lx.MethodError, match="at least one input and one output"):
-        lx.linearize(mech).to_statespace()
+                        outputs={"a": q[0], "v": qd[0]})
+    sys_ = lx.linearize(mech).to_statespace()
+    assert sys_.B.shape == (2, 0) and sys_.D.shape == (2, 0)
+    assert np.allclose(np.sort_complex(sys_.poles()), [-1j, 1j], atol=1e-14)
+    one = mech.with_outputs({"a": q[0]}, replace=True)
+    with pytest.raises(lx.MethodError, match="two or more outputs.*export the Linearization itself"):
+        lx.linearize(one).to_statespace()
 
 
 @pytest.mark.parametrize("content, name", [(b"", "empty.mat"), (b"PK\x03\x04garbage", "broken.npz"),

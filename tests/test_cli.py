@@ -106,10 +106,12 @@ def test_json_carries_stability_and_structured_notes(capsys):
 
 def test_nonlinear_fmu_refuses_another_method(capsys, tmp_path):
     code, _, err = run(capsys, "export", "fourbar", "--nonlinear", "--method", "rcs", "-o", str(tmp_path / "a.fmu"))
-    assert code == 1 and "--nonlinear exports the penalty ODE of Eq. 12, the UCS equations" in err
+    assert code == 1 and "--nonlinear exports the penalty ODE of Eq. 12 (the UCS equations)" in err
     code, _, err = run(capsys, "export", "fourbar", "--nonlinear", "-O", "independent=phi",
                        "-o", str(tmp_path / "a.fmu"))
-    assert code == 1 and "penalty options alpha, xi, omega" in err
+    assert code == 1 and "takes the options alpha, xi, omega" in err
+    code, _, err = run(capsys, "export", "fourbar", "--formulation", "baumgarte", "-o", str(tmp_path / "a.fmu"))
+    assert code == 1 and "--formulation applies to --nonlinear only" in err
 
 
 @pytest.mark.parametrize("modes, message", [(2, "2 modes requested, the model has 1 "),
@@ -259,3 +261,18 @@ def test_one_stability_wording(capsys):
     assert kinds == {"marginally stable", "stable"} and kinds <= set(KINDS)
     code, out, _ = run(capsys, "sweep", "fourbar", "-p", "N=2", "--sweep", "c=0,1")
     assert "stable at 1, marginally stable at 1, unstable at 0 of 2 points" in out
+
+
+def test_nonlinear_fmu_of_andrews_says_its_formulation(capsys, tmp_path):
+    """`export andrews --nonlinear`: the index-1 ODE (no penalty equilibrium), said as a note, and the
+    model's own stop time; --formulation penalty is refused with linexport's error."""
+    from fmpy import read_model_description
+
+    out = tmp_path / "andrews.fmu"
+    code, stdout, err = run(capsys, "export", "andrews", "--nonlinear", "-o", str(out))
+    assert code == 0 and stdout.strip() == str(out)
+    assert "linexport: note: nonlinear FMU of 'andrews': the index-1 Baumgarte ODE" in err
+    assert float(read_model_description(str(out)).defaultExperiment.stopTime) == 0.03
+    code, _, err = run(capsys, "export", "andrews", "--nonlinear", "--formulation", "penalty",
+                       "-o", str(tmp_path / "p.fmu"))
+    assert code == 1 and "penalty equilibrium" in err and not (tmp_path / "p.fmu").exists()

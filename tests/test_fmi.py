@@ -449,30 +449,45 @@ def test_bad_options(cases, tmp_path):
     assert pathlib.Path(c.fmus[2]).is_file()
 
 
-def _with_inputs():
+def _gallery():
     import linexport.models as gallery
 
-    return [name for name in gallery.available() if gallery.build(name).inputs]
+    return list(gallery.available())
 
 
-@pytest.mark.parametrize("name", _with_inputs())
+@pytest.mark.parametrize("name", _gallery())
 def test_every_gallery_model_exports_both_versions_and_kinds(name, tmp_path):
-    """`linexport export MODEL -o X.fmu` at the gallery defaults, for the models with inputs (a StateSpace
-    needs one): a linear FMU for FMI 2.0 and 3.0 with both interfaces, valid, whose co-simulation steps as
-    c2d(sys, 0.1, 'zoh') from a unit state, to 1e-12 or, for an ill-scaled A, to 100 eps |A h|_1: the
-    exponential's relative condition number is at least |A h| (Van Loan 1977), so two stable algorithms
-    (SciPy's and the FMU's) may differ by that much (the flexible pendulum, |A h|_1 = 4e12)."""
+    """`linexport export MODEL -o X.fmu` at the gallery defaults: a linear FMU for FMI 2.0 and 3.0 with both
+    interfaces, valid, whose co-simulation steps as c2d(sys, 0.1, 'zoh') from a unit state, to 1e-12 or, for
+    an ill-scaled A, to 100 eps |A h|_1: the exponential's relative condition number is at least |A h| (Van
+    Loan 1977), so two stable algorithms (SciPy's and the FMU's) may differ by that much (the flexible
+    pendulum, |A h|_1 = 4e12).  The FMU is written from the Linearization (as the CLI does: models without
+    inputs too); the reference is python-control's StateSpace of the same linearization, given a second
+    output where the model has one and no input (python-control 0.10 cannot hold a 1 x 0 D: Ziegler's)."""
     import linexport.models as gallery
 
     mech = gallery.build(name)
-    sys_ = _linear(mech, lx.static_equilibrium(mech))
+    op = lx.static_equilibrium(mech)
+    lin = lx.linearize(mech, op, "mcs", bounds=False)
+    if not mech.inputs and len(mech.outputs) == 1:
+        extra = mech.with_outputs({"q0_reference": mech.symbols.q[0]})
+        sys_ = lx.linearize(extra, op, "mcs", bounds=False).to_statespace()
+    else:
+        sys_ = lin.to_statespace()
     x0 = np.ones(sys_.nstates)
     d = ct.c2d(sys_, 0.1, "zoh")
+    from linexport.cli import main
+
     for version in VERSIONS:
-        path = lx.export_fmu(sys_, tmp_path / f"{name}{version}.fmu", fmi_version=version)
+        path = tmp_path / f"{name}{version}.fmu"
+        if version == 2:  # the CLI, which exports the Linearization it makes
+            assert main(["export", name, "-o", str(path), "--fmi-version", "2"]) == 0
+        else:
+            lx.export_fmu(lin, path, fmi_version=version)
         assert validate_fmu(str(path)) == []
         s = Slave(path)
         states = [v.name for v in s.md.modelVariables if v.causality == "local" and not v.name.startswith("der(")]
+        assert len(states) == sys_.nstates
         s.set(dict(zip(states, x0)))
         s.start()
         s.step(0.0, 0.1)

@@ -1,9 +1,10 @@
 """Every gallery model's nonlinear FMU, simulated as declared: FMPy's CVode with the FMU's own DefaultExperiment.
 
 Issue 18: at the former tolerance of every FMU, 1e-12, CVode stopped within the first second of any motion
-(``mxstep steps taken before reaching tout``).  Here each model is excited for the DefaultExperiment's 10 s:
-a step of its input, or, without an input, a velocity of 0.1 along its free direction (MCS's first column
-of R); the run must reach the stop time with finite outputs.  Where the model has an input and a stable
+(``mxstep steps taken before reaching tout``).  Here each model is excited for its DefaultExperiment (10 s;
+Andrews' mechanism its benchmark's 0.03 s, the model's STOP_TIME): a step of its input, or, without an
+input, a velocity of 0.1 along its free direction (MCS's first column of R); the run must reach the stop
+time with finite outputs, with model exchange (CVode) and co-simulation (the FMU's Radau step).  Where the model has an input and a stable
 equilibrium, the response to a small step is compared with the UCS linearization (python-control, an
 independent integration): their difference must fall as the step squared.
 """
@@ -25,10 +26,11 @@ from linexport.models import resolve
 #: options (all at alpha="auto": the rigid models keep the linearization's alpha, the flexible pendulum's is
 #: lowered from 1.4e9 to 4.5e7, see test_auto_alpha_is_lowered_just_far_enough) and excitation: the input
 #: step [N, N m] or the initial speed [m/s] (the flexible pendulum's links weigh 424 kg each).
+#: Andrews' mechanism has no penalty equilibrium near its constrained one: "auto" exports its index-1 ODE.
 EXPORTED = {
     "fourbar": ({"N": 1}, {}, 0.1), "pendulum": ({}, {}, 0.1), "slider_crank": ({}, {}, 0.1),
     "cartpole": ({}, {}, 0.1), "ziegler": ({}, {}, 0.1), "bricard": ({}, {}, 0.1), "flyball": ({}, {}, 0.1),
-    "flexible_pendulum": ({"n_p": 2}, {}, 100.0),
+    "flexible_pendulum": ({"n_p": 2}, {}, 100.0), "andrews": ({}, {}, 0.1),
 }
 SLOW = {"bricard", "flyball", "flexible_pendulum"}  # exports of 4-9 s, and the flexible pendulum's 6-7 s run
 
@@ -67,6 +69,10 @@ def rounding_and_penalty_error(mech, op, alpha):
     return np.finfo(float).eps * np.linalg.cond(M_p), np.abs(M).max() / (alpha * np.abs(G).max() ** 2)
 
 
+def stop_time(name) -> float:
+    return resolve(name).stop_time or DEFAULT_STOP_TIME
+
+
 def excitation(mech, op, size):
     if mech.inputs:
         signal = np.array([(0.0, size), (DEFAULT_STOP_TIME, size)],
@@ -89,7 +95,9 @@ def fmus(tmp_path_factory):
             structure, penalty, _ = EXPORTED[name]
             mech = build(name, structure)
             op = lx.static_equilibrium(mech)
-            path = lx.export_nonlinear_fmu(mech, d / f"{name}.fmu", op=op, **penalty)
+            with warnings.catch_warnings():  # Andrews' fallback to the index-1 ODE: test_andrews_* checks it
+                warnings.simplefilter("ignore", lx.FallbackWarning)
+                path = lx.export_nonlinear_fmu(mech, d / f"{name}.fmu", op=op, stop_time=stop_time(name), **penalty)
             cache[name] = mech, op, path, read_model_description(str(path))
         return cache[name]
 
@@ -100,11 +108,13 @@ def params(names):
     return [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in names]
 
 
+@pytest.mark.parametrize("interface", ["ModelExchange", "CoSimulation"])
 @pytest.mark.parametrize("name", params(EXPORTED))
-def test_finishes_its_default_experiment_under_excitation(fmus, name):
+def test_finishes_its_default_experiment_under_excitation(fmus, name, interface):
     mech, op, path, md = fmus(name)
-    res = simulate_fmu(str(path), **excitation(mech, op, EXPORTED[name][2]))  # FMPy's defaults: as declared
-    assert res["time"][-1] == pytest.approx(DEFAULT_STOP_TIME)
+    res = simulate_fmu(str(path), fmi_type=interface, **excitation(mech, op, EXPORTED[name][2]))  # as declared
+    assert float(md.defaultExperiment.stopTime) == stop_time(name)
+    assert res["time"][-1] == pytest.approx(stop_time(name))
     outputs = [k for k in res.dtype.names if k != "time"]
     assert outputs and all(np.isfinite(res[k]).all() for k in outputs)
     assert max(np.ptp(res[k]) / rest_bound(md, res[k][0], 2 * mech.n) for k in outputs) > 10  # it moved
@@ -180,21 +190,20 @@ def test_small_step_matches_the_linearization_quadratically(fmus, name, size):
 
 
 @pytest.mark.slow
-def test_refused_exports(tmp_path):
-    """No nonlinear FMU where no tolerance can work: linexport's own errors, each saying why.
+def test_refused_penalties(tmp_path):
+    """No penalty FMU where no tolerance can work: linexport's own errors, each saying why (an explicit α
+    never falls back to the index-1 ODE).
 
     The flexible pendulum at an explicit alpha of 1.4e9 (the linearization's "auto"): eps cond(M_p) = 7e-5
     exceeds its penalty error 1e-7 (at tolerances of 1e-6 to 1e-9 it drifted 2e-7 to 4e-4 m at rest, in up
-    to 24 000 steps); an explicit alpha is not lowered.  Andrews' mechanism: up to alpha = 1e8 its penalty
-    formulation has no equilibrium near the constrained one (its "auto" is 4.7e5), and at 1e10, where it
-    has, eps cond(M_p) = 7.5e-5 against a penalty error of 5e-12."""
+    to 24 000 steps); an explicit alpha is not lowered.  Andrews' mechanism at 1e10, where it has a penalty
+    equilibrium: eps cond(M_p) = 7.5e-5 against a penalty error of 5e-12 (up to alpha = 1e8 it has none near
+    the constrained one, test_fmu_baumgarte.test_refusals)."""
     flexible = build("flexible_pendulum", {"n_p": 2})
     alpha0 = lx.UCSOptions().resolved(flexible, lx.static_equilibrium(flexible)).alpha
     with pytest.raises(lx.ExportError, match="more than the penalty formulation's own error"):
         lx.export_nonlinear_fmu(flexible, tmp_path / "flexible.fmu", alpha=alpha0)
     andrews = build("andrews", {})
-    with pytest.raises(lx.ConvergenceError, match="penalty equilibrium"):
-        lx.export_nonlinear_fmu(andrews, tmp_path / "andrews.fmu")
     with pytest.raises(lx.ExportError, match="more than the penalty formulation's own error"):
         lx.export_nonlinear_fmu(andrews, tmp_path / "andrews.fmu", alpha=1e10)
     assert not list(tmp_path.iterdir())

@@ -13,9 +13,10 @@ import dataclasses
 import numpy as np
 
 from ..errors import ExportError
+from ..matrices import symmetric_condition
 
 __all__ = ["AUTO_ALPHA_STEP", "AUTO_ALPHA_STEPS", "DEFAULT_STOP_TIME", "DEFAULT_TOLERANCE", "FMUPenalty",
-           "PenaltyTrial", "fmu_penalty", "penalty_tolerance"]
+           "PenaltyTrial", "fmu_penalty", "penalty_tolerance", "rounding_tolerance"]
 
 
 #: The DefaultExperiment's stop time [s], the same for every FMU.
@@ -24,27 +25,6 @@ DEFAULT_STOP_TIME = 10.0
 #: linear FMU's derivatives A x + B δu are sums of products, accurate to a few ulps of |A||x| + |B||δu|: four
 #: orders of magnitude below this tolerance for plants of up to hundreds of states.
 DEFAULT_TOLERANCE = 1e-12
-
-
-def _condition(M_p) -> float:
-    """κ₂(M_p): singular values up to DENSE_MAX rows, else the extreme eigenvalues of the symmetric M_p."""
-    import scipy.sparse.linalg as spla
-
-    from ..matrices import to_csc, to_dense, use_dense
-
-    n = M_p.shape[0]
-    try:
-        if use_dense(n):
-            sv = np.linalg.svd(to_dense(M_p), compute_uv=False)
-            largest, smallest = sv[0], sv[-1]
-        else:
-            A, v0 = to_csc(M_p), np.ones(n)
-            largest = abs(spla.eigsh(A, k=1, which="LM", v0=v0, return_eigenvectors=False)[0])
-            smallest = abs(spla.eigsh(A, k=1, sigma=0.0, which="LM", v0=v0, return_eigenvectors=False)[0])
-    except (np.linalg.LinAlgError, RuntimeError) as exc:  # ARPACK's errors and a singular shift-invert
-        raise ExportError(f"nonlinear FMU export: the condition of the penalty mass matrix M_p could not be "
-                          f"computed ({exc})") from None
-    return float(largest / smallest) if smallest > 0 else np.inf
 
 
 def penalty_tolerance(M_p, penalty_error: float) -> tuple[float, float]:
@@ -101,7 +81,7 @@ def penalty_tolerance(M_p, penalty_error: float) -> tuple[float, float]:
     :data:`~linexport.matrices.DENSE_MAX` rows, else from the extreme eigenvalues of the symmetric M_p
     (ARPACK, shift-invert at 0 for the smallest).
     """
-    kappa = _condition(M_p)
+    kappa = symmetric_condition(M_p, "the penalty mass matrix M_p")
     noise = np.finfo(float).eps * kappa
     if not noise < 1.0:
         raise ExportError(f"nonlinear FMU export: the penalty mass matrix M_p = M + Φ_qᵀΞΦ_q is singular "
@@ -112,9 +92,16 @@ def penalty_tolerance(M_p, penalty_error: float) -> tuple[float, float]:
                           f"eps·cond(M_p) = {noise:.1e}, more than the penalty formulation's own error "
                           f"({penalty_error:.1e}): no integration tolerance is both meaningful and attainable; "
                           "lower alpha (the rounding falls in proportion, the penalty error rises as 1/alpha)")
+    return rounding_tolerance(noise), kappa
+
+
+def rounding_tolerance(noise: float) -> float:
+    """A DefaultExperiment tolerance for accelerations of relative rounding ``noise``: max(noise,
+    :data:`DEFAULT_TOLERANCE`) rounded up to one significant digit (6.8e-9 -> 7e-9)."""
+    if not noise > DEFAULT_TOLERANCE:
+        return DEFAULT_TOLERANCE
     exponent = int(np.floor(np.log10(noise)))
-    rounded = float(f"{np.ceil(noise / 10.0**exponent):.0f}e{exponent}")  # one digit, up: 6.8e-9 -> 7e-9
-    return max(rounded, DEFAULT_TOLERANCE), kappa
+    return float(f"{np.ceil(noise / 10.0**exponent):.0f}e{exponent}")
 
 
 #: ``alpha="auto"`` of a nonlinear FMU steps α down from the linearization's automatic value by this factor
@@ -312,7 +299,7 @@ def fmu_penalty(mech, op=None, **penalty) -> FMUPenalty:
             raise ConvergenceError(
                 f"nonlinear FMU export, alpha='auto': {_trail(trials)}, each more than its penalty error, and at "
                 f"alpha={trial.alpha:.3g} {exc}") from None
-        kappa = _condition(M_p)
+        kappa = symmetric_condition(M_p, "the penalty mass matrix M_p")
         noise = np.finfo(float).eps * kappa
         trials.append(PenaltyTrial(float(trial.alpha), error, noise))
         if noise <= error:

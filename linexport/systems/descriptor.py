@@ -212,7 +212,7 @@ def _qz_reduction(A, E, B, C, D, n_finite, finite_first: bool):
     fin, inf = (lead, trail) if finite_first else (trail, lead)
     Af, Ef, Bf, Cf = AA[fin, fin], EE[fin, fin], Bq[fin], Cz[:, fin]
     Ai, Ei, Bi, Ci = AA[inf, inf], EE[inf, inf], Bq[inf], Cz[:, inf]
-    if nf < n:
+    if nf < n and Bq.shape[1]:  # without inputs there is no feedthrough to form
         try:
             Ai_inv_Bi = np.linalg.solve(Ai, Bi)
         except np.linalg.LinAlgError:

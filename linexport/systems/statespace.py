@@ -36,16 +36,26 @@ class Realization:
 
 
 def named_statespace(A, B, C, D, states, inputs, outputs):
-    """A python-control StateSpace with named signals; a model without inputs or outputs gets a clear error.
+    """A python-control StateSpace with named signals; a model without outputs gets a clear error.
 
-    The system itself is named after its model and method by :func:`finish_statespace`.
+    A model without inputs gives an autonomous plant (B and D with no columns: for observers, Kalman filters
+    and stability), except with exactly one output, which python-control 0.10 cannot hold (it reads a
+    (1, 0) matrix as MATLAB's empty ``[]``, shape (0, 0)).  The system itself is named after its model and
+    method by :func:`finish_statespace`.
     """
     import control as ct
 
-    if len(inputs) == 0 or len(outputs) == 0:
-        raise MethodError(f"a StateSpace needs at least one input and one output; this model has "
-                          f"{len(inputs)} input(s) and {len(outputs)} output(s) (add them to the mechanism, "
-                          "e.g. Mechanism.with_outputs)")
+    if len(outputs) == 0:
+        raise MethodError(f"a StateSpace needs at least one output; this model has none (add them to the "
+                          "mechanism, e.g. Mechanism.with_outputs)")
+    if len(inputs) == 0 and len(outputs) == 1:
+        raise MethodError(f"a StateSpace without inputs needs two or more outputs (python-control 0.10 reads a "
+                          f"1 x 0 matrix as empty); this model has 0 inputs and 1 output ({outputs[0]!r}): add an "
+                          "output (Mechanism.with_outputs), or export the Linearization itself "
+                          "(linexport.export_fmu(lin, ...))")
+    nx = np.asarray(A).shape[0]
+    B = np.asarray(B, dtype=float).reshape(nx, len(inputs))
+    D = np.asarray(D, dtype=float).reshape(len(outputs), len(inputs))
     return ct.ss(A, B, C, D, states=list(states), inputs=list(inputs), outputs=list(outputs))
 
 

@@ -14,7 +14,6 @@ import xml.sax.saxutils as sx
 
 import numpy as np
 
-from ..fmu_penalty import DEFAULT_STOP_TIME
 
 #: FMI versions and interface kinds linexport writes.
 FMI_VERSIONS = (2, 3)
@@ -75,7 +74,7 @@ def model_description(model, fmi_version: int, kind: str) -> str:
     deps = _dependencies(model)
     ident = model.identifier
     annotation = json.dumps(model.annotation, default=str)
-    stop = _num(DEFAULT_STOP_TIME)
+    stop = _num(model.stop_time)
     tol = _num(model.tolerance)
     from ... import __version__
 

@@ -22,7 +22,7 @@ import re
 import numpy as np
 
 from ...errors import ExportError
-from ..fmu_penalty import DEFAULT_TOLERANCE
+from ..fmu_penalty import DEFAULT_STOP_TIME, DEFAULT_TOLERANCE
 
 _IDENT = re.compile(r"[^A-Za-z0-9_]")
 
@@ -87,6 +87,8 @@ class FMUModel:
         What the identifier's digest is taken of (the equations' serialisation and the variables).
     fixed_identifier : bool
         The identifier is ``base`` itself (a name the caller chose).
+    stop_time : float
+        The DefaultExperiment's ``stopTime`` [s].
     """
 
     base: str
@@ -98,6 +100,7 @@ class FMUModel:
     annotation: dict
     digest_source: str
     fixed_identifier: bool = False
+    stop_time: float = DEFAULT_STOP_TIME
 
     @property
     def digest(self) -> str:
@@ -138,32 +141,58 @@ def _functions(x, u, p, xdot, y, step=None) -> dict:
     return funcs
 
 
-def linear_model(system, *, absolute: bool, name: str | None) -> FMUModel:
-    """The FMUModel of a continuous-time python-control StateSpace (ẋ = A x + B δu, y = C x + D δu)."""
-    import casadi as ca
+def _plant(system, outputs, reduction):
+    """(A, B, C, D, state, input and output names, metadata) of a StateSpace or a Linearization."""
     import control as ct
-    import scipy.sparse as sp
 
+    from ...linearize.result import Linearization
     from ..files import metadata
 
+    if isinstance(system, Linearization):
+        idx = system.output_indices(outputs)
+        meth = system.method_object
+        if reduction != "auto" and reduction not in meth.reductions:
+            raise ExportError(f"FMU export: reduction: expected 'auto' or one of {', '.join(meth.reductions)} for "
+                              f"{system.method.upper()}, received {reduction!r}")
+        real = meth.realize(system, idx, reduction)
+        meta = system.metadata(idx)
+        meta.update(reduction=real.reduction, notes=meta["notes"] + [n.as_dict() for n in real.notes])
+        return (real.A, real.B, real.C, real.D, real.states, system.inputs, [system.outputs[i] for i in idx], meta,
+                None)
     if not isinstance(system, ct.StateSpace):
-        raise ExportError(f"FMU export: expected a control.StateSpace, received {type(system).__name__}")
+        raise ExportError(f"FMU export: expected a control.StateSpace or a linexport.Linearization, received "
+                          f"{type(system).__name__}")
+    if outputs is not None or reduction != "auto":
+        raise ExportError("FMU export: outputs and reduction apply to a Linearization; a StateSpace has its own")
     if system.dt not in (0, None):
         raise ExportError("FMU export: a continuous-time StateSpace is expected (an FMU integrates it itself)")
-    meta = metadata(system)
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (system.A, system.B, system.C, system.D))
-    nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
+    return (system.A, system.B, system.C, system.D, system.state_labels, system.input_labels, system.output_labels,
+            metadata(system), system.name)
+
+
+def linear_model(system, *, absolute: bool, name: str | None, outputs=None, reduction: str = "auto") -> FMUModel:
+    """The FMUModel of a continuous-time plant ẋ = A x + B δu, y = C x + D δu: a python-control StateSpace, or
+    a Linearization realised here (which, unlike a StateSpace, may have no inputs)."""
+    import casadi as ca
+    import scipy.sparse as sp
+
+    A, B, C, D, states, inputs, outs, meta, sys_name = _plant(system, outputs, reduction)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (A, B, C, D))
+    nx, nu, ny = A.shape[0], len(inputs), len(outs)
+    B, D = B.reshape(nx, nu), D.reshape(ny, nu)
     if nx == 0:
         raise ExportError("FMU export: the plant has no states (a static gain is not an FMU of this kind)")
-    unames = [sanitize_identifier(s, "input name") for s in system.input_labels]
-    ynames = [sanitize_identifier(s, "output name") for s in system.output_labels]
-    snames = state_names([sanitize_identifier(s, "state name") for s in system.state_labels], unames, ynames)
+    if ny == 0:
+        raise ExportError("FMU export: the plant has no outputs (add them to the mechanism, e.g. Mechanism.with_outputs)")
+    unames = [sanitize_identifier(s, "input name") for s in inputs]
+    ynames = [sanitize_identifier(s, "output name") for s in outs]
+    snames = state_names([sanitize_identifier(s, "state name") for s in states], unames, ynames)
     u0 = np.asarray(meta.get("u0", np.zeros(nu)), dtype=float).ravel() if absolute else np.zeros(nu)
     y0 = np.asarray(meta.get("y0", np.zeros(ny)), dtype=float).ravel() if absolute else np.zeros(ny)
     if absolute and (u0.size != nu or y0.size != ny):
         raise ExportError("FMU export: absolute=True needs the plant's operating point (u0, y0) in its metadata")
     variables = Variables(tuple(snames), tuple(unames), tuple(ynames), (), np.zeros(nx), u0.copy(), np.zeros(0))
-    stem = f"{meta['model']}_{meta['method']}" if meta.get("model") and meta.get("method") else system.name
+    stem = f"{meta['model']}_{meta['method']}" if meta.get("model") and meta.get("method") else sys_name
     base = sanitize_identifier(name or stem or "plant")
     x, u, p = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("p", 0)
 
@@ -211,8 +240,8 @@ RADAU_OPTIONS = {"simplify": True, "rootfinder": "fast_newton", "number_of_finit
 
 
 def nonlinear_model(mech, acc, op_p, tolerance: float, *, name: str | None, description: str,
-                    annotation: dict) -> FMUModel:
-    """The FMUModel of the penalty ODE ``acc(q, q̇, u, p) -> q̈`` of ``mech``, starting at rest at ``op_p``.
+                    annotation: dict, stop_time: float = DEFAULT_STOP_TIME) -> FMUModel:
+    """The FMUModel of the ODE ``acc(q, q̇, u, p) -> q̈`` of ``mech`` (penalty or index-1), starting at rest at ``op_p``.
 
     The Radau step integrates the explicit ODE (x = (q, q̇)).  The implicit form, with q̈ algebraic and
     H3 = 0 as its equation, was tried: its Newton matrix mixes rows of the penalty's scale (α) with rows of
@@ -249,7 +278,9 @@ def nonlinear_model(mech, acc, op_p, tolerance: float, *, name: str | None, desc
     step = ca.Function("step", [x, u, p, h], [radau(x0=x, p=ca.vertcat(u, p, h))["xf"]],
                        ["x", "u", "p", "h"], ["xf"])
     funcs = _functions(x, u, p, xdot, y, step)
-    source = _digest_source(funcs, variables, {"kind": "nonlinear", "tolerance": tolerance})
+    source = _digest_source(funcs, variables, {"kind": "nonlinear", "tolerance": tolerance,
+                                                     "stop": stop_time})
     model = FMUModel(sanitize_identifier(name or f"{mech.name}_nonlinear"), variables, False, funcs, tolerance,
-                     description, annotation, source, fixed_identifier=name is not None)
+                     description, annotation, source, fixed_identifier=name is not None,
+                     stop_time=stop_time)
     return _renamed(model)
