@@ -85,6 +85,20 @@ def _median_time(fun, repeats: int) -> float:
     return statistics.median(samples)
 
 
+def _paired_medians(first, second, repeats: int) -> tuple[float, float]:
+    """Medians of two calls timed alternately (the machine's load falls on both alike: their ratio holds)."""
+    first(), second()
+    a, b = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        first()
+        t1 = time.perf_counter()
+        second()
+        a.append(t1 - t0)
+        b.append(time.perf_counter() - t1)
+    return statistics.median(a), statistics.median(b)
+
+
 def _error(s: np.ndarray, exact: np.ndarray) -> float:
     """Largest distance of an exact eigenvalue to the nearest reported one, relative to |s| (a reported
     spectrum missing an eigenvalue, or with a spurious one nearer, is charged its distance)."""
@@ -109,8 +123,12 @@ def _linexport_rows(N: int, repeats: int) -> list[dict]:
         def run(point=point, meth=meth, opts=opts):
             return linearize(mech, point, meth, bounds=False, **opts)
 
+        def bounded(point=point, meth=meth, opts=opts):
+            return linearize(mech, point, meth, **opts)
+
         try:
-            ms = 1e3 * _median_time(run, repeats)
+            bare, with_bounds = _paired_medians(run, bounded, repeats)
+            ms, ms_bounded = 1e3 * bare, 1e3 * with_bounds
             with threadpool_limits(1):
                 ms1 = 1e3 * _median_time(run, repeats)
             lin = linearize(mech, point, meth, bounds=True, **opts)
@@ -119,7 +137,7 @@ def _linexport_rows(N: int, repeats: int) -> list[dict]:
             continue
         bound = float(np.max(lin.eigenvalue_bounds / np.abs(lin.eigenvalues())))
         rows.append({"N": N, "case": name, "kind": "linexport", "solver": lin.spectrum.solver, "ms": ms,
-                     "ms_1thread": ms1, "error": _error(lin.eigenvalues(), exact), "bound": bound,
+                     "ms_1thread": ms1, "ms_bounded": ms_bounded, "error": _error(lin.eigenvalues(), exact), "bound": bound,
                      "paper_ms": FOURBAR_SIZES[N][METHODS.index(meth)] if name in ("MCS", "RCS", "UCS") else None})
     return rows
 
@@ -258,16 +276,18 @@ def format_bench(res: dict) -> str:
     m = res["machine"]
     out = [f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {'; '.join(m['blas'])}, {m['date']}",
            f"peers found: {', '.join(res['peers']) or 'none'}", "",
-           f"four-bar: time (median of {res['repeats']}, ms; default BLAS threads / one thread) against the error "
-           "of the physical eigenvalues (relative, vs the closed form) and linexport's error bound",
-           f"{'N':>3}  {'case':<30} {'solver':<13} {'ms':>8} {'1 thread':>8} {'paper':>7} {'error':>8} {'bound':>8}"]
+           f"four-bar: time (median of {res['repeats']}, ms; without bounds at default BLAS threads / one thread, "
+           "and the default call, with bounds, timed alternately with the first) against the error of the "
+           "physical eigenvalues (relative, vs the closed form) and linexport's error bound",
+           f"{'N':>3}  {'case':<30} {'solver':<13} {'ms':>8} {'1 thread':>8} {'bounded':>8} {'paper':>7} "
+           f"{'error':>8} {'bound':>8}"]
     for r in res["accuracy"]:
         if "error_message" in r:
             out.append(f"{r['N']:>3}  {r['case']:<30} failed: {r['error_message']}")
             continue
         out.append(f"{r['N']:>3}  {r['case']:<30} {r.get('solver', r['kind']):<13} {r['ms']:8.3f} "
-                   f"{_fmt(r['ms_1thread'], '8.3f'):>8} {_fmt(r.get('paper_ms'), '7.3f'):>7} {r['error']:8.1e} "
-                   f"{_fmt(r['bound'], '8.1e'):>8}")
+                   f"{_fmt(r['ms_1thread'], '8.3f'):>8} {_fmt(r.get('ms_bounded'), '8.3f'):>8} "
+                   f"{_fmt(r.get('paper_ms'), '7.3f'):>7} {r['error']:8.1e} {_fmt(r['bound'], '8.1e'):>8}")
     out += ["", "scaling (each size in a fresh process; with error bounds; four-bar: whole physical spectrum, "
                 "pendulum: 8 lowest modes), seconds:",
             f"{'model':<18} {'size':>6} {'n':>6} {'build':>7} {'equil.':>7} {'MCS':>7} {'RCS':>7} {'UCS':>7} "
@@ -293,7 +313,7 @@ def write_csv(res: dict, path) -> None:
 
     from .export.atomic import atomic_target
 
-    fields = ["N", "case", "kind", "solver", "ms", "ms_1thread", "paper_ms", "error", "bound", "detail",
+    fields = ["N", "case", "kind", "solver", "ms", "ms_1thread", "ms_bounded", "paper_ms", "error", "bound", "detail",
               "error_message"]
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")

@@ -74,6 +74,22 @@ class Evaluator:
             colind, row = spj.get_ccs()
             row, colind = np.array(row, dtype=np.int32), np.array(colind, dtype=np.int32)
             self._patterns.append((spj.shape, row, colind, fun.name_out(j) in vectors))
+        self._flat = None
+
+    def dense(self, *args) -> list[np.ndarray]:
+        """The outputs as dense 2-D arrays (no scipy.sparse object: for small models' hot paths)."""
+        for buf, a in zip(self._args, args):
+            buf[:] = np.ravel(a)
+        self._eval()
+        if self._flat is None:  # each nonzero's place in the row-major dense array, once
+            self._flat = [np.asarray(rw, dtype=np.int64) * sh[1] + np.repeat(np.arange(sh[1]), np.diff(ci))
+                          for sh, rw, ci, _ in self._patterns]
+        out = []
+        for r, (shape, _, _, _), flat in zip(self._res, self._patterns, self._flat):
+            d = np.zeros(shape[0] * shape[1])
+            d[flat] = r
+            out.append(d.reshape(shape))
+        return out
 
     def __call__(self, *args) -> list:
         for buf, a in zip(self._args, args):
@@ -278,40 +294,55 @@ def _build_penalty_first_order(graph) -> ca.Function:
                        ["q", "qd", "u", "p", "t", "k"], [*terms.name_out(), "lam"])
 
 
-def first_order_directions(mech: Mechanism, q, qd, u, t, lam, directions, *, penalty: bool = False
-                           ) -> list[FirstOrderTerms]:
+#: :func:`first_order_directions` evaluates this many forward directions per call (one compiled forward
+#: function per graph, whatever the number of directions; a static point's bounds need 1-33).
+DIRECTIONS_PER_CALL = 16
+
+
+def first_order_directions(mech: Mechanism, q, qd, u, t, lam, directions, *, penalty: bool = False) -> dict:
     """Directional derivatives of :func:`first_order_terms` along each row dq of ``directions`` (k × n), in
-    one call of CasADi's forward mode with k directions (exact; q̇, u, p, t and λ fixed).
+    one call of CasADi's forward mode with k directions (exact; q̇, u, p, t and λ fixed), as dense stacks:
+    ``{"M": (k, n, n), "f": (k, n), "f_q": …, "Phi": (k, m), "Phi_q": (k, m, n), "H": (k, n, n)}``.
 
     With ``penalty``, of :func:`penalty_first_order_terms` instead (``lam`` is then its ``k`` = ΞΩ, and H
     follows the penalty multipliers k ∘ Φ(q) as q moves).  Used by the eigenvalue bounds' propagation of
-    the operating point's possible error (:mod:`linexport.linearize.bounds`).
+    the operating point's possible error (:mod:`linexport.linearize.bounds`); dense, so for the models
+    below :data:`~linexport.matrices.DENSE_MAX` rows.
     """
     key = ("penalty_first_order",) if penalty else ("first_order",)
     build = _build_penalty_first_order if penalty else _build_first_order
     ev = _cached(mech, key, build, ("f", "Phi", "lam") if penalty else ("f", "Phi"))
     D = np.atleast_2d(np.asarray(directions, dtype=float))
     k = D.shape[0]
-    fkey = (*key, "forward", k)
+    fkey = (*key, "forward", DIRECTIONS_PER_CALL)
     functions = mech.graph.functions
-    if fkey not in functions:
-        functions[fkey] = ev.fun.forward(k)
+    if fkey not in functions:  # one forward function per graph: the directions go in fixed-width chunks
+        functions[fkey] = Evaluator(ev.fun.forward(DIRECTIONS_PER_CALL))
     fwd = functions[fkey]
     args = [q, qd, u, mech.parameter_values, t, lam]
-    nominal = ev.fun.call(args)
-    seeds = [np.zeros((np.size(a), k)) for a in args]
-    seeds[0] = D.T
-    out = fwd.call([*args, *nominal, *seeds])
+    n_in = ev.fun.n_in()
+    used = [fwd.fun.sparsity_in(n_in + i).nnz() for i in range(ev.fun.n_out())]
+    if any(used):  # nominal outputs the forward function reads (CasADi declares the others empty)
+        ev(*args)
+    nominal = [r if size else np.zeros(0) for r, size in zip(ev._res, used)]
+    seeds = [np.zeros(np.size(a) * DIRECTIONS_PER_CALL) for a in args]
     names = ev.fun.name_out()[:8]
-    result = []
-    blocks = [(_dm_to(o, False), o.shape[1] // k) for o in out[:8]]
-    for j in range(k):
-        fields = []
-        for (mat, width), name in zip(blocks, names):
-            part = mat[:, j * width:(j + 1) * width]
-            fields.append(part.toarray().ravel() if name in ("f", "Phi") else sp.csc_array(part))
-        result.append(FirstOrderTerms(*fields))
-    return result
+    parts = {name: [] for name in names}
+    for start in range(0, k, DIRECTIONS_PER_CALL):
+        chunk = D[start:start + DIRECTIONS_PER_CALL]
+        width_k = chunk.shape[0]
+        seed = np.zeros((DIRECTIONS_PER_CALL, D.shape[1]))
+        seed[:width_k] = chunk
+        seeds[0] = seed  # (n, B) column-major: the rows of the chunk, one after the other
+        out = fwd.dense(*args, *nominal, *seeds)
+        for o, name in zip(out[:8], names):
+            rows, width = o.shape[0], o.shape[1] // DIRECTIONS_PER_CALL
+            parts[name].append(o.reshape(rows, DIRECTIONS_PER_CALL, width).transpose(1, 0, 2)[:width_k])
+    stacks = {}
+    for name in names:
+        dense = np.concatenate(parts[name]) if parts[name] else np.zeros((0, 0, 0))
+        stacks[name] = dense[:, :, 0] if name in ("f", "Phi") else dense
+    return stacks
 
 
 def penalty_first_order_terms(mech: Mechanism, q, qd, u, t, k) -> tuple[FirstOrderTerms, np.ndarray]:

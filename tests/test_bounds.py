@@ -31,7 +31,7 @@ def test_bounds_cover_the_closed_form(N, c, method):
     assert np.all(err <= bound)
     # not vacuous: within 150x of the truth (the paper cases' measure), the truth taken as at least the
     # rounding floor (tests/rounding.py: one ulp of every pencil entry, propagated), which no kernel is
-    # promised to beat; measured 26-105x for MCS and RCS, 12-19x for UCS
+    # promised to beat; measured 26-102x for MCS and RCS, 12-18x for UCS
     assert np.all(bound <= 150 * np.maximum(err, rounding_floor(lin)))
 
 

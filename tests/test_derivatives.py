@@ -63,6 +63,28 @@ def test_first_order_terms(state):
     close(T.H, fd(lambda x: terms.first_order_terms(mech, x, qd, u, t, lam).phi_q.T @ lam, q), rtol=1e-5)
 
 
+@pytest.mark.parametrize("penalty", [False, True])
+def test_first_order_directions(state, penalty):
+    """The bounds' k directional derivatives in one forward-mode call equal central differences of the
+    first-order terms (with penalty, λ = k ∘ Φ(q) moving with q) along each direction."""
+    mech, q, qd, u, t, lam = state
+    k = np.abs(lam) * 1e3 if penalty else lam
+    D = np.random.default_rng(2).standard_normal((3, mech.n))
+    got = terms.first_order_directions(mech, q, qd, u, t, k, D, penalty=penalty)
+
+    def at(x):
+        return terms.penalty_first_order_terms(mech, x, qd, u, t, k)[0] if penalty else \
+            terms.first_order_terms(mech, x, qd, u, t, k)
+
+    for j, d in enumerate(D):
+        plus, minus = at(q + H * d), at(q - H * d)
+        for field, key in (("M", "M"), ("f", "f"), ("f_q", "f_q"), ("f_qd", "f_qd"), ("phi", "Phi"),
+                           ("phi_q", "Phi_q"), ("H", "H")):
+            ref = (getattr(plus, field) - getattr(minus, field)) / (2 * H)
+            close(got[key][j], to_dense(ref) if hasattr(ref, "toarray") else ref, rtol=1e-5,
+                  atol=1e-6 * max(1.0, float(np.abs(to_dense(ref) if hasattr(ref, "toarray") else ref).max())))
+
+
 def test_mass_acceleration_jacobian():
     mech = swinging_bar()
     q, _, _ = swinging_bar_state()

@@ -74,10 +74,13 @@ def test_qz_retries_return_the_original_pencils_eigenvectors(monkeypatch):
 
 
 def test_a_bound_whose_re_evaluation_fails_is_infinite_with_a_note(monkeypatch):
-    """UCS's penalty error is estimated from a second linearization at 2α: if its QZ fails on every form, the
-    answer stands, its bounds are infinite and a note says why (before: the whole call raised)."""
+    """Away from its penalty equilibrium (penalty_equilibrium=False) UCS's penalty error is estimated from a
+    second linearization at 2α: if its QZ fails on every form, the answer stands, its bounds are infinite and
+    a note says why (before: the whole call raised).  (At its penalty equilibrium the error is ds/dα, from the
+    same eigenvectors, with no second eigen-solution.)"""
     mech = fourbar.build(N=2, c=1.0)
     op = lx.static_equilibrium(mech)
+    bare = lx.linearize(mech, op, "ucs", solver="qz", penalty_equilibrium=False, bounds=False).eigenvalues()
     real = scipy.linalg.eig
     calls = {"n": 0}
 
@@ -89,11 +92,10 @@ def test_a_bound_whose_re_evaluation_fails_is_infinite_with_a_note(monkeypatch):
 
     monkeypatch.setattr(scipy.linalg, "eig", first_only)
     with pytest.warns(lx.AccuracyWarning, match="truncation error could not be estimated"):
-        lin = lx.linearize(mech, op, "ucs", solver="qz")
+        lin = lx.linearize(mech, op, "ucs", solver="qz", penalty_equilibrium=False)
     assert "bound-failed" in {n.kind for n in lin.notes}
     assert np.all(np.isinf(lin.eigenvalue_bounds))
-    exact = closed_form(2, c=1.0)[1]
-    assert np.max([np.min(np.abs(exact - s)) for s in lin.eigenvalues()]) < 1e-4  # the answer itself stands
+    assert np.array_equal(lin.eigenvalues(), bare)  # the answer itself stands
 
 
 @pytest.fixture(scope="module")

@@ -18,11 +18,12 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..eigen import EIGH_SPREAD_MAX, eigenpairs, error_bounds, is_symmetric_undamped, symmetric_eigenpairs
+from ..eigen import EIGH_SPREAD_MAX, eigenpairs, is_symmetric_undamped, symmetric_eigenpairs
 from ..equilibrium import OperatingPoint, static_equilibrium
-from ..errors import AccuracyWarning, FallbackWarning, LinexportError, LinexportWarning, MethodError, note
+from ..errors import AccuracyWarning, LinexportWarning, MethodError, note
 from ..model import Mechanism
 from ..terms import output_terms
+from .bounds import DIRECTIONAL_STEP, PROPAGATION_SAFETY, eigenvalue_bounds
 from .mcs import MCS, MCSOptions
 from .method import Method, MethodOptions, MethodTerms, get_method, methods, register_method, unregister_method
 from .rcs import RCS, RCSOptions
@@ -39,13 +40,6 @@ METHODS = ("mcs", "rcs", "ucs")
 SEPARATION_MIN = 10.0
 #: Above this relative error bound an eigenvalue is flagged (a note and an AccuracyWarning).
 BOUND_WARN = 1e-4
-#: The bounds take this multiple of the eigenvalues' change under the operating point's possible error
-#: (near the four-bar's singular configuration the change is far from linear in the error: at a tilt of 1e-8
-#: the true error was 0.21, twice the change, 0.09, of a first-order shift).
-PROPAGATION_SAFETY = 4.0
-#: A penalty equilibrium's correction is propagated as a directional derivative over this step relative to
-#: ‖q‖ (large beside rounding, small enough to stay first order).
-DIRECTIONAL_STEP = 1e-7
 _FORMULAS = ("auto", "general")
 _SOLVERS = ("auto", "qz", "shift-invert", "eigh")
 
@@ -99,10 +93,11 @@ def linearize(
         own error from both eigenvectors (:func:`linexport.eigen.error_bounds`), the propagation of the
         operating point's possible error (its Newton correction and its least determined directions) and
         the method's truncation error (UCS: the penalty error, by comparison with 2α, and away from the
-        penalty ODE's equilibrium with 2ω).  The eigen-solution then also gives both eigenvectors, and each
-        propagated displacement costs a re-evaluation of the terms (up to 33 below 800 rows, where the
-        directions are known; UCS adds one or two linearizations); ``bounds=False`` skips it (timings of
-        the paper's tables).
+        penalty ODE's equilibrium with 2ω), :mod:`linexport.linearize.bounds`.  The eigen-solution then
+        also gives both eigenvectors; at a static point the propagation takes the exact directional
+        derivatives of the terms along every displacement in one forward-mode call (elsewhere one
+        re-evaluation per displacement; UCS adds one or two linearizations); ``bounds=False`` skips it
+        (timings of the paper's tables).
     vectors : bool
         Keep the physical eigenvalues' right and left eigenvectors in ``spectrum.right``/``spectrum.left``
         (pencil coordinates; mode shapes in q are ``R @ right[:R.shape[1]]``), e.g. for mode tracking.
@@ -172,7 +167,8 @@ def linearize(
         t2 = time.perf_counter()
         with warnings.catch_warnings():  # its re-evaluations repeat what the result's notes already say
             warnings.simplefilter("ignore", LinexportWarning)
-            errs, bound_notes = _bounds(meth, mech, terms, opts, spec, A, E, formulas == "general" or not lop.static)
+            errs, bound_notes = eigenvalue_bounds(meth, mech, terms, opts, spec, A, E,
+                                                  formulas == "general" or not lop.static)
         for n in bound_notes:  # issued here, outside the filter that quietens the re-evaluations
             notes.append(note(n.kind, n.message, AccuracyWarning))
         if not vectors:
@@ -192,76 +188,3 @@ def linearize(
         lambda_outputs=tuple(sorted(mech.graph.lambda_outputs)), method_object=meth,
         eigenvalue_bounds=errs,
     )
-
-
-def _bounds(meth, mech, terms, opts, spec, A, E, general) -> tuple[np.ndarray, tuple]:
-    """The three parts of ``eigenvalue_bounds`` (see :func:`linearize`), added, and the notes on them.
-
-    A part whose own re-evaluation fails (a linearization at 2α whose QZ does not converge on any
-    equivalent form, say) is infinite, with a note saying which part and why: the bound never ends a
-    call that has its answer.
-
-    The operating point's possible error (its Newton correction, and ± each least determined displacement,
-    their effects added in quadrature) is propagated to first order with the eigenvectors,
-    δs = wᴴ(δA − s δE)v / wᴴEv, δA and δE the change of the pencil when q moves by it (:data:`PROPAGATION_SAFETY` times that, for the nonlinearity near singular
-    configurations); a change of structure (rank) within that error makes the bound infinite.
-    """
-    V, W = spec.right, spec.left
-    if terms.magnitudes is not None:  # rounding of the sums the entries were formed from
-        absM, absC, absK = terms.magnitudes()
-        absE, absA, _ = meth.pencil(dataclasses.replace(terms, M=absM, C=absC, K=absK, F=abs(terms.F),
-                                                        Phi_q=abs(terms.Phi_q)))
-        solver = error_bounds(A, E, spec.physical, V, W, abs(absA), abs(absE))
-    else:
-        solver = error_bounds(A, E, spec.physical, V, W)
-    Wc = np.conj(W)
-    denom = np.abs(np.sum(Wc * (E @ V), axis=0))
-    op = terms.operating_point
-
-    pinned = meth.pinned(opts, terms)
-
-    def change(shift) -> np.ndarray:
-        """First-order change of the physical eigenvalues when q moves by ``shift``.
-
-        At a penalty equilibrium the correction lies along Φ_q and below an ulp of q (so q + shift would
-        round back to q) while α ω² turns it into a change of the penalty forces, the geometric stiffness
-        they give and so the eigenvalues; there it is taken as a directional derivative, over a step
-        scaled up to :data:`DIRECTIONAL_STEP` of ‖q‖ and back down (first order either way).
-        """
-        size = float(np.linalg.norm(shift, np.inf))
-        scale = 1.0
-        if op.kind == "penalty" and 0 < size < DIRECTIONAL_STEP * max(float(np.linalg.norm(op.q, np.inf)), 1.0):
-            scale = DIRECTIONAL_STEP * max(float(np.linalg.norm(op.q, np.inf)), 1.0) / size
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("error", FallbackWarning)  # a re-selection is a change of structure
-                other = meth.terms(mech, dataclasses.replace(op, q=op.q + scale * shift), pinned, general)
-        except (LinexportError, FallbackWarning):
-            other = None
-        if other is None or other.constraint_rank != terms.constraint_rank or other.states != terms.states:
-            return np.full(spec.physical.size, np.inf)  # the structure changes within the point's own error
-        E2, A2, _ = meth.pencil(other)
-        dA, dE = A2 - A, E2 - E
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.abs(np.sum(Wc * (dA @ V - (dE @ V) * spec.physical[None, :]), axis=0)) / denom / scale
-
-    propagated = np.zeros(spec.physical.size)
-    if op.correction is not None and np.any(op.correction):
-        propagated = change(op.correction)
-    if op.uncertainty is not None:
-        # each least determined direction both ways; the residual's components along them are bounded
-        # jointly (their squares sum to at most the residual's), so the worst case adds them in quadrature
-        along = np.zeros(spec.physical.size)
-        for d in op.uncertainty:
-            if np.any(d):
-                along += np.maximum(change(d), change(-d)) ** 2
-        propagated = np.maximum(propagated, np.sqrt(along))
-    propagated = PROPAGATION_SAFETY * propagated
-    notes = ()
-    try:
-        truncation = meth.truncation_error(mech, terms, opts, spec)
-    except LinexportError as exc:
-        truncation = np.full(spec.physical.size, np.inf)
-        notes = (note("bound-failed", f"the {meth.name.upper()} truncation error could not be estimated ({exc}); "
-                      "the error bounds are infinite"),)
-    return solver + propagated + (0.0 if truncation is None else truncation), notes

@@ -41,9 +41,9 @@ import scipy.sparse as sp
 from ..eigen import DENSE_EIG_MAX
 from ..errors import FallbackWarning, MethodError, note
 from ..matrices import congruence, one_blas_thread, partition_basis, solve, to_csc, to_dense, use_dense
-from ..terms import first_order_terms, projected_function
-from .method import Method, MethodOptions, MethodTerms, register_method
-from .partition import independent_rows, partition
+from ..terms import first_order_directions, first_order_terms, projected_function
+from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, register_method
+from .partition import independent_rows, partition, rank_may_change
 
 __all__ = ["MCS", "MCSOptions"]
 
@@ -118,6 +118,44 @@ class MCS(Method):
         different coordinates (the flyball's bound had been 2e4 for a mode known to 4e-11)."""
         return dataclasses.replace(opts, independent=tuple(terms.states))
 
+    def term_derivatives(self, mech, terms, opts, directions):
+        r"""Exact derivatives of the static M_r, C_r, K_r along each displacement dq, the partition kept.
+
+        R = P[I; −Φ_d⁻¹Φ_z] moves with q: δR_d = −Φ_d⁻¹ (δΦ_r R) (differentiating Φ_r R = 0 with δR_z = 0),
+        and K_r = Rᵀ(H − f_q)R gives δK_r = δRᵀ(H − f_q)R + Rᵀ(δH − δf_q)R + Rᵀ(H − f_q)δR, alike for C_r and
+        M_r (λ fixed, as the point's own error leaves it).  The partition may change where Φ_d moves by half
+        itself (‖Φ_d⁻¹δΦ_d‖₂, the displacements in quadrature, :data:`~linexport.linearize.bounds.PROPAGATION_SAFETY`
+        times) or the rank decision may: :class:`StructureChange`.  Null-space bases: None (re-evaluated).
+        """
+        from .bounds import PROPAGATION_SAFETY
+
+        if opts.basis != "partition":
+            return None
+        op = terms.operating_point
+        T = terms.first_order or first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
+        dT = first_order_directions(mech, op.q, op.qd, op.u, op.t, op.lam, directions)
+        if rank_may_change(T.phi_q, dT["Phi_q"], opts.rank_tol, PROPAGATION_SAFETY):
+            raise StructureChange
+        rows = list(terms.constraint_rows)
+        ind = set(mech.index(c) for c in terms.states)
+        dep = [i for i in range(mech.n) if i not in ind]
+        R = to_dense(terms.R)
+        Hq, Cq, M = to_dense(T.H) - to_dense(T.f_q), to_dense(T.f_qd), to_dense(T.M)
+        dR = np.zeros((directions.shape[0], *R.shape))
+        if dep:
+            dGr = dT["Phi_q"][:, rows]
+            inv = np.linalg.inv(to_dense(T.phi_q)[rows][:, dep])  # r x r, once; an estimate's accuracy suffices
+            dR[:, dep] = -inv @ (dGr @ R)
+            move = float(np.sqrt(np.sum(np.square(inv @ dGr[:, :, dep]))))  # ‖Φ_d⁻¹δΦ_d‖, Frobenius, quadrature
+            if PROPAGATION_SAFETY * move >= 0.5:
+                raise StructureChange
+        dRt = dR.transpose(0, 2, 1)
+
+        def varied(X, dX):
+            return dRt @ (X @ R) + R.T @ dX @ R + (R.T @ X) @ dR
+
+        return TermDerivative(M=varied(M, dT["M"]), C=-varied(Cq, dT["f_qd"]), K=varied(Hq, dT["H"] - dT["f_q"]))
+
     def terms(self, mech, op, opts, general):
         T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
         G = T.phi_q
@@ -167,9 +205,14 @@ class MCS(Method):
                 if dep:
                     with one_blas_thread():
                         R[dep] = -sla.solve(Gr[:, dep], Gr[:, ind], check_finite=False)
-                Hq = to_dense(T.H) - to_dense(T.f_q)
-                K, C, M = R.T @ Hq @ R, -(R.T @ to_dense(T.f_qd) @ R), R.T @ to_dense(T.M) @ R
+                Hd, fqd, fqdd, Md = to_dense(T.H), to_dense(T.f_q), to_dense(T.f_qd), to_dense(T.M)
+                K, C, M = R.T @ (Hd - fqd) @ R, -(R.T @ fqdd @ R), R.T @ Md @ R
                 F = R.T @ to_dense(T.f_u)
+
+                def magnitudes(R=R):
+                    absR = np.abs(R)
+                    return (absR.T @ np.abs(Md) @ absR, absR.T @ np.abs(fqdd) @ absR,
+                            absR.T @ (np.abs(Hd) + np.abs(fqd)) @ absR)
             else:
                 if opts.basis == "partition":
                     dep, ind = list(part.dependent), list(part.independent)
@@ -181,10 +224,11 @@ class MCS(Method):
                 M = congruence(R, T.M)
                 F = congruence(R, sp.identity(n, format="csc"), T.f_u)
             V = None  # at rest the velocities do not follow the configuration
-            def magnitudes(R=R, T=T):
-                absR = abs(R)
-                return (congruence(absR, abs(T.M)), congruence(absR, abs(T.f_qd)),
-                        congruence(absR, abs(T.H) + abs(T.f_q)))
+            if not (opts.basis == "partition" and use_dense(n)):
+                def magnitudes(R=R, T=T):
+                    absR = abs(R)
+                    return (congruence(absR, abs(T.M)), congruence(absR, abs(T.f_qd)),
+                            congruence(absR, abs(T.H) + abs(T.f_q)))
             residuals = {}
         Phi_r = T.phi_q[list(rows)] if r < m else T.phi_q
         residuals["projection"] = float(np.abs(to_dense(Phi_r @ R)).max()) if r else 0.0
@@ -192,7 +236,8 @@ class MCS(Method):
                            R=to_csc(R), Phi_q=to_csc(Phi_r), constraint_rows=tuple(rows),
                            constraint_rank=r, states=names, operating_point=op,
                            residuals=MappingProxyType(residuals), notes=tuple(notes),
-                           V=None if V is None else to_csc(V), magnitudes=magnitudes)
+                           V=None if V is None else to_csc(V), magnitudes=magnitudes,
+                           first_order=None if general else T)
 
 
 register_method(MCS())

@@ -39,8 +39,8 @@ from ..matrices import first_order_pencil, to_dense
 from ..model import Mechanism
 from ..systems.statespace import Realization
 
-__all__ = ["Method", "MethodOptions", "MethodTerms", "Realization", "get_method", "methods", "register_method",
-           "unregister_method"]
+__all__ = ["Method", "MethodOptions", "MethodTerms", "Realization", "StructureChange", "TermDerivative", "get_method",
+           "methods", "register_method", "unregister_method"]
 
 
 @dataclass(frozen=True)
@@ -112,6 +112,9 @@ class MethodTerms:
         Returns (|M|, |C|, |K|) of the terms each entry of M, C, K was summed from (for the rounding part
         of the error bounds, where sums cancel; called only when bounds are asked for); None: the
         entries' own magnitudes.
+    first_order : FirstOrderTerms or None
+        The first-order terms the static formulas were evaluated from (UCS: at its penalty multipliers),
+        which :meth:`Method.term_derivatives` reuses; None where the method did not use them.
     """
 
     M: sp.csc_array
@@ -130,6 +133,25 @@ class MethodTerms:
     V: sp.csc_array | None = None
     options: MethodOptions | None = None
     magnitudes: Callable[[], tuple] | None = None
+    first_order: object | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class TermDerivative:
+    """The directional derivatives of a method's terms along k displacements of q, as dense stacks: dM, dC,
+    dK (k × len(x) × len(x)) in the method's variables x, and dΦ_q of its retained constraint rows (k × r × n;
+    None where the pencil has none)."""
+
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    Phi_q: np.ndarray | None = None
+
+
+class StructureChange(Exception):
+    """Raised by :meth:`Method.term_derivatives` where the linearization's structure (the constraint rank,
+    MCS's partition) may change within the displacements to first order: the eigenvalue bounds then
+    re-evaluate the terms at the displaced points, where a change of structure makes them infinite."""
 
 
 class Method:
@@ -186,6 +208,22 @@ class Method:
         """Options that keep this linearization's structural choices at a nearby point (used by the error
         bounds' re-evaluations, which compare pencils in the same coordinates); by default ``opts``."""
         return opts
+
+    def term_derivatives(self, mech: Mechanism, terms: MethodTerms, opts: MethodOptions, directions):
+        """The exact directional derivatives of the terms along each row dq of ``directions`` (k × n), at a
+        static operating point with the static formulas, as one :class:`TermDerivative`; None where the
+        method does not provide them (the bounds then re-evaluate :meth:`terms` at displaced points).
+        Raises :class:`StructureChange` where the structure may change within the displacements."""
+        return None
+
+    def pencil_change(self, terms: MethodTerms, d: TermDerivative, V: np.ndarray, Wc: np.ndarray,
+                      s: np.ndarray) -> np.ndarray:
+        """wᴴ(δA − s δE)v (k × eigenvalues) for each displacement of ``d`` and eigentriple (columns of V, of
+        Wc = conj(W), and s), δA and δE the change of :meth:`pencil`: for E = diag(I, M),
+        A = [[0, I], [−K, −C]], −w₂ᴴ(δK v₁ + δC v₂ + s δM v₂)."""
+        k = d.M.shape[1]
+        v1, v2, w2 = V[:k], V[k:2 * k], Wc[k:2 * k]
+        return -np.sum(w2[None] * (d.K @ v1 + d.C @ v2 + (d.M @ v2) * s[None, None, :]), axis=1)
 
     def truncation_error(self, mech: Mechanism, terms: MethodTerms, opts: MethodOptions, spectrum):
         """An estimate of the method's own error in each physical eigenvalue (None: the method is exact)."""

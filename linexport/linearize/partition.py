@@ -31,7 +31,7 @@ import scipy.linalg as sla
 from ..errors import MethodError, SingularConfigurationError
 from ..matrices import SparsePivotError, factorize, one_blas_thread, sparse_pivots, to_csc, to_dense, use_dense
 
-__all__ = ["Partition", "independent_rows", "partition"]
+__all__ = ["rank_may_change", "Partition", "independent_rows", "partition"]
 
 
 @dataclass(frozen=True)
@@ -150,6 +150,25 @@ def independent_rows(phi_q, rank_tol: float) -> tuple[int, ...]:
         return _sparse_rows_and_dependents(cols, rank_tol)[0]
     r, piv = _pivoted_rank(cols.dense.T, rank_tol)
     return tuple(sorted(int(i) for i in piv[:r]))
+
+
+def rank_may_change(phi_q, changes, rank_tol: float, safety: float) -> bool:
+    """Whether the rank decision on a dense Φ_q (:func:`independent_rows`: the pivots of Φ_qᵀ's QR with column
+    pivoting against ``rank_tol`` times the largest) may change when Φ_q moves by ``changes`` (k × m × n
+    first-order changes, combined in quadrature, ``safety`` times): the pivots move by about ‖δΦ_q‖₂ at most,
+    which the Frobenius norms bound."""
+    G = to_dense(phi_q)
+    if not G.size:
+        return False
+    delta = safety * float(np.sqrt(np.sum(np.square(changes))))
+    if delta == 0.0:
+        return False
+    with one_blas_thread():
+        R = sla.qr(G.T, mode="r", pivoting=True)[0]
+    pivots = np.abs(np.diag(R))
+    if pivots[0] == 0:
+        return True
+    return bool(np.min(np.abs(pivots - rank_tol * pivots[0])) <= delta)
 
 
 def _regular(cols: _Columns, rows, dep_full, rank_tol) -> bool:

@@ -32,10 +32,10 @@ import scipy.sparse as sp
 from ..eigen import DENSE_EIG_MAX, Classifier
 from ..errors import ConvergenceError, FallbackWarning, MethodError, note
 from ..matrices import first_order_pencil, to_csc, to_dense
-from ..terms import first_order_terms, mass_acceleration_jacobian
+from ..terms import first_order_directions, first_order_terms, mass_acceleration_jacobian
 from ..systems.statespace import Realization
-from .method import Method, MethodOptions, MethodTerms, register_method
-from .partition import independent_rows
+from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, register_method
+from .partition import independent_rows, rank_may_change
 
 __all__ = ["RCS", "RCSOptions"]
 
@@ -77,7 +77,30 @@ class RCS(Method):
                            constraint_rows=tuple(rows), constraint_rank=len(rows), states=mech.coordinates,
                            operating_point=op, notes=notes,
                            magnitudes=lambda: (abs(T.M), abs(T.f_qd),
-                                               abs(T.H) + abs(T.f_q) + (0 if dMqdd is None else abs(dMqdd))))
+                                               abs(T.H) + abs(T.f_q) + (0 if dMqdd is None else abs(dMqdd))),
+                           first_order=None if general else T)
+
+    def term_derivatives(self, mech, terms, opts, directions):
+        """Exact derivatives of M, C = −f_q̇, K = H − f_q and the retained rows of Φ_q along each
+        displacement dq (λ fixed); :class:`StructureChange` where the rank decision may change."""
+        from .bounds import PROPAGATION_SAFETY
+
+        op = terms.operating_point
+        T = terms.first_order or first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
+        dT = first_order_directions(mech, op.q, op.qd, op.u, op.t, op.lam, directions)
+        if rank_may_change(T.phi_q, dT["Phi_q"], opts.rank_tol, PROPAGATION_SAFETY):
+            raise StructureChange
+        return TermDerivative(M=dT["M"], C=-dT["f_qd"], K=dT["H"] - dT["f_q"],
+                              Phi_q=dT["Phi_q"][:, list(terms.constraint_rows)])
+
+    def pencil_change(self, terms, d, V, Wc, s):
+        """For the descriptor of Eq. 9: −w₂ᴴ(δK v₁ + δC v₂ + δΦ_qᵀ v₃ + s δM v₂) − w₃ᴴ δΦ_q v₁."""
+        k = d.M.shape[1]
+        v1, v2, v3 = V[:k], V[k:2 * k], V[2 * k:]
+        w2, w3 = Wc[k:2 * k], Wc[2 * k:]
+        dGt = d.Phi_q.transpose(0, 2, 1)
+        return (-np.sum(w2[None] * (d.K @ v1 + d.C @ v2 + dGt @ v3 + (d.M @ v2) * s[None, None, :]), axis=1)
+                - np.sum(w3[None] * (d.Phi_q @ v1), axis=1))
 
     def pencil(self, terms):
         """The descriptor of Eq. 9: E = diag(I, M, 0), A = [[0, I, 0], [−K, −C, −Φ_qᵀ], [−Φ_q, 0, 0]]."""

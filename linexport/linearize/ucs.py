@@ -33,11 +33,12 @@ import scipy.sparse as sp
 from ..eigen import Classifier
 from ..equilibrium import penalty_equilibrium, static_equilibrium
 from ..errors import AccuracyWarning, MethodError, note
-from ..matrices import gram, solve, to_csc, to_dense
+from ..matrices import gram, solve, to_csc, to_dense, use_dense
 from ..model import Mechanism
-from ..terms import first_order_terms, penalty_first_order_terms, penalty_function, penalty_ode_function
-from .method import Method, MethodOptions, MethodTerms, check_number, register_method
-from .partition import independent_rows
+from ..terms import (first_order_directions, first_order_terms, penalty_first_order_terms, penalty_function,
+                     penalty_ode_function)
+from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, check_number, register_method
+from .partition import independent_rows, rank_may_change
 
 __all__ = ["PenaltyMatrices", "UCS", "UCSOptions", "penalty_ode"]
 
@@ -191,7 +192,32 @@ class UCS(Method):
                            R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(G),
                            constraint_rows=tuple(range(mech.m)), constraint_rank=rank,
                            states=mech.coordinates, operating_point=op, residuals=MappingProxyType(residuals),
-                           notes=tuple(notes), times=MappingProxyType(times), options=opts, magnitudes=magnitudes)
+                           notes=tuple(notes), times=MappingProxyType(times), options=opts, magnitudes=magnitudes,
+                           first_order=T if not general and op.static else None)
+
+    def term_derivatives(self, mech, terms, opts, directions):
+        r"""Exact derivatives of the static penalty terms (Eq. 18) along each displacement dq, the penalty
+        multipliers λ = ΞΩΦ(q) following q: with G = Φ_q,
+        δK = δH + δGᵀΞΩG + GᵀΞΩδG − δf_q, δC = δGᵀΞΘG + GᵀΞΘδG − δf_q̇, δM = δM + δGᵀΞG + GᵀΞδG.
+        No difference quotient: the correction of a penalty equilibrium, below an ulp of q, is differentiated
+        along, not added to q.  :class:`StructureChange` where the rank decision may change."""
+        from .bounds import PROPAGATION_SAFETY
+
+        op = terms.operating_point
+        pm = opts.matrices(mech.m)
+        k = pm.Xi * pm.Omega
+        T = terms.first_order or penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, k)[0]
+        dT = first_order_directions(mech, op.q, op.qd, op.u, op.t, k, directions, penalty=True)
+        if rank_may_change(T.phi_q, dT["Phi_q"], opts.rank_tol, PROPAGATION_SAFETY):
+            raise StructureChange
+        G, dG = to_dense(T.phi_q), dT["Phi_q"]
+        dGt = dG.transpose(0, 2, 1)
+
+        def gram_change(w):
+            return dGt @ (w[:, None] * G) + (G.T * w[None, :]) @ dG
+
+        return TermDerivative(M=dT["M"] + gram_change(pm.Xi), C=gram_change(pm.Xi * pm.Theta) - dT["f_qd"],
+                              K=dT["H"] + gram_change(k) - dT["f_q"])
 
     def classifier(self, terms, dof):
         return Classifier.velocity_constraint(2 * dof, terms.Phi_q, terms.M.shape[0])
@@ -208,6 +234,14 @@ class UCS(Method):
         rest, as 1/ω at φ̇ = 0.5 rad/s; 0.021 and 0.15 off at ω = 10), so |s(ω) − s(2ω)| is added likewise.
         """
         op = terms.operating_point
+        # the derivative at a regular configuration; at a singular one whether the rank is settled is decided
+        # at the constrained equilibrium, by the comparison below
+        if op.kind == "penalty" and op.static and use_dense(mech.n) and spectrum.right is not None \
+                and terms.constraint_rank == mech.m:
+            try:
+                return RICHARDSON_SAFETY / 2 * opts.alpha * np.abs(self._alpha_derivative(mech, terms, opts, spectrum))
+            except StructureChange:  # near a singular configuration: the comparison below decides
+                pass
         # the comparison penalty: 2α, or α/2 at the top of alpha's range (s(α/2) − s(α) = c/α: twice the gap)
         factor = 2.0 if 2 * opts.alpha <= ALPHA_MAX else 0.5
         twice = dataclasses.replace(opts, alpha=factor * opts.alpha)
@@ -223,6 +257,38 @@ class UCS(Method):
         factor = 2.0 if 2 * opts.omega <= OMEGA_MAX else 0.5
         stiffer = dataclasses.replace(opts, omega=factor * opts.omega)
         return error + self._gap(mech, op, stiffer, spectrum, RICHARDSON_SAFETY if factor == 2.0 else RICHARDSON_SAFETY / 2)
+
+    def _alpha_derivative(self, mech, terms, opts, spectrum) -> np.ndarray:
+        r"""ds/dα of the physical eigenvalues at a static penalty equilibrium, exactly to first order.
+
+        s(α) = s∞ + c/α + … makes the penalty error c/α = α |ds/dα|, what Richardson's comparison with a
+        linearization at 2α estimates as 2 |s(α) − s(2α)|, here without it.  The pencil moves with α
+        directly — Ξ = α I in M_p = M + GᵀΞG, C_p and K_p, and the multipliers λ = ΞΩΦ in H, so
+        δK = GᵀΩG + H(ΩΦ) per unit α — and through the penalty equilibrium, which the residual
+        f − Gᵀ ΞΩΦ = 0 moves by dq/dα = −K_p⁻¹ GᵀΩΦ (K_p the static stiffness there; least squares
+        where it is singular); the second part is :meth:`term_derivatives` along dq/dα.
+        """
+        op = terms.operating_point
+        pm = opts.matrices(mech.m)
+        T = terms.first_order or penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, pm.Xi * pm.Omega)[0]
+        G, H, K = to_dense(T.phi_q), to_dense(T.H), to_dense(terms.K)
+        unit = pm.Xi / opts.alpha  # dΞ/dα
+        rhs = -G.T @ (unit * pm.Omega * T.phi)
+        dq = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        moved = self.term_derivatives(mech, terms, opts, dq[None, :])
+
+        def gram_of(w):
+            return G.T @ (w[:, None] * G)
+
+        direct = TermDerivative(M=gram_of(unit)[None], C=gram_of(unit * pm.Theta)[None],
+                                K=(gram_of(unit * pm.Omega) + H / opts.alpha)[None])
+        total = TermDerivative(M=moved.M + direct.M, C=moved.C + direct.C, K=moved.K + direct.K)
+        V, W, s = spectrum.right, spectrum.left, spectrum.physical
+        Wc = np.conj(W)
+        E = self.pencil(terms)[0]
+        denom = np.sum(Wc * (E @ V), axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.pencil_change(terms, total, V, Wc, s)[0] / denom
 
     def _gap(self, mech, op, opts, spectrum, weight) -> np.ndarray:
         """``weight`` · the distance of each physical eigenvalue to the nearest of a linearization with ``opts``."""
