@@ -295,8 +295,9 @@ def _build_penalty_first_order(graph) -> ca.Function:
 
 
 #: :func:`first_order_directions` evaluates this many forward directions per call (one compiled forward
-#: function per graph, whatever the number of directions; a static point's bounds need 1-33).
-DIRECTIONS_PER_CALL = 16
+#: function per graph, whatever the number of directions; a static point's bounds need 1-33; building it
+#: costs in proportion, 0.6 s for 16 on the flexible pendulum's MX graph at n_p = 50).
+DIRECTIONS_PER_CALL = 8
 
 
 def first_order_directions(mech: Mechanism, q, qd, u, t, lam, directions, *, penalty: bool = False) -> dict:

@@ -149,12 +149,7 @@ class MCS(Method):
             move = float(np.sqrt(np.sum(np.square(inv @ dGr[:, :, dep]))))  # ‖Φ_d⁻¹δΦ_d‖, Frobenius, quadrature
             if PROPAGATION_SAFETY * move >= 0.5:
                 raise StructureChange
-        dRt = dR.transpose(0, 2, 1)
-
-        def varied(X, dX):
-            return dRt @ (X @ R) + R.T @ dX @ R + (R.T @ X) @ dR
-
-        return TermDerivative(M=varied(M, dT["M"]), C=-varied(Cq, dT["f_qd"]), K=varied(Hq, dT["H"] - dT["f_q"]))
+        return TermDerivative(M=M, C=-Cq, K=Hq, R=R, dR=dR, dM=dT["M"], dC=-dT["f_qd"], dK=dT["H"] - dT["f_q"])
 
     def terms(self, mech, op, opts, general):
         T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)

@@ -138,14 +138,31 @@ class MethodTerms:
 
 @dataclass(frozen=True, eq=False)
 class TermDerivative:
-    """The directional derivatives of a method's terms along k displacements of q, as dense stacks: dM, dC,
-    dK (k × len(x) × len(x)) in the method's variables x, and dΦ_q of its retained constraint rows (k × r × n;
-    None where the pencil has none)."""
+    """The directional derivatives of a method's terms along J displacements of q, as dense stacks.
+
+    Without ``R``: dM, dC, dK (J × len(x) × len(x)) in the method's variables x, and dΦ_q of its retained
+    constraint rows (J × r × n; None where the pencil has none).  With ``R`` (n × len(x), the basis of
+    δq = R δx): the terms are congruences RᵀXR of full-coordinate matrices, and M, C, K are the nominal
+    X (n × n) with ``dX`` their derivatives (J × n × n) and ``dR`` the basis's (J × n × len(x)), so that the
+    change of wᴴ(RᵀXR)v is formed from vectors (O(J n² k) for k eigenvalues) without the J congruences."""
 
     M: np.ndarray
     C: np.ndarray
     K: np.ndarray
     Phi_q: np.ndarray | None = None
+    R: np.ndarray | None = None
+    dR: np.ndarray | None = None
+    dM: np.ndarray | None = None
+    dC: np.ndarray | None = None
+    dK: np.ndarray | None = None
+
+
+def _congruence_change(R, dR, X, dX, w, v) -> np.ndarray:
+    """wᵀ δ(RᵀXR) v for each displacement (rows) and eigenvector pair (columns of w and v, w conjugated
+    already): (δR w)ᵀ X R v + (R w)ᵀ δX R v + (R w)ᵀ X δR v."""
+    Rw, Rv = R @ w, R @ v
+    return (np.sum((dR @ w) * (X @ Rv)[None], axis=1) + np.sum(Rw[None] * (dX @ Rv), axis=1)
+            + np.sum((X.T @ Rw)[None] * (dR @ v), axis=1))
 
 
 class StructureChange(Exception):
@@ -221,8 +238,11 @@ class Method:
         """wᴴ(δA − s δE)v (k × eigenvalues) for each displacement of ``d`` and eigentriple (columns of V, of
         Wc = conj(W), and s), δA and δE the change of :meth:`pencil`: for E = diag(I, M),
         A = [[0, I], [−K, −C]], −w₂ᴴ(δK v₁ + δC v₂ + s δM v₂)."""
-        k = d.M.shape[1]
+        k = V.shape[0] // 2
         v1, v2, w2 = V[:k], V[k:2 * k], Wc[k:2 * k]
+        if d.R is not None:
+            return -(_congruence_change(d.R, d.dR, d.K, d.dK, w2, v1) + _congruence_change(d.R, d.dR, d.C, d.dC, w2, v2)
+                     + s[None, :] * _congruence_change(d.R, d.dR, d.M, d.dM, w2, v2))
         return -np.sum(w2[None] * (d.K @ v1 + d.C @ v2 + (d.M @ v2) * s[None, None, :]), axis=1)
 
     def truncation_error(self, mech: Mechanism, terms: MethodTerms, opts: MethodOptions, spectrum):
