@@ -224,18 +224,25 @@ def _export(args) -> tuple[str, list]:
     if args.format and path.suffix.lower() != f".{args.format}":
         raise ParameterError(f"--format {args.format} does not match the file name {path.name!r}")
     fmu = path.suffix.lower() == ".fmu"
+    if not fmu:
+        if args.absolute:
+            raise MethodError("--absolute applies to FMU export only")
+        if args.fmi_version != 2 or args.fmu_kind != "both":
+            raise MethodError("--fmi-version and --fmu-kind apply to FMU export only")
     if args.descriptor:
         if args.dt is not None or args.modes is not None:
             raise MethodError("--dt and --modes apply to state-space models, not to --descriptor")
         system = lin.to_descriptor(outputs)
-    elif fmu and args.modes is None and args.dt is None:
-        from .export import export_fmu  # the linearization itself: also a plant without inputs
+    elif args.modes is None and args.dt is None:  # the linearization itself: also a plant without inputs
+        from .export import export_fmu
 
-        from .export import read_annotation
-
-        path = export_fmu(lin, path, overwrite=args.overwrite, absolute=args.absolute, fmi_version=args.fmi_version,
-                          kind=args.fmu_kind, outputs=outputs, reduction=args.reduction)
-        return str(path), list(read_annotation(path).get("notes", []))
+        real = lin.realization(outputs, args.reduction)
+        notes = list(lin.realization_metadata(real, outputs)["notes"])
+        if fmu:
+            return str(export_fmu(lin, path, overwrite=args.overwrite, absolute=args.absolute,
+                                  fmi_version=args.fmi_version, kind=args.fmu_kind, outputs=outputs,
+                                  reduction=args.reduction)), notes
+        return str(export(lin, path, overwrite=args.overwrite, outputs=outputs, reduction=args.reduction)), notes
     else:
         system = lin.to_statespace(outputs, dt=args.dt, modes=args.modes, sigma=args.sigma, reduction=args.reduction)
     notes = list(metadata(system).get("notes", []))
@@ -244,10 +251,6 @@ def _export(args) -> tuple[str, list]:
 
         return str(export_fmu(system, path, overwrite=args.overwrite, absolute=args.absolute,
                               fmi_version=args.fmi_version, kind=args.fmu_kind)), notes
-    if args.absolute:
-        raise MethodError("--absolute applies to FMU export only")
-    if args.fmi_version != 2 or args.fmu_kind != "both":
-        raise MethodError("--fmi-version and --fmu-kind apply to FMU export only")
     return str(export(system, path, overwrite=args.overwrite)), notes
 
 

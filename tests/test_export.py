@@ -127,3 +127,32 @@ def test_cli_export_errors(tmp_path, capsys):
     assert "does not match" in capsys.readouterr().err
     assert main(["linearize", "fourbar", "--eigs", "0"]) == 1
     assert "positive number of modes" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("suffix", [".mat", ".npz"])
+def test_plants_without_inputs(tmp_path, suffix):
+    """A Linearization is exported as to_statespace would realise it, also without inputs: Andrews' mechanism
+    (three outputs) reads back as the StateSpace python-control makes of the same matrices; Ziegler's column
+    (one output), which python-control 0.10 cannot hold, is written by the CLI and its loading says why it
+    cannot be a StateSpace, naming where the matrices are."""
+    from linexport.models import resolve
+
+    mech = resolve("andrews").build()
+    lin = lx.linearize(mech, lx.static_equilibrium(mech), "mcs")
+    back = lx.load(lx.export(lin, tmp_path / f"andrews{suffix}"))
+    ref = lin.to_statespace()
+    assert back.B.shape == (2, 0) and np.array_equal(back.A, ref.A) and np.array_equal(back.C, ref.C)
+    assert back.output_labels == ref.output_labels
+    out = tmp_path / f"ziegler{suffix}"
+    assert main(["export", "ziegler", "-o", str(out)]) == 0
+    with pytest.raises(lx.ExportError, match="without inputs and with one output.*numpy.load / scipy.io.loadmat"):
+        lx.load(out)
+    raw = np.load(out) if suffix == ".npz" else scipy.io.loadmat(out)
+    A = np.asarray(raw["A"])
+    ziegler = resolve("ziegler").build()
+    zlin = lx.linearize(ziegler, lx.static_equilibrium(ziegler), "mcs")
+    s = zlin.eigenvalues()
+    lam, V = np.linalg.eig(A)
+    # the linearization's own bound plus what forming and solving A may cost (Bauer-Fike: cond(V) eps |A|)
+    tol = zlin.eigenvalue_bounds.max() + 10 * np.linalg.cond(V) * np.finfo(float).eps * np.linalg.norm(A, 2)
+    assert np.max(np.abs(np.sort_complex(lam) - np.sort_complex(s))) <= tol

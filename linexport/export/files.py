@@ -32,7 +32,7 @@ import zipfile
 import numpy as np
 import scipy.io
 
-from ..errors import ExportError, LinexportError
+from ..errors import ExportError, LinexportError, MethodError
 from .atomic import atomic_target
 from ..systems import DescriptorSystem, descriptor
 from ..version import __version__
@@ -50,9 +50,23 @@ def metadata(system) -> dict:
     return dict(getattr(system, "linexport_metadata", {}) or {})
 
 
-def _fields(system) -> dict:
-    meta = metadata(system)
-    if isinstance(system, DescriptorSystem):
+def _fields(system, outputs=None, reduction: str = "auto") -> dict:
+    from ..linearize.result import Linearization
+
+    if (outputs is not None or reduction != "auto") and not isinstance(system, Linearization):
+        raise ExportError("export: outputs and reduction apply to a Linearization; a StateSpace or "
+                          "DescriptorSystem has its own")
+    if isinstance(system, Linearization):
+        try:
+            real = system.realization(outputs, reduction)
+        except MethodError as exc:
+            raise ExportError(f"export: {exc}") from None
+        meta = system.realization_metadata(real, outputs)
+        mats = {"A": real.A, "B": real.B, "C": real.C, "D": real.D}
+        names = (real.states, system.inputs, [system.outputs[i] for i in system.output_indices(outputs)])
+        kind, dt, n_finite = "statespace", 0.0, -1
+    elif isinstance(system, DescriptorSystem):
+        meta = metadata(system)
         mats = {"E": system.E, "A": system.A, "B": system.B, "C": system.C, "D": system.D}
         names = (system.states, system.inputs, system.outputs)
         kind, dt = "descriptor", 0.0
@@ -61,8 +75,9 @@ def _fields(system) -> dict:
         import control as ct
 
         if not isinstance(system, ct.StateSpace):
-            raise ExportError(f"export: expected a control.StateSpace or a linexport.DescriptorSystem, "
-                              f"received {type(system).__name__}")
+            raise ExportError(f"export: expected a control.StateSpace, a linexport.DescriptorSystem or a "
+                              f"linexport.Linearization, received {type(system).__name__}")
+        meta = metadata(system)
         mats = {"A": system.A, "B": system.B, "C": system.C, "D": system.D}
         names = (system.state_labels, system.input_labels, system.output_labels)
         kind, n_finite = "statespace", -1
@@ -84,11 +99,15 @@ def _fields(system) -> dict:
     return out
 
 
+class _Unholdable(Exception):
+    """A well-formed file whose plant python-control cannot represent (internal)."""
+
+
 def _names(x) -> np.ndarray:
     return np.array([str(s) for s in x], dtype=np.str_)
 
 
-def export(system, path, *, overwrite: bool = False) -> pathlib.Path:
+def export(system, path, *, overwrite: bool = False, outputs=None, reduction: str = "auto") -> pathlib.Path:
     """Write ``system`` to ``path`` (``.mat``, ``.npz`` or ``.fmu``, from the suffix), atomically.
 
     ``.fmu``: an FMI 2.0 FMU (model exchange and co-simulation) of a continuous StateSpace
@@ -96,26 +115,30 @@ def export(system, path, *, overwrite: bool = False) -> pathlib.Path:
 
     Parameters
     ----------
-    system : control.StateSpace or DescriptorSystem
-        From ``Linearization.to_statespace()`` / ``to_descriptor()``.
+    system : control.StateSpace, DescriptorSystem or Linearization
+        From ``Linearization.to_statespace()`` / ``to_descriptor()``, or the Linearization itself, realised
+        as ``to_statespace`` would (:meth:`~linexport.Linearization.realization`: also a plant without
+        inputs and with one output, which python-control 0.10 cannot hold).
     path : str or Path
         Target file; its directory must exist.
     overwrite : bool
         Replace an existing file (atomically).  Without it an existing file is an error.
+    outputs, reduction
+        For a Linearization: as :meth:`~linexport.Linearization.to_statespace`.
     """
     path = pathlib.Path(path)
     suffix = path.suffix.lower()
     if suffix == ".fmu":
         from .fmi import export_fmu
 
-        return export_fmu(system, path, overwrite=overwrite)
+        return export_fmu(system, path, overwrite=overwrite, outputs=outputs, reduction=reduction)
     if suffix not in (".mat", ".npz"):
         raise ExportError(f"export: expected a .mat, .npz or .fmu file name, received {path.name!r}")
     if path.exists() and not overwrite:
         raise ExportError(f"export: {path} exists; pass overwrite=True (--overwrite) to replace it")
     if not path.parent.is_dir():
         raise ExportError(f"export: directory {path.parent} does not exist")
-    fields = _fields(system)
+    fields = _fields(system, outputs, reduction)
     try:
         with atomic_target(path) as fh:
             if suffix == ".mat":
@@ -198,8 +221,14 @@ def load(path):
             return descriptor(mats["E"], mats["A"], mats["B"], mats["C"], mats["D"],
                               states=names[0], inputs=names[1], outputs=names[2],
                               n_finite=None if n_finite < 0 else n_finite, metadata=meta)
+        if nu == 0 and ny == 1:  # python-control 0.10 reads the 1 x 0 D as empty: a plant it cannot hold
+            raise _Unholdable
         sys = ct.ss(mats["A"], mats["B"], mats["C"], mats["D"], dt if dt > 0 else 0,
                     states=names[0] or n, inputs=names[1] or nu, outputs=names[2] or ny)
+    except _Unholdable:
+        raise ExportError(f"load: {path} holds a plant without inputs and with one output, which python-control "
+                          "0.10 cannot hold as a StateSpace (it reads the 1 x 0 matrices as empty); its A and C "
+                          "are in the file (numpy.load / scipy.io.loadmat)") from None
     except (KeyError, ValueError, IndexError, TypeError, ct.ControlDimension, ct.ControlArgument,
             LinexportError) as exc:
         raise ExportError(f"load: {path} is a damaged linexport export ({exc})") from None

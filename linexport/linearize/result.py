@@ -258,17 +258,27 @@ class Linearization:
             if reduction != "auto":
                 raise MethodError("reduction applies to the full model; a modal model (modes=k) has its own")
             return self.modal_statespace(modes, outputs, sigma=sigma, dt=dt)
+        idx = self.output_indices(outputs)
+        real = self.realization(outputs, reduction)
+        sys = named_statespace(real.A, real.B, real.C, real.D, real.states, self.inputs,
+                               [self.outputs[i] for i in idx])
+        return finish_statespace(sys, dt, self.realization_metadata(real, outputs))
+
+    def realization(self, outputs=None, reduction: str = "auto"):
+        """The realization :meth:`to_statespace` wraps, ẋ = A x + B δu, δy = C x + D δu (dense, states
+        named; a :class:`~linexport.Realization`), also where python-control cannot hold the plant (no
+        inputs and one output); ``outputs`` and ``reduction`` as there."""
         meth = self.method_object
         if reduction != "auto" and reduction not in meth.reductions:
             raise MethodError(f"reduction: expected 'auto' or one of {', '.join(meth.reductions)} for "
                               f"{self.method.upper()}, received {reduction!r}")
-        idx = self.output_indices(outputs)
-        real = meth.realize(self, idx, reduction)
-        sys = named_statespace(real.A, real.B, real.C, real.D, real.states, self.inputs,
-                               [self.outputs[i] for i in idx])
-        meta = self.metadata(idx)
+        return meth.realize(self, self.output_indices(outputs), reduction)
+
+    def realization_metadata(self, real, outputs=None) -> dict:
+        """:meth:`metadata` of the outputs, with a realization's reduction and notes (what exports carry)."""
+        meta = self.metadata(self.output_indices(outputs))
         meta.update(reduction=real.reduction, notes=meta["notes"] + [n.as_dict() for n in real.notes])
-        return finish_statespace(sys, dt, meta)
+        return meta
 
     def modal_statespace(self, modes: int, outputs=None, *, sigma: complex = 0.0, dt: float | None = None,
                          static_correction: bool = True, solver: str = "auto"):

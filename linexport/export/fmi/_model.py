@@ -21,7 +21,7 @@ import re
 
 import numpy as np
 
-from ...errors import ExportError
+from ...errors import ExportError, MethodError
 from ..fmu_penalty import DEFAULT_STOP_TIME, DEFAULT_TOLERANCE
 
 _IDENT = re.compile(r"[^A-Za-z0-9_]")
@@ -149,16 +149,13 @@ def _plant(system, outputs, reduction):
     from ..files import metadata
 
     if isinstance(system, Linearization):
+        try:
+            real = system.realization(outputs, reduction)
+        except MethodError as exc:
+            raise ExportError(f"FMU export: {exc}") from None
         idx = system.output_indices(outputs)
-        meth = system.method_object
-        if reduction != "auto" and reduction not in meth.reductions:
-            raise ExportError(f"FMU export: reduction: expected 'auto' or one of {', '.join(meth.reductions)} for "
-                              f"{system.method.upper()}, received {reduction!r}")
-        real = meth.realize(system, idx, reduction)
-        meta = system.metadata(idx)
-        meta.update(reduction=real.reduction, notes=meta["notes"] + [n.as_dict() for n in real.notes])
-        return (real.A, real.B, real.C, real.D, real.states, system.inputs, [system.outputs[i] for i in idx], meta,
-                None)
+        return (real.A, real.B, real.C, real.D, real.states, system.inputs, [system.outputs[i] for i in idx],
+                system.realization_metadata(real, outputs), None)
     if not isinstance(system, ct.StateSpace):
         raise ExportError(f"FMU export: expected a control.StateSpace or a linexport.Linearization, received "
                           f"{type(system).__name__}")
