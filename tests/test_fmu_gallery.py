@@ -243,7 +243,8 @@ def test_damped_flexible_pendulum_follows_a_torque_step(tmp_path):
     the two swing modes (1.3, 3.5 rad/s) keep zeta <= 1.5e-4, so after 10 s the response still oscillates
     and the static deflection (dcgain: 5e-12 m; link 2 hangs free from its hinge) is no reference: the
     linearization's step response at the same times is.  Measured: alpha = 1.41e6 (penalty error 1e-4),
-    tolerance 3e-5, export 24-32 s, simulation 41-93 s (machine load); tip deflection up to 8e-3 m, final
+    tolerance 3e-5, the whole test 5 min on 2026-12-20 (with the co-simulation step in the FMU's generated C;
+    export 24-32 s and simulation 41-93 s before it); tip deflection up to 8e-3 m, final
     -2.40e-3 m against -2.63e-3 m.
 
     The bound, 30 tol = 9e-4 m: the penalty error (1e-4 relative, 1.4e-5 m between the UCS linearization
@@ -259,7 +260,9 @@ def test_damped_flexible_pendulum_follows_a_torque_step(tmp_path):
     tol = float(read_model_description(str(path)).defaultExperiment.tolerance)
     assert tol <= annotation(path)["alpha_choice"]["penalty_error"]  # measured 3e-5 <= 1e-4 at alpha = 1.41e6
     tau, out = EXPORTED["flexible_pendulum"][2], "tip_deflection"
-    res = simulate_fmu(str(path), output=[out], **excitation(mech, op, tau))  # the DefaultExperiment
+    # CVode (model exchange), as measured above; FMPy would pick the FMU's own Radau co-simulation, which
+    # took 23 min here for these 10 s (step doubling on 144 stiff states)
+    res = simulate_fmu(str(path), fmi_type="ModelExchange", output=[out], **excitation(mech, op, tau))
     assert res["time"][-1] == pytest.approx(DEFAULT_STOP_TIME) and np.isfinite(res[out]).all()
     lin = lx.linearize(mech, op, "mcs", eigs=None)
     ref = np.ravel(ct.forced_response(lin.to_statespace([out]), T=res["time"],
