@@ -206,13 +206,13 @@ def _export(args) -> tuple[str, list]:
             raise MethodError(f"--nonlinear takes the options alpha, xi, omega; received {', '.join(unknown)}")
         from .export import export_nonlinear_fmu
 
-        from .export import read_annotation
+        from .export import read_notes
 
         options = _method_options("ucs", given)
         path = export_nonlinear_fmu(mech, path, op=op, formulation=args.formulation, overwrite=args.overwrite,
                                     fmi_version=args.fmi_version, kind=args.fmu_kind, stop_time=model.stop_time,
                                     **options)
-        return str(path), list(read_annotation(path).get("notes", []))
+        return str(path), read_notes(path)
     if args.formulation != "auto":
         raise MethodError("--formulation applies to --nonlinear only")
     method = args.method or "mcs"
@@ -234,15 +234,15 @@ def _export(args) -> tuple[str, list]:
             raise MethodError("--dt and --modes apply to state-space models, not to --descriptor")
         system = lin.to_descriptor(outputs)
     elif args.modes is None and args.dt is None:  # the linearization itself: also a plant without inputs
-        from .export import export_fmu
+        from .export import export_fmu, read_notes
 
-        real = lin.realization(outputs, args.reduction)
-        notes = list(lin.realization_metadata(real, outputs)["notes"])
         if fmu:
-            return str(export_fmu(lin, path, overwrite=args.overwrite, absolute=args.absolute,
-                                  fmi_version=args.fmi_version, kind=args.fmu_kind, outputs=outputs,
-                                  reduction=args.reduction)), notes
-        return str(export(lin, path, overwrite=args.overwrite, outputs=outputs, reduction=args.reduction)), notes
+            path = export_fmu(lin, path, overwrite=args.overwrite, absolute=args.absolute,
+                              fmi_version=args.fmi_version, kind=args.fmu_kind, outputs=outputs,
+                              reduction=args.reduction)
+        else:
+            path = export(lin, path, overwrite=args.overwrite, outputs=outputs, reduction=args.reduction)
+        return str(path), read_notes(path)  # the notes the file carries: the realization is made once
     else:
         system = lin.to_statespace(outputs, dt=args.dt, modes=args.modes, sigma=args.sigma, reduction=args.reduction)
     notes = list(metadata(system).get("notes", []))

@@ -156,3 +156,16 @@ def test_plants_without_inputs(tmp_path, suffix):
     # the linearization's own bound plus what forming and solving A may cost (Bauer-Fike: cond(V) eps |A|)
     tol = zlin.eigenvalue_bounds.max() + 10 * np.linalg.cond(V) * np.finfo(float).eps * np.linalg.norm(A, 2)
     assert np.max(np.abs(np.sort_complex(lam) - np.sort_complex(s))) <= tol
+
+
+@pytest.mark.parametrize("suffix", [".mat", ".npz", ".fmu"])
+def test_read_notes_returns_what_the_file_carries(tmp_path, suffix):
+    """The notes of a linearization at the singular configuration of Section 5.1 travel into every format and
+    come back by read_notes without building the system (what the CLI prints after writing a file)."""
+    from linexport.export import metadata, read_notes
+
+    mech = fourbar.build(N=1, k=0.0, gx=9.81, gy=0.0)
+    lin = lx.linearize(mech, lx.static_equilibrium(mech, fourbar.configuration(1, 0.2)), "rcs", bounds=False)
+    assert "singular-configuration" in {n.kind for n in lin.notes}
+    path = lx.export(lin, tmp_path / f"plant{suffix}")
+    assert read_notes(path) == metadata(lin.to_statespace())["notes"]

@@ -171,6 +171,25 @@ def _name_list(x) -> list[str]:
     return out
 
 
+def read_notes(path) -> list[dict]:
+    """The notes a linexport export carries (``.mat``/``.npz``: its ``notes`` field; ``.fmu``: its
+    annotation's), without building the system it holds."""
+    path = pathlib.Path(path)
+    if path.suffix.lower() == ".fmu":
+        from .fmi import read_annotation
+
+        return list(read_annotation(path).get("notes", []))
+    try:
+        if path.suffix.lower() == ".mat":
+            raw = scipy.io.loadmat(path, squeeze_me=False, chars_as_strings=True)
+        else:
+            with np.load(path, allow_pickle=False) as z:
+                raw = {k: z[k] for k in z.files}
+        return list(json.loads(_text(raw["notes"])))
+    except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile, scipy.io.matlab.MatReadError) as exc:
+        raise ExportError(f"{path}: no readable linexport notes ({exc})") from None
+
+
 def load(path):
     """Read a linexport export back: a control.StateSpace (with ``linexport_metadata``) or a DescriptorSystem."""
     import control as ct

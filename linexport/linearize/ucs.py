@@ -265,8 +265,9 @@ class UCS(Method):
         linearization at 2α estimates as 2 |s(α) − s(2α)|, here without it.  The pencil moves with α
         directly — Ξ = α I in M_p = M + GᵀΞG, C_p and K_p, and the multipliers λ = ΞΩΦ in H, so
         δK = GᵀΩG + H(ΩΦ) per unit α — and through the penalty equilibrium, which the residual
-        f − Gᵀ ΞΩΦ = 0 moves by dq/dα = −K_p⁻¹ GᵀΩΦ (K_p the static stiffness there; least squares
-        where it is singular); the second part is :meth:`term_derivatives` along dq/dα.
+        f − Gᵀ ΞΩΦ = 0 moves by dq/dα = −K_p⁻¹ GᵀΩΦ (K_p the static stiffness there; where it is
+        singular, :class:`StructureChange`, and the linearization at 2α decides); the second part is
+        :meth:`term_derivatives` along dq/dα.
         """
         op = terms.operating_point
         pm = opts.matrices(mech.m)
@@ -274,7 +275,9 @@ class UCS(Method):
         G, H, K = to_dense(T.phi_q), to_dense(T.H), to_dense(terms.K)
         unit = pm.Xi / opts.alpha  # dΞ/dα
         rhs = -G.T @ (unit * pm.Omega * T.phi)
-        dq = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        dq, _, rank, _ = np.linalg.lstsq(K, rhs, rcond=None)
+        if rank < K.shape[0]:  # the equilibrium does not move uniquely with alpha: the comparison decides
+            raise StructureChange
         moved = self.term_derivatives(mech, terms, opts, dq[None, :])
 
         def gram_of(w):
