@@ -156,7 +156,8 @@ class Classifier:
     @classmethod
     def velocity_constraint(cls, n_physical: int, phi_q, n: int) -> "Classifier":
         """Physical eigenvectors satisfy Φ_q δq ≈ 0 (penalty formulations, Section 3.3)."""
-        return cls("velocity-constraint", n_physical, 0, to_csc(phi_q), int(n))
+        return cls("velocity-constraint", n_physical, 0, phi_q if isinstance(phi_q, np.ndarray) else to_csc(phi_q),
+                   int(n))
 
     @property
     def criterion(self) -> str:
@@ -232,7 +233,6 @@ def error_bounds(A, E, s: np.ndarray, V: np.ndarray, W: np.ndarray, absA=None, a
     the magnitudes of the terms each entry was formed from, where they exceed the entries (cancellation:
     MCS's Rᵀ K R).
     """
-    A, E = to_csc(A), to_csc(E)
     u = BOUND_ULPS * np.finfo(float).eps
     s = np.asarray(s, dtype=complex)
     if s.size == 0:
@@ -242,8 +242,8 @@ def error_bounds(A, E, s: np.ndarray, V: np.ndarray, W: np.ndarray, absA=None, a
     denom = np.abs(np.sum(Wc * EV, axis=0))
     residual = np.abs(np.sum(Wc * (AV - EV * s[None, :]), axis=0))
     absV = np.abs(V)
-    absA = abs(A) if absA is None else to_csc(absA)
-    absE = abs(E) if absE is None else to_csc(absE)
+    absA = abs(A) if absA is None else absA
+    absE = abs(E) if absE is None else absE
     rounding = u * np.sum(np.abs(W) * (absA @ absV + (absE @ absV) * np.abs(s)[None, :]), axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(denom > 0, (residual + rounding) / denom, np.inf)
@@ -332,7 +332,7 @@ def count_modes(s: np.ndarray) -> int:
 
 def _velocity_violation(phi_q, dq: np.ndarray) -> np.ndarray:
     """‖Φ_q δq‖ / (‖Φ_q‖₁ ‖δq‖) per eigenvector column (the velocity-level measure of Section 3.3)."""
-    scale = spla.norm(phi_q, 1)
+    scale = float(np.abs(phi_q).sum(axis=0).max()) if isinstance(phi_q, np.ndarray) else spla.norm(phi_q, 1)
     num = np.linalg.norm(phi_q @ dq, axis=0)
     tiny = np.finfo(float).tiny
     return num / (max(scale, tiny) * np.maximum(np.linalg.norm(dq, axis=0), tiny))
@@ -349,14 +349,30 @@ def _violation_count(measure: np.ndarray) -> int:
     return int(np.sum(v < VIOLATION_TOL))
 
 
+def _complex_vectors(alphai: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """LAPACK's real eigenvector storage as complex columns of unit 2-norm: a complex pair (α_i > 0 first)
+    keeps re and im in consecutive columns j, j + 1."""
+    V = X.astype(complex)
+    pair = np.flatnonzero(alphai > 0)
+    V[:, pair] = X[:, pair] + 1j * X[:, pair + 1]
+    V[:, pair + 1] = np.conj(V[:, pair])
+    norms = np.linalg.norm(V, axis=0)
+    return V / np.where(norms > 0, norms, 1.0)[None, :]
+
+
 def _ggev(A, E, right: bool, left: bool):
-    """LAPACK's ggev (QZ with eigenvectors): (α, β, V, W); a failure is a LinAlgError or a ValueError."""
-    with one_blas_thread():  # the matrix layer's thread policy (measured, see linexport.matrices)
-        out = sla.eig(A, E, left=left, right=right, homogeneous_eigvals=True, check_finite=False)
-    if not (left or right):
-        return out[0], out[1], None, None
-    (alpha, beta), *vecs = out
-    return alpha, beta, (vecs[-1] if right else None), (vecs[0] if left else None)
+    """LAPACK's ggev (QZ with eigenvectors), called directly (for the four-bar's pencil of 4, 4 µs where
+    scipy.linalg.eig takes 80): (α, β, V, W) with unit columns; a failure is a LinAlgError or a ValueError."""
+    with one_blas_thread(A.shape[0]):  # the matrix layer's thread policy (measured, see linexport.matrices)
+        alphar, alphai, beta, vl, vr, _, info = sla.lapack.dggev(np.asarray(A, float), np.asarray(E, float),
+                                                                 compute_vl=int(left), compute_vr=int(right))
+    if info < 0:
+        raise ValueError(f"LAPACK dggev: argument {-info} was illegal")
+    if info > 0:
+        raise np.linalg.LinAlgError(f"the generalized eigen-solution did not converge (LAPACK dggev info={info})")
+    alpha = alphar + 1j * alphai
+    return (alpha, beta.astype(complex), _complex_vectors(alphai, vr) if right else None,
+            _complex_vectors(alphai, vl) if left else None)
 
 
 def qz(A, E, right: bool = False, left: bool = False):
@@ -722,7 +738,7 @@ SYMMETRY_TOL = 1e-13
 def is_symmetric_undamped(M, C, K) -> bool:
     """Whether M ẍ + C ẋ + K x is undamped (C = 0) with symmetric M and K, so that
     :func:`symmetric_eigenpairs` applies."""
-    if to_csc(C).count_nonzero():
+    if (np.any(C) if isinstance(C, np.ndarray) else to_csc(C).count_nonzero()):
         return False
     small = M.shape[0] <= DENSE_MAX  # dense tests: a sparse transpose and difference cost 100 µs each
     for X in (M, K):
@@ -765,8 +781,10 @@ def symmetric_eigenpairs(K, M, k: int | None = None, sigma: complex = 0.0, *, ri
     Ks, Ms = (Ks + Ks.T) / 2, (Ms + Ms.T) / 2
     try:
         if dense:
-            with one_blas_thread():
-                mu, X = sla.eigh(Ks, Ms, check_finite=False)
+            with one_blas_thread(n):  # LAPACK's sygv directly (scipy.linalg.eigh adds 20-50 µs of checks)
+                mu, X, info = sla.lapack.dsygv(Ks, Ms, itype=1, jobz="V", uplo="L")
+            if info != 0:  # no convergence, or M not positive definite: the general path decides
+                return None
             solver = "eigh"
             magnitude = np.abs(mu)
             if spread_max is not None and magnitude.max() > spread_max * max(magnitude.min(), np.finfo(float).tiny):

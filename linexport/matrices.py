@@ -1,18 +1,19 @@
 """The matrix layer: one type for every matrix linexport hands around, one dense/sparse policy inside.
 
-Every matrix that leaves this layer — derivative terms, second-order
-matrices, pencils — is a ``scipy.sparse.csc_array`` with CasADi's sparsity
-pattern, whatever the size of the model; callers never test types.  The
-dense/sparse decision is taken here, once, where it pays: a linear solve or
-a rank decision on a matrix of at most :data:`DENSE_MAX` rows converts it
-to a dense array and calls LAPACK (scipy.sparse's per-call overhead
-dominates below that size), larger ones use SuperLU; dense work runs with
-one BLAS thread (:func:`one_blas_thread`, measured).  Eigen-solutions make
-the same choices in :mod:`linexport.eigen`.
+One policy decides the type of every matrix linexport hands around — derivative terms, second-order
+matrices, pencils: a model of at most :data:`DENSE_MAX` coordinates (:func:`use_dense`) gets dense
+``numpy.ndarray`` throughout (a scipy.sparse operation costs 15–100 µs, a dense one of that size 1–5 µs;
+the four-bar's bounded linearization built 25 ``csc_array`` per call), a larger one
+``scipy.sparse.csc_array`` with CasADi's sparsity pattern.  Every function here accepts either
+(:func:`to_dense`, :func:`to_csc` convert at no cost where the type is right), so callers do not test
+types.  A linear solve or a rank decision on a matrix of at most :data:`DENSE_MAX` rows calls LAPACK,
+larger ones SuperLU; dense work of more than :data:`THREAD_MIN` rows runs with one BLAS thread
+(:func:`one_blas_thread`, measured).  Eigen-solutions make the same choices in :mod:`linexport.eigen`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import numpy as np
@@ -23,8 +24,8 @@ from threadpoolctl import ThreadpoolController
 
 from .errors import ConvergenceError, FallbackWarning
 
-__all__ = ["DENSE_MAX", "use_dense", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
-           "first_order_pencil", "block", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
+__all__ = ["DENSE_MAX", "THREAD_MIN", "use_dense", "to_matrix", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
+           "first_order_pencil", "block", "pivoted_qr", "qr_diagonal", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
            "Factorization", "factorize", "sparse_pivots", "SparsePivotError"]
 
 #: Largest matrix dimension solved with dense LAPACK rather than SuperLU.
@@ -37,8 +38,17 @@ DENSE_MAX = 800
 _BLAS = ThreadpoolController()
 
 
-def one_blas_thread():
-    """A context in which BLAS and LAPACK use one thread (threadpoolctl; 2.6 µs per entry)."""
+#: Dense work on at most this many rows runs without :func:`one_blas_thread`'s context, whose entry and exit
+#: (threadpoolctl) cost 16 µs: measured on this machine, a generalized eigen-solution with vectors of 8 to 32
+#: rows took as long with two threads as with one (the differences were the context's own cost).
+THREAD_MIN = 48
+
+
+def one_blas_thread(size: int | None = None):
+    """A context in which BLAS and LAPACK use one thread (threadpoolctl); none for work of ``size`` at most
+    :data:`THREAD_MIN` rows."""
+    if size is not None and size <= THREAD_MIN:
+        return contextlib.nullcontext()
     return _BLAS.limit(limits=1, user_api="blas")
 
 
@@ -57,6 +67,31 @@ def to_csc(A) -> sp.csc_array:
     cols, rows = np.nonzero(A.T)  # column-major order, as CSC stores it (2.5x faster than csc_array(A))
     indptr = np.searchsorted(cols, np.arange(A.shape[1] + 1)).astype(np.int32)
     return sp.csc_array((A.T[cols, rows], rows.astype(np.int32), indptr), shape=A.shape)
+
+
+def pivoted_qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(|diag R|, the column permutation) of QR with column pivoting of a dense A: LAPACK's geqp3 called
+    directly (3 µs for the four-bar's Φ_q; scipy.linalg.qr adds 50 µs of checks and copies)."""
+    qr, jpvt, _, _, info = sla.lapack.dgeqp3(np.asarray(A, dtype=float))
+    if info < 0:  # an argument error: not a property of the matrix
+        raise ValueError(f"LAPACK dgeqp3: argument {-info} was illegal")
+    k = min(qr.shape)
+    return np.abs(np.diag(qr[:k, :k])), jpvt - 1
+
+
+def qr_diagonal(A: np.ndarray) -> np.ndarray:
+    """|diag R| of the unpivoted QR of a dense A (each column's residual against the span of those before
+    it): LAPACK's geqrf called directly."""
+    qr, _, _, info = sla.lapack.dgeqrf(np.asarray(A, dtype=float))
+    if info < 0:
+        raise ValueError(f"LAPACK dgeqrf: argument {-info} was illegal")
+    k = min(qr.shape)
+    return np.abs(np.diag(qr[:k, :k]))
+
+
+def to_matrix(A, dense: bool):
+    """``A`` in the policy's type: a dense array where ``dense`` (:func:`use_dense` of the model), else CSC."""
+    return to_dense(A) if dense else to_csc(A)
 
 
 def to_dense(A) -> np.ndarray:
@@ -95,22 +130,25 @@ def scale_rows(k: np.ndarray, A) -> sp.csc_array:
     return sp.csc_array((A.data * np.asarray(k, dtype=float)[A.indices], A.indices, A.indptr), shape=A.shape)
 
 
-def congruence(R, A, S=None) -> sp.csc_array:
-    """Rᵀ A S (S = R by default; dense products below :data:`DENSE_MAX` rows, where they are faster)."""
+def congruence(R, A, S=None):
+    """Rᵀ A S (S = R by default; dense products below :data:`DENSE_MAX` rows, where they are faster), of A's
+    type (the policy's: dense for a small model)."""
     if use_dense(A.shape[0]):
         Rd = to_dense(R)
-        with one_blas_thread():
-            return to_csc(Rd.T @ to_dense(A) @ (Rd if S is None else to_dense(S)))
+        with one_blas_thread(A.shape[0]):
+            out = Rd.T @ to_dense(A) @ (Rd if S is None else to_dense(S))
+        return out if isinstance(A, np.ndarray) else to_csc(out)
     R = to_csc(R)
     return sp.csc_array(R.T @ to_csc(A) @ (R if S is None else to_csc(S)))
 
 
-def gram(G, w) -> sp.csc_array:
-    """Gᵀ diag(w) G (dense products below :data:`DENSE_MAX` columns)."""
+def gram(G, w):
+    """Gᵀ diag(w) G (dense products below :data:`DENSE_MAX` columns), of G's type (the policy's)."""
     if use_dense(G.shape[1]):
         Gd = to_dense(G)
-        with one_blas_thread():
-            return to_csc(Gd.T @ (np.asarray(w, dtype=float)[:, None] * Gd))
+        with one_blas_thread(G.shape[1]):
+            out = Gd.T @ (np.asarray(w, dtype=float)[:, None] * Gd)
+        return out if isinstance(G, np.ndarray) else to_csc(out)
     return sp.csc_array(to_csc(G).T @ scale_rows(w, G))
 
 
@@ -127,9 +165,10 @@ def partition_basis(n: int, independent, dependent, Rd) -> sp.csc_array:
     return sp.csc_array(sp.coo_array((vals, (rows, cols)), shape=(n, k)))
 
 
-def first_order_pencil(M, C, K, F, G=None) -> tuple[sp.csc_array, sp.csc_array, sp.csc_array]:
+def first_order_pencil(M, C, K, F, G=None) -> tuple:
     r"""(E, A, B) of M ẍ + C ẋ + K x = F u in the states [x; ẋ] — or, with constraint rows G, of the
-    descriptor of Eq. 9 in [x; ẋ; λ]: E = diag(I, M, 0), A = [[0, I, 0], [−K, −C, −Gᵀ], [−G, 0, 0]]."""
+    descriptor of Eq. 9 in [x; ẋ; λ]: E = diag(I, M, 0), A = [[0, I, 0], [−K, −C, −Gᵀ], [−G, 0, 0]];
+    dense arrays up to :data:`DENSE_MAX` rows (the policy's), ``csc_array`` beyond."""
     k, nu = M.shape[0], F.shape[1]
     r = 0 if G is None else G.shape[0]
     size = 2 * k + r
@@ -142,7 +181,7 @@ def first_order_pencil(M, C, K, F, G=None) -> tuple[sp.csc_array, sp.csc_array, 
         if r:
             Gd = to_dense(G)
             A[k:2 * k, 2 * k:], A[2 * k:, :k] = -Gd.T, -Gd
-        return to_csc(E), to_csc(A), to_csc(B)
+        return E, A, B
     I = sp.identity(k, format="csc")
     if r:
         Zr = sp.csc_array((r, r))
@@ -215,7 +254,7 @@ def solve(A, B) -> np.ndarray:
     B = to_dense(B)
     try:
         if use_dense(A.shape[0]):
-            with one_blas_thread():
+            with one_blas_thread(A.shape[0]):
                 return sla.solve(to_dense(A), B, check_finite=False)
         X = spla.splu(sp.csc_array(A)).solve(np.asarray(B, dtype=float))
     except (np.linalg.LinAlgError, RuntimeError, ValueError) as exc:
@@ -280,7 +319,7 @@ class Factorization:
                 self._lsmr = Js
             return
         Jd = r[:, None] * to_dense(J) * c[None, :]
-        with one_blas_thread():
+        with one_blas_thread(Jd.shape[0]):
             lu, piv, info = sla.lapack.dgetrf(Jd)
             if info == 0:
                 rcond, _ = sla.lapack.dgecon(lu, np.linalg.norm(Jd, 1), norm="1")
@@ -303,7 +342,7 @@ class Factorization:
             kind, lu = self._lu
             if kind == "sparse":
                 return c * lu.solve(b)
-            with one_blas_thread():
+            with one_blas_thread(self.shape[0]):
                 return c * sla.lu_solve(lu, b, check_finite=False)
         if self._svd is not None:
             U, sv, Vt = self._svd

@@ -91,6 +91,17 @@ class Evaluator:
             out.append(d.reshape(shape))
         return out
 
+    def evaluate(self, *args) -> None:
+        """Evaluate into the buffers only (their raw non-zeros, ``_res``, for a caller that reads them)."""
+        for buf, a in zip(self._args, args):
+            buf[:] = np.ravel(a)
+        self._eval()
+
+    def dense_terms(self, *args) -> list:
+        """As :meth:`__call__`, with the matrix outputs dense (:meth:`dense`, vectors 1-D)."""
+        out = self.dense(*args)
+        return [o.reshape(-1) if is_vector else o for o, (_, _, _, is_vector) in zip(out, self._patterns)]
+
     def __call__(self, *args) -> list:
         for buf, a in zip(self._args, args):
             buf[:] = np.ravel(a)
@@ -199,7 +210,8 @@ def _symbols(graph):
 class FirstOrderTerms:
     """The terms shared by every method at a given state (Eqs. 16–18).
 
-    Matrices are ``scipy.sparse.csc_array`` with CasADi's sparsity pattern.
+    Matrices are ``scipy.sparse.csc_array`` with CasADi's sparsity pattern, or dense arrays where
+    evaluated with ``dense`` (the small-model path, :func:`linexport.matrices.use_dense`).
 
     Attributes
     ----------
@@ -242,15 +254,18 @@ def _build_first_order(graph) -> ca.Function:
     )
 
 
-def first_order_terms(mech: Mechanism, q, qd, u, t, lam) -> FirstOrderTerms:
+def first_order_terms(mech: Mechanism, q, qd, u, t, lam, *, dense: bool = False) -> FirstOrderTerms:
     """Evaluate M, f and the first derivatives of f and Φ, plus H(λ), in one call.
 
     These are all the terms the three methods need at a static operating
     point (Eqs. 16–18 of the paper), and all the RCS method needs at any
     operating point except ∂(M q̈)/∂q (see :func:`mass_acceleration_jacobian`).
+    With ``dense`` the matrices are dense arrays (the small-model path of
+    :mod:`linexport.matrices`: no scipy.sparse object, 10x less overhead).
     """
     fun = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
-    return FirstOrderTerms(*fun(q, qd, u, mech.parameter_values, t, lam))
+    args = (q, qd, u, mech.parameter_values, t, lam)
+    return FirstOrderTerms(*(fun.dense_terms(*args) if dense else fun(*args)))
 
 
 def _dm_to(x, vector: bool):
@@ -308,31 +323,39 @@ def first_order_directions(mech: Mechanism, q, qd, u, t, lam, directions, *, pen
     With ``penalty``, of :func:`penalty_first_order_terms` instead (``lam`` is then its ``k`` = ΞΩ, and H
     follows the penalty multipliers k ∘ Φ(q) as q moves).  Used by the eigenvalue bounds' propagation of
     the operating point's possible error (:mod:`linexport.linearize.bounds`); dense, so for the models
-    below :data:`~linexport.matrices.DENSE_MAX` rows.
+    below :data:`~linexport.matrices.DENSE_MAX` rows.  With more directions than coordinates, those along
+    the n unit vectors are combined (the derivative is linear in the direction; the four-bar's 10 in one
+    call of 5).
     """
+    D = np.atleast_2d(np.asarray(directions, dtype=float))
+    n = D.shape[1]
+    if D.shape[0] > n:  # more directions than coordinates: the n unit ones, combined (the map is linear)
+        unit = first_order_directions(mech, q, qd, u, t, lam, np.eye(n), penalty=penalty)
+        return {name: (D @ x.reshape(n, -1)).reshape(D.shape[0], *x.shape[1:]) for name, x in unit.items()}
     key = ("penalty_first_order",) if penalty else ("first_order",)
     build = _build_penalty_first_order if penalty else _build_first_order
     ev = _cached(mech, key, build, ("f", "Phi", "lam") if penalty else ("f", "Phi"))
-    D = np.atleast_2d(np.asarray(directions, dtype=float))
     k = D.shape[0]
     fkey = (*key, "forward", DIRECTIONS_PER_CALL)
     functions = mech.graph.functions
     if fkey not in functions:  # one forward function per graph: the directions go in fixed-width chunks
-        functions[fkey] = Evaluator(ev.fun.forward(DIRECTIONS_PER_CALL))
+        fwd = Evaluator(ev.fun.forward(DIRECTIONS_PER_CALL))
+        n_in = ev.fun.n_in()
+        # the nominal outputs the forward function reads (CasADi declares the others empty)
+        fwd.reads = [fwd.fun.sparsity_in(n_in + i).nnz() > 0 for i in range(ev.fun.n_out())]
+        functions[fkey] = fwd
     fwd = functions[fkey]
     args = [q, qd, u, mech.parameter_values, t, lam]
-    n_in = ev.fun.n_in()
-    used = [fwd.fun.sparsity_in(n_in + i).nnz() for i in range(ev.fun.n_out())]
-    if any(used):  # nominal outputs the forward function reads (CasADi declares the others empty)
-        ev(*args)
-    nominal = [r if size else np.zeros(0) for r, size in zip(ev._res, used)]
+    if any(fwd.reads):
+        ev.evaluate(*args)
+    nominal = [r if reads else np.zeros(0) for r, reads in zip(ev._res, fwd.reads)]
     seeds = [np.zeros(np.size(a) * DIRECTIONS_PER_CALL) for a in args]
     names = ev.fun.name_out()[:8]
     parts = {name: [] for name in names}
     for start in range(0, k, DIRECTIONS_PER_CALL):
         chunk = D[start:start + DIRECTIONS_PER_CALL]
         width_k = chunk.shape[0]
-        seed = np.zeros((DIRECTIONS_PER_CALL, D.shape[1]))
+        seed = np.zeros((DIRECTIONS_PER_CALL, n))
         seed[:width_k] = chunk
         seeds[0] = seed  # (n, B) column-major: the rows of the chunk, one after the other
         out = fwd.dense(*args, *nominal, *seeds)
@@ -341,20 +364,23 @@ def first_order_directions(mech: Mechanism, q, qd, u, t, lam, directions, *, pen
             parts[name].append(o.reshape(rows, DIRECTIONS_PER_CALL, width).transpose(1, 0, 2)[:width_k])
     stacks = {}
     for name in names:
-        dense = np.concatenate(parts[name]) if parts[name] else np.zeros((0, 0, 0))
+        dense = parts[name][0] if len(parts[name]) == 1 else (np.concatenate(parts[name]) if parts[name]
+                                                               else np.zeros((0, 0, 0)))
         stacks[name] = dense[:, :, 0] if name in ("f", "Phi") else dense
     return stacks
 
 
-def penalty_first_order_terms(mech: Mechanism, q, qd, u, t, k) -> tuple[FirstOrderTerms, np.ndarray]:
+def penalty_first_order_terms(mech: Mechanism, q, qd, u, t, k, *, dense: bool = False
+                              ) -> tuple[FirstOrderTerms, np.ndarray]:
     """The first-order terms with H evaluated at the penalty multipliers λ = k ∘ Φ(q), in one call.
 
     ``k`` is the diagonal of Ξ Ω.  Used by the penalty equilibrium (Eq. 12 at
     rest) and the static UCS linearization (Eq. 18), which would otherwise
-    need one call for Φ and a second for H(λ).
+    need one call for Φ and a second for H(λ).  ``dense`` as for :func:`first_order_terms`.
     """
     fun = _cached(mech, ("penalty_first_order",), _build_penalty_first_order, ("f", "Phi", "lam"))
-    *out, lam = fun(q, qd, u, mech.parameter_values, t, k)
+    args = (q, qd, u, mech.parameter_values, t, k)
+    *out, lam = fun.dense_terms(*args) if dense else fun(*args)
     return FirstOrderTerms(*out), lam
 
 
@@ -367,10 +393,11 @@ def _build_outputs(graph) -> ca.Function:
                        ["q", "qd", "u", "p", "t", "lam"], ["y", "y_q", "y_qd", "y_u", "y_lam"])
 
 
-def output_terms(mech: Mechanism, q, qd, u, t, lam) -> tuple:
-    """y = h(q, q̇, u, λ) and its exact Jacobians (∂h/∂q, ∂h/∂q̇, ∂h/∂u, ∂h/∂λ), sparse."""
+def output_terms(mech: Mechanism, q, qd, u, t, lam, *, dense: bool = False) -> tuple:
+    """y = h(q, q̇, u, λ) and its exact Jacobians (∂h/∂q, ∂h/∂q̇, ∂h/∂u, ∂h/∂λ), sparse (dense with ``dense``)."""
     fun = _cached(mech, ("outputs",), _build_outputs, ("y",))
-    return tuple(fun(q, qd, u, mech.parameter_values, t, lam))
+    args = (q, qd, u, mech.parameter_values, t, lam)
+    return tuple(fun.dense_terms(*args) if dense else fun(*args))
 
 
 def _build_mass_acceleration(graph) -> ca.Function:

@@ -29,7 +29,7 @@ def fd(fun, x, h=H):
 
 
 def close(a, b, rtol=1e-6, atol=1e-6):
-    a = a.toarray() if hasattr(a, "toarray") else np.asarray(a)
+    a = to_dense(a)
     np.testing.assert_allclose(a, np.asarray(b).reshape(a.shape), rtol=rtol, atol=atol)
 
 
@@ -157,11 +157,11 @@ def test_projected_terms_fourbar_closed_form():
     H1, K, C, M, F, R, qd, qdd, V = fun(q, *args)
     assert H1.item() == pytest.approx(closed(phi0, phid, phidd), rel=1e-12)
     h = 1e-6
-    assert K.toarray().item() == pytest.approx((closed(phi0 + h, phid, phidd) - closed(phi0 - h, phid, phidd)) / (2 * h),
+    assert to_dense(K).item() == pytest.approx((closed(phi0 + h, phid, phidd) - closed(phi0 - h, phid, phidd)) / (2 * h),
                                      rel=1e-7)
-    assert C.toarray().item() == pytest.approx((closed(phi0, phid + h, phidd) - closed(phi0, phid - h, phidd)) / (2 * h),
+    assert to_dense(C).item() == pytest.approx((closed(phi0, phid + h, phidd) - closed(phi0, phid - h, phidd)) / (2 * h),
                                      rel=1e-7)
-    assert M.toarray().item() == pytest.approx(I, rel=1e-12)
+    assert to_dense(M).item() == pytest.approx(I, rel=1e-12)
 
 
 def test_projected_terms_rheonomic():

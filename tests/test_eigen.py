@@ -12,7 +12,7 @@ import scipy.sparse as sp
 
 import linexport as lx
 from linexport import eigen
-from linexport.matrices import first_order_pencil
+from linexport.matrices import first_order_pencil, to_dense
 
 N = 30
 
@@ -88,7 +88,7 @@ def test_left_and_right_vectors(solver):
     M, C, K, F = chain(damping=0.01)
     E, A, _ = first_order_pencil(M, C, K, F, G1)
     spec = lx.eigenpairs(A, E, lx.Classifier.infinite(2 * (N - 1)), 3, right=True, left=True, solver=solver)
-    Ad, Ed = A.toarray(), E.toarray()
+    Ad, Ed = to_dense(A), to_dense(E)
     for j, s in enumerate(spec.physical):
         v, w = spec.right[:, j], spec.left[:, j]
         assert np.linalg.norm(Ad @ v - s * (Ed @ v)) < 1e-10 * np.linalg.norm(v)
@@ -165,7 +165,7 @@ def test_bad_requests_are_clear_errors():
     with pytest.raises(lx.ConvergenceError, match="mass matrix is singular"):
         lx.eigenpairs(A2, E2, cls)
     with pytest.raises(lx.ConvergenceError, match="non-finite"):
-        lx.eigenpairs(A.multiply(np.inf).tocsc(), E, cls)
+        lx.eigenpairs(sp.csc_array(A).multiply(np.inf).tocsc(), E, cls)
 
 
 def test_symmetric_path_refuses_non_finite_matrices():

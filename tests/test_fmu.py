@@ -11,6 +11,7 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
 import linexport as lx
+from linexport.matrices import to_dense
 from linexport.cli import main
 from linexport.export import export_fmu
 from linexport.export.fmi import sanitize_identifier
@@ -92,7 +93,7 @@ def nonlinear(tmp_path_factory):
     nl = export_nonlinear_fmu(mech, d / "fourbar.fmu", op=op)
     lin = lx.linearize(mech, op, "ucs")  # at the penalty equilibrium, like the nonlinear FMU's start
     lin_fmu = export_fmu(lin.to_statespace(["xBN", "yBN"]), d / "fourbar_lin.fmu")
-    direction = lx.linearize(mech, op, "mcs").R.toarray()[:, 0]
+    direction = to_dense(lx.linearize(mech, op, "mcs").R)[:, 0]
     return mech, lin, nl, lin_fmu, direction / np.linalg.norm(direction)
 
 
@@ -162,7 +163,7 @@ def test_default_experiment_and_naming_rule(fmu, nonlinear):
         assert md.defaultExperiment.stopTime == "10.0"
     assert lin_md.defaultExperiment.tolerance == "1e-12"
     # the nonlinear one: eps cond(M_p) rounded up to one digit (M_p of the UCS linearization, at the same point)
-    noise = np.finfo(float).eps * np.linalg.cond(nonlinear[1].terms.M.toarray())
+    noise = np.finfo(float).eps * np.linalg.cond(to_dense(nonlinear[1].terms.M))
     assert noise <= float(nl_md.defaultExperiment.tolerance) <= 2 * noise
     lin_names = {v.name for v in lin_md.modelVariables}
     nl_names = {v.name for v in nl_md.modelVariables}

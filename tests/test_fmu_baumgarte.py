@@ -14,6 +14,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 
 import linexport as lx
+from linexport.matrices import to_dense
 from linexport.export import read_annotation
 from linexport.export.fmu_baumgarte import fmu_baumgarte, kkt_matrix
 from linexport.models import andrews, fourbar, resolve
@@ -128,7 +129,7 @@ def test_condition_is_that_of_the_equilibrated_kkt_matrix():
     assert choice.cond_K == pytest.approx(kappa, rel=1e-6)
     assert choice.cond_K < np.linalg.cond(K)  # measured 3.4e5 -> 1.6e4
     assert np.finfo(float).eps * kappa <= choice.tolerance <= max(2 * np.finfo(float).eps * kappa, 1e-12)
-    assert np.allclose(kkt_matrix(mech, op.q).toarray(), K, rtol=0, atol=1e-14 * np.abs(K).max())
+    assert np.allclose(to_dense(kkt_matrix(mech, op.q)), K, rtol=0, atol=1e-14 * np.abs(K).max())
 
 
 def test_constraint_violation_decays_critically(fourbar_fmu):

@@ -19,6 +19,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 
 import linexport as lx
+from linexport.matrices import to_dense
 from linexport.export.fmu_penalty import AUTO_ALPHA_STEP, DEFAULT_STOP_TIME, penalty_tolerance
 from linexport.models import resolve
 
@@ -64,7 +65,7 @@ def rounding_and_penalty_error(mech, op, alpha):
     with warnings.catch_warnings():  # a penalty mass far above M is noted; that is what is measured here
         warnings.simplefilter("ignore", lx.AccuracyWarning)
         terms = lx.linearize(mech, op, "ucs", eigs=None, alpha=alpha).terms
-    M_p, G = terms.M.toarray(), terms.Phi_q.toarray()
+    M_p, G = to_dense(terms.M), to_dense(terms.Phi_q)
     M = M_p - alpha * G.T @ G
     return np.finfo(float).eps * np.linalg.cond(M_p), np.abs(M).max() / (alpha * np.abs(G).max() ** 2)
 
@@ -80,7 +81,7 @@ def excitation(mech, op, size):
         return {"input": signal}
     with warnings.catch_warnings():  # the flyball's eigenvalue bounds warn; R is what is used here
         warnings.simplefilter("ignore", lx.AccuracyWarning)
-        R = lx.linearize(mech, op, "mcs").R.toarray()[:, 0]
+        R = to_dense(lx.linearize(mech, op, "mcs").R)[:, 0]
     v = size * R / np.linalg.norm(R)
     return {"start_values": {f"{c}_dot": float(vi) for c, vi in zip(mech.coordinates, v) if vi != 0}}
 
@@ -135,7 +136,7 @@ def test_tolerance_is_the_rounding_of_the_accelerations(fmus):
         mech, op, _, md = fmus(name)
         with warnings.catch_warnings():  # the cart-pole's zero eigenvalues have no relative error bound
             warnings.simplefilter("ignore", lx.AccuracyWarning)
-            M_p = lx.linearize(mech, op, "ucs").terms.M.toarray()
+            M_p = to_dense(lx.linearize(mech, op, "ucs").terms.M)
         noise = np.finfo(float).eps * np.linalg.cond(M_p)
         assert noise <= float(md.defaultExperiment.tolerance) <= 2 * noise  # one digit, rounded up
 

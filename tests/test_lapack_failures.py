@@ -3,8 +3,9 @@ DescriptorSystem.realization, and bounds whose own re-evaluation fails).
 
 LAPACK's QZ (ggev) and its reordering (tgsen, in scipy's ordqz) stop without convergence only on some pencils
 under some BLAS kernels (seen: the stiff UCS four-bar and the RCS flexible pendulum under OpenBLAS' SkylakeX
-kernels), so the failures are injected here: the first call, or every call, of the LAPACK driver raises what
-scipy raises.  References: the closed form of the four-bar (tests/closed_forms.py), the descriptor's own
+kernels), so the failures are injected here: the first call, or every call, of the LAPACK driver returns
+what LAPACK returns then (dggev, which linexport calls directly: info = 6, "the QZ iteration failed"), or
+raises what scipy raises (ordqz).  References: the closed form of the four-bar (tests/closed_forms.py), the descriptor's own
 frequency response, and the paper's Table 3 through MCS.
 """
 
@@ -19,7 +20,20 @@ from linexport.models import flexible_pendulum, fourbar
 
 pytestmark = pytest.mark.uses_bounds
 
-GGEV_FAILURE = np.linalg.LinAlgError("generalized eig algorithm (ggev) did not converge (LAPACK info=6)")
+GGEV_INFO = 6  # dggev's info = 1..n: the QZ iteration failed
+
+
+def ggev_failing_first(times):
+    """A stand-in for LAPACK's dggev whose first ``times`` calls report the QZ iteration as failed."""
+    real = scipy.linalg.lapack.dggev
+    calls = {"n": 0}
+
+    def wrapper(*args, **kwargs):
+        calls["n"] += 1
+        *out, info = real(*args, **kwargs)
+        return (*out, GGEV_INFO if calls["n"] <= times else info)
+
+    return wrapper
 
 
 def failing_first(real, times, exc):
@@ -41,11 +55,11 @@ def failing_first(real, times, exc):
 def test_a_qz_that_does_not_converge_is_retried_on_an_equivalent_pencil(monkeypatch, method, times, form):
     mech = fourbar.build(N=2, c=1.0)
     op = lx.static_equilibrium(mech)
-    monkeypatch.setattr(scipy.linalg, "eig", failing_first(scipy.linalg.eig, times, GGEV_FAILURE))
+    monkeypatch.setattr(scipy.linalg.lapack, "dggev", ggev_failing_first(times))
     with pytest.warns(lx.FallbackWarning, match=form):
         lin = lx.linearize(mech, op, method, solver="qz")
     retry = [n for n in lin.notes if n.kind == "qz-retry"]
-    assert len(retry) == 1 and "info=6" in retry[0].message
+    assert len(retry) == 1 and f"info={GGEV_INFO}" in retry[0].message
     exact = closed_form(2, c=1.0)[1]
     err = np.array([np.min(np.abs(exact - s)) for s in lin.eigenvalues()])
     assert lin.eigenvalues().size == 2 and np.all(err <= lin.eigenvalue_bounds)
@@ -53,7 +67,7 @@ def test_a_qz_that_does_not_converge_is_retried_on_an_equivalent_pencil(monkeypa
 
 def test_qz_failing_on_every_form_is_a_convergence_error(monkeypatch):
     A, E = np.diag([1.0, 2.0]), np.eye(2)
-    monkeypatch.setattr(scipy.linalg, "eig", failing_first(scipy.linalg.eig, 4, GGEV_FAILURE))
+    monkeypatch.setattr(scipy.linalg.lapack, "dggev", ggev_failing_first(4))
     with pytest.raises(lx.ConvergenceError, match="every equivalent form.*transposed.*reversed"):
         eigen.qz(A, E)
 
@@ -62,7 +76,7 @@ def test_qz_retries_return_the_original_pencils_eigenvectors(monkeypatch):
     rng = np.random.default_rng(1)
     A, E = rng.standard_normal((6, 6)), rng.standard_normal((6, 6))
     for times in (1, 2, 3):
-        monkeypatch.setattr(scipy.linalg, "eig", failing_first(scipy.linalg.eig, times, GGEV_FAILURE))
+        monkeypatch.setattr(scipy.linalg.lapack, "dggev", ggev_failing_first(times))
         with pytest.warns(lx.FallbackWarning):
             alpha, beta, V, W, notes = eigen.qz(A, E, right=True, left=True)
         s = alpha / beta
@@ -81,16 +95,15 @@ def test_a_bound_whose_re_evaluation_fails_is_infinite_with_a_note(monkeypatch):
     mech = fourbar.build(N=2, c=1.0)
     op = lx.static_equilibrium(mech)
     bare = lx.linearize(mech, op, "ucs", solver="qz", penalty_equilibrium=False, bounds=False).eigenvalues()
-    real = scipy.linalg.eig
+    real = scipy.linalg.lapack.dggev
     calls = {"n": 0}
 
     def first_only(*args, **kwargs):
         calls["n"] += 1
-        if calls["n"] > 1:
-            raise GGEV_FAILURE
-        return real(*args, **kwargs)
+        *out, info = real(*args, **kwargs)
+        return (*out, info if calls["n"] == 1 else GGEV_INFO)
 
-    monkeypatch.setattr(scipy.linalg, "eig", first_only)
+    monkeypatch.setattr(scipy.linalg.lapack, "dggev", first_only)
     with pytest.warns(lx.AccuracyWarning, match="truncation error could not be estimated"):
         lin = lx.linearize(mech, op, "ucs", solver="qz", penalty_equilibrium=False)
     assert "bound-failed" in {n.kind for n in lin.notes}

@@ -1,4 +1,5 @@
-"""The matrix layer: one type out (csc_array), the dense and sparse branches agree, singular solves are visible."""
+"""The matrix layer: the policy's type out (dense for small models, csc_array beyond), the dense and sparse
+branches agree, singular solves are visible."""
 
 import numpy as np
 import pytest
@@ -6,6 +7,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 import linexport as lx
+from linexport.matrices import to_dense
 from linexport import matrices as mx
 
 rng = np.random.default_rng(7)
@@ -19,19 +21,19 @@ def random_csc(n, k=None, density=0.05):
 def test_products_and_assembly_agree_with_dense_formulas(n):
     A, R, G = random_csc(n), random_csc(n, 3, 0.5), random_csc(4, n, 0.3)
     w = rng.random(4)
-    np.testing.assert_allclose(mx.congruence(R, A).toarray(), R.toarray().T @ A.toarray() @ R.toarray(), atol=1e-12)
-    np.testing.assert_allclose(mx.gram(G, w).toarray(), G.toarray().T @ np.diag(w) @ G.toarray(), atol=1e-12)
-    np.testing.assert_allclose(mx.scale_rows(w, G).toarray(), np.diag(w) @ G.toarray())
+    np.testing.assert_allclose(to_dense(mx.congruence(R, A)), to_dense(R).T @ to_dense(A) @ to_dense(R), atol=1e-12)
+    np.testing.assert_allclose(to_dense(mx.gram(G, w)), to_dense(G).T @ np.diag(w) @ to_dense(G), atol=1e-12)
+    np.testing.assert_allclose(to_dense(mx.scale_rows(w, G)), np.diag(w) @ to_dense(G))
     M, C, K, F = A, 2 * A, 3 * A, random_csc(n, 2, 0.5)
     E, Ap, B = mx.first_order_pencil(M, C, K, F, G)
-    for out in (E, Ap, B):
-        assert isinstance(out, sp.csc_array)
-    Ad = Ap.toarray()
-    np.testing.assert_allclose(Ad[n:2 * n, :n], -K.toarray())
-    np.testing.assert_allclose(Ad[2 * n:, :n], -G.toarray())
-    np.testing.assert_allclose(E.toarray()[n:2 * n, n:2 * n], M.toarray())
-    np.testing.assert_allclose(B.toarray()[n:2 * n], F.toarray())
-    assert not E.toarray()[2 * n:].any()
+    for out in (E, Ap, B):  # the policy: dense up to DENSE_MAX rows, CSC beyond
+        assert isinstance(out, np.ndarray if mx.use_dense(2 * n + 4) else sp.csc_array)
+    Ad = to_dense(Ap)
+    np.testing.assert_allclose(Ad[n:2 * n, :n], -to_dense(K))
+    np.testing.assert_allclose(Ad[2 * n:, :n], -to_dense(G))
+    np.testing.assert_allclose(to_dense(E)[n:2 * n, n:2 * n], to_dense(M))
+    np.testing.assert_allclose(to_dense(B)[n:2 * n], to_dense(F))
+    assert not to_dense(E)[2 * n:].any()
 
 
 def test_type_conversions():
@@ -42,7 +44,7 @@ def test_type_conversions():
     dup = sp.csc_array((np.array([1.0, 2.0]), np.array([0, 0]), np.array([0, 2])), shape=(1, 1))
     assert mx.to_dense(dup)[0, 0] == 3.0  # duplicate entries are summed
     R = mx.partition_basis(4, [1, 3], [0, 2], np.array([[1.0, 2.0], [3.0, 4.0]]))
-    np.testing.assert_array_equal(R.toarray(), [[1, 2], [1, 0], [3, 4], [0, 1]])
+    np.testing.assert_array_equal(to_dense(R), [[1, 2], [1, 0], [3, 4], [0, 1]])
     # the zeros of the solved block are not stored: R of a 12,012-coordinate pendulum had 11x the entries
     assert mx.partition_basis(4, [1, 3], [0, 2], np.array([[1.0, 0.0], [0.0, 0.0]])).nnz == 3
 

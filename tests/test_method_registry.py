@@ -14,6 +14,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 import linexport as lx
+from linexport.matrices import to_dense
 from linexport.cli import main
 from linexport.models import fourbar
 
@@ -27,11 +28,11 @@ class NullProjection(lx.Method):
         if general:
             raise lx.MethodError("nullproj: static operating points only")
         T = lx.terms.first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
-        N = sla.null_space(T.phi_q.toarray(), rcond=opts.rank_tol)
-        K = N.T @ (T.H - T.f_q).toarray() @ N
-        C = -N.T @ T.f_qd.toarray() @ N
-        M = N.T @ T.M.toarray() @ N
-        F = N.T @ T.f_u.toarray()
+        N = sla.null_space(to_dense(T.phi_q), rcond=opts.rank_tol)
+        K = N.T @ to_dense((T.H - T.f_q)) @ N
+        C = -N.T @ to_dense(T.f_qd) @ N
+        M = N.T @ to_dense(T.M) @ N
+        F = N.T @ to_dense(T.f_u)
         r = mech.n - N.shape[1]
         return lx.MethodTerms(M=sp.csc_array(M), C=sp.csc_array(C), K=sp.csc_array(K), F=sp.csc_array(F),
                               R=sp.csc_array(N), Phi_q=T.phi_q, constraint_rows=tuple(range(mech.m)),

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import linexport as lx
+from linexport.matrices import to_dense
 from closed_forms import fourbar as closed_form
 from mechanisms import swinging_bar, swinging_bar_state
 from linexport.models import fourbar
@@ -36,14 +37,14 @@ def test_static_formula_equals_general_formula(fb):
     general = lx.linearize(mech, op, "mcs", independent=("phi",), formulas="general")
     assert "projected" in {key[0] for key in mech.graph.functions}  # the general function was built
     for a, b in ((static.K, general.K), (static.C, general.C), (static.M, general.M), (static.F, general.F)):
-        np.testing.assert_allclose(a.toarray(), b.toarray(), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(to_dense(a), to_dense(b), rtol=1e-9, atol=1e-9)
 
 
 def test_rcs_general_formula_at_rest_equals_eq17(fb):
     mech, op = fb
     a = lx.linearize(mech, op, "rcs", eigs=None)
     b = lx.linearize(mech, op, "rcs", eigs=None, formulas="general")
-    np.testing.assert_allclose(a.K.toarray(), b.K.toarray(), atol=1e-8)
+    np.testing.assert_allclose(to_dense(a.K), to_dense(b.K), atol=1e-8)
 
 
 def test_ucs_general_formula_at_rest_equals_eq18(fb):
@@ -51,7 +52,7 @@ def test_ucs_general_formula_at_rest_equals_eq18(fb):
     a = lx.linearize(mech, op, "ucs", eigs=None)
     b = lx.linearize(mech, a.operating_point, "ucs", eigs=None, formulas="general")  # same point, Eq. 15
     for x, y in ((a.K, b.K), (a.C, b.C), (a.M, b.M)):
-        np.testing.assert_allclose(x.toarray(), y.toarray(), rtol=1e-9, atol=1e-6 * abs(x).max())
+        np.testing.assert_allclose(to_dense(x), to_dense(y), rtol=1e-9, atol=1e-6 * abs(x).max())
 
 
 def test_ucs_error_falls_as_one_over_alpha(fb):

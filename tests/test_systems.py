@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import linexport as lx
+from linexport.matrices import to_dense
 from linexport.models import flexible_pendulum, fourbar
 
 
@@ -82,7 +83,7 @@ def test_output_jacobian_finite_differences():
     q = fourbar.configuration(2, 1.9)
     lam = np.linspace(-1.0, 1.0, mech.m)
     y, yq, yqd, yu, ylam = lx.terms.output_terms(mech, q, np.zeros(mech.n), np.zeros(1), 0.0, lam)
-    yq, ylam = yq.toarray(), ylam.toarray()
+    yq, ylam = to_dense(yq), to_dense(ylam)
     h = 1e-6
     for j in range(mech.n):
         e = np.zeros(mech.n)

@@ -22,7 +22,6 @@ from ..eigen import EIGH_SPREAD_MAX, eigenpairs, is_symmetric_undamped, symmetri
 from ..equilibrium import OperatingPoint, static_equilibrium
 from ..errors import AccuracyWarning, LinexportWarning, MethodError, note
 from ..model import Mechanism
-from ..terms import output_terms
 from .bounds import DIRECTIONAL_STEP, PROPAGATION_SAFETY, eigenvalue_bounds
 from .mcs import MCS, MCSOptions
 from .method import Method, MethodOptions, MethodTerms, get_method, methods, register_method, unregister_method
@@ -178,13 +177,12 @@ def linearize(
         if worst > BOUND_WARN:
             notes.append(note("accuracy", f"an eigenvalue's error bound is {worst:.1e} of its size (more than "
                               f"{BOUND_WARN:g}): it may have few correct digits", AccuracyWarning))
-    y0, Cq, Cqd, Du, Clam = output_terms(mech, lop.q, lop.qd, lop.u, lop.t, lop.lam)
     residuals = {**{f"operating_point_{k}": v for k, v in lop.residuals.items()}, **terms.residuals}
     return Linearization(
         method=meth.name, model=mech.name, parameters=MappingProxyType(mech.parameter_dict),
         coordinates=mech.coordinates, options=MappingProxyType(opts.as_dict()), terms=terms, n=mech.n, m=mech.m,
         dof=dof, spectrum=spec, residuals=MappingProxyType(residuals), times=MappingProxyType(times),
-        notes=tuple(notes), inputs=mech.inputs, outputs=mech.outputs, y0=y0, Cq=Cq, Cqd=Cqd, Du=Du, Clam=Clam,
+        notes=tuple(notes), inputs=mech.inputs, outputs=mech.outputs,
         lambda_outputs=tuple(sorted(mech.graph.lambda_outputs)), method_object=meth,
-        eigenvalue_bounds=errs,
+        eigenvalue_bounds=errs, mechanism=mech,
     )

@@ -40,7 +40,7 @@ import scipy.sparse as sp
 
 from ..eigen import DENSE_EIG_MAX
 from ..errors import FallbackWarning, MethodError, note
-from ..matrices import congruence, one_blas_thread, partition_basis, solve, to_csc, to_dense, use_dense
+from ..matrices import congruence, one_blas_thread, partition_basis, solve, to_dense, to_matrix, use_dense
 from ..terms import first_order_directions, first_order_terms, projected_function
 from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, register_method
 from .partition import independent_rows, partition, rank_may_change
@@ -132,7 +132,7 @@ class MCS(Method):
         if opts.basis != "partition":
             return None
         op = terms.operating_point
-        T = terms.first_order or first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
+        T = terms.first_order or first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam, dense=True)
         dT = first_order_directions(mech, op.q, op.qd, op.u, op.t, op.lam, directions)
         if rank_may_change(T.phi_q, dT["Phi_q"], opts.rank_tol, PROPAGATION_SAFETY):
             raise StructureChange
@@ -152,9 +152,10 @@ class MCS(Method):
         return TermDerivative(M=M, C=-Cq, K=Hq, R=R, dR=dR, dM=dT["M"], dC=-dT["f_qd"], dK=dT["H"] - dT["f_q"])
 
     def terms(self, mech, op, opts, general):
-        T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
-        G = T.phi_q
         n, m = mech.n, mech.m
+        small = use_dense(n)  # the matrix layer's policy: dense arrays throughout, no scipy.sparse object
+        T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam, dense=small)
+        G = T.phi_q
         notes = []
         if opts.basis == "nullspace":
             if general:
@@ -164,8 +165,8 @@ class MCS(Method):
                 raise MethodError(f"MCS basis='nullspace' forms a dense {n}x{n} basis; for {n} coordinates use "
                                   "basis='partition' (sparse)")
             rows = independent_rows(G, opts.rank_tol)
-            with one_blas_thread():
-                R = sp.csc_array(sla.null_space(to_dense(G)[list(rows)]) if rows else np.eye(n))
+            with one_blas_thread(n):
+                R = sla.null_space(to_dense(G)[list(rows)]) if rows else np.eye(n)
             names = tuple(f"z{i}" for i in range(R.shape[1]))
         else:
             part = partition(G, mech.coordinates, opts.independent, opts.on_singular, opts.rank_tol)
@@ -190,16 +191,14 @@ class MCS(Method):
             residuals = {"H1": float(np.linalg.norm(H1, np.inf)),
                          "velocity_reconstruction": float(np.linalg.norm(qd - op.qd, np.inf))}
         else:
-            if opts.basis == "partition" and use_dense(n):
-                # the small-model path: dense arrays throughout (a scipy.sparse operation costs 15-100 µs,
-                # a dense one of this size 1-5 µs), converted once at the end
+            if opts.basis == "partition" and small:
                 dep, ind = list(part.dependent), list(part.independent)
                 Gr = to_dense(G)[list(rows)]
                 R = np.zeros((n, len(ind)))
                 R[ind, np.arange(len(ind))] = 1.0
                 if dep:
-                    with one_blas_thread():
-                        R[dep] = -sla.solve(Gr[:, dep], Gr[:, ind], check_finite=False)
+                    with one_blas_thread(n):
+                        R[dep] = -np.linalg.solve(Gr[:, dep], Gr[:, ind])
                 Hd, fqd, fqdd, Md = to_dense(T.H), to_dense(T.f_q), to_dense(T.f_qd), to_dense(T.M)
                 K, C, M = R.T @ (Hd - fqd) @ R, -(R.T @ fqdd @ R), R.T @ Md @ R
                 F = R.T @ to_dense(T.f_u)
@@ -219,7 +218,7 @@ class MCS(Method):
                 M = congruence(R, T.M)
                 F = congruence(R, sp.identity(n, format="csc"), T.f_u)
             V = None  # at rest the velocities do not follow the configuration
-            if not (opts.basis == "partition" and use_dense(n)):
+            if not (opts.basis == "partition" and small):
                 def magnitudes(R=R, T=T):
                     absR = abs(R)
                     return (congruence(absR, abs(T.M)), congruence(absR, abs(T.f_qd)),
@@ -227,11 +226,11 @@ class MCS(Method):
             residuals = {}
         Phi_r = T.phi_q[list(rows)] if r < m else T.phi_q
         residuals["projection"] = float(np.abs(to_dense(Phi_r @ R)).max()) if r else 0.0
-        return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
-                           R=to_csc(R), Phi_q=to_csc(Phi_r), constraint_rows=tuple(rows),
+        M, C, K, F, R, Phi_r = (to_matrix(x, small) for x in (M, C, K, F, R, Phi_r))
+        return MethodTerms(M=M, C=C, K=K, F=F, R=R, Phi_q=Phi_r, constraint_rows=tuple(rows),
                            constraint_rank=r, states=names, operating_point=op,
                            residuals=MappingProxyType(residuals), notes=tuple(notes),
-                           V=None if V is None else to_csc(V), magnitudes=magnitudes,
+                           V=None if V is None else to_matrix(V, small), magnitudes=magnitudes,
                            first_order=None if general else T)
 
 

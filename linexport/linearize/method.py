@@ -81,12 +81,14 @@ class MethodTerms:
 
     Attributes
     ----------
-    M, C, K, F : scipy.sparse.csc_array
-        The second-order matrices in the method's variables x.
-    R : scipy.sparse.csc_array
+    M, C, K, F : numpy.ndarray or scipy.sparse.csc_array
+        The second-order matrices in the method's variables x: dense arrays for a model of at most
+        :data:`~linexport.matrices.DENSE_MAX` coordinates, ``csc_array`` beyond (the policy of
+        :mod:`linexport.matrices`; so are R, Phi_q and V).
+    R : numpy.ndarray or scipy.sparse.csc_array
         δq = R δx (n × len(x)): the velocity transformation of MCS, the identity
         where x = q.
-    Phi_q : scipy.sparse.csc_array
+    Phi_q : numpy.ndarray or scipy.sparse.csc_array
         The linearly independent rows of the constraint Jacobian at the
         operating point (all rows for a penalty method, whose classifier uses
         them), r × n.
@@ -103,7 +105,7 @@ class MethodTerms:
     notes : tuple of Note
     times : Mapping[str, float]
         Extra stages timed by the method (e.g. ``penalty_equilibrium``).
-    V : scipy.sparse.csc_array or None
+    V : numpy.ndarray, scipy.sparse.csc_array or None
         δq̇ = V δx + R δẋ: ∂q̇/∂x at fixed ẋ (MCS at a moving point, where q̇ = R(q) ż + s(q, t));
         None where it vanishes (at rest, or where x = q).
     options : MethodOptions or None
@@ -117,12 +119,12 @@ class MethodTerms:
         which :meth:`Method.term_derivatives` reuses; None where the method did not use them.
     """
 
-    M: sp.csc_array
-    C: sp.csc_array
-    K: sp.csc_array
-    F: sp.csc_array
-    R: sp.csc_array
-    Phi_q: sp.csc_array
+    M: np.ndarray | sp.csc_array
+    C: np.ndarray | sp.csc_array
+    K: np.ndarray | sp.csc_array
+    F: np.ndarray | sp.csc_array
+    R: np.ndarray | sp.csc_array
+    Phi_q: np.ndarray | sp.csc_array
     constraint_rows: tuple[int, ...]
     constraint_rank: int
     states: tuple[str, ...]
@@ -130,7 +132,7 @@ class MethodTerms:
     residuals: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     notes: tuple[Note, ...] = ()
     times: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
-    V: sp.csc_array | None = None
+    V: np.ndarray | sp.csc_array | None = None
     options: MethodOptions | None = None
     magnitudes: Callable[[], tuple] | None = None
     first_order: object | None = None

@@ -26,10 +26,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..errors import MethodError, SingularConfigurationError
-from ..matrices import SparsePivotError, factorize, one_blas_thread, sparse_pivots, to_csc, to_dense, use_dense
+from ..matrices import (SparsePivotError, factorize, one_blas_thread, pivoted_qr, qr_diagonal, sparse_pivots, to_csc,
+                        to_dense, use_dense)
 
 __all__ = ["rank_may_change", "Partition", "independent_rows", "partition"]
 
@@ -56,9 +56,8 @@ PIVOT_THRESHOLD = 0.1
 def _pivoted_rank(A: np.ndarray, rank_tol: float) -> tuple[int, np.ndarray]:
     if A.size == 0:
         return 0, np.arange(A.shape[1])
-    with one_blas_thread():  # the matrix layer's thread policy: 40x slower with two on a busy machine
-        _, R, piv = sla.qr(A, mode="economic", pivoting=True)
-    d = np.abs(np.diag(R))
+    with one_blas_thread(max(A.shape)):  # the matrix layer's thread policy: 40x slower with two on a busy machine
+        d, piv = pivoted_qr(A)
     r = int(np.sum(d > rank_tol * d[0])) if d.size and d[0] > 0 else 0
     return r, piv
 
@@ -78,8 +77,7 @@ def _declared_order(A: np.ndarray, reference: np.ndarray, floor: float) -> list[
     candidates = [int(j) for j in np.flatnonzero((norms > floor) & (norms >= PIVOT_THRESHOLD * reference[-1]))]
     while len(taken) + len(candidates) >= r:
         order = taken + candidates
-        R = sla.qr(A[:, order], mode="r")[0]
-        residual = np.abs(np.diag(R))
+        residual = qr_diagonal(A[:, order])
         k = len(taken)
         while k < r and residual[k] > floor and residual[k] >= PIVOT_THRESHOLD * reference[k]:
             k += 1
@@ -97,9 +95,8 @@ def _dependent_columns(A: np.ndarray, r: int, rank_tol: float) -> list[int] | No
         return []
     big = np.abs(A).max(axis=1, keepdims=True)
     A = A / np.where(big > 0, big, 1.0)  # each constraint in units of its largest derivative
-    with one_blas_thread():
-        _, R, piv = sla.qr(A, mode="economic", pivoting=True)
-        d = np.abs(np.diag(R))
+    with one_blas_thread(max(A.shape)):
+        d, piv = pivoted_qr(A)
         rank = int(np.sum(d > rank_tol * d[0])) if d[0] > 0 else 0
         if rank < r:
             return None
@@ -163,9 +160,8 @@ def rank_may_change(phi_q, changes, rank_tol: float, safety: float) -> bool:
     delta = safety * float(np.sqrt(np.sum(np.square(changes))))
     if delta == 0.0:
         return False
-    with one_blas_thread():
-        R = sla.qr(G.T, mode="r", pivoting=True)[0]
-    pivots = np.abs(np.diag(R))
+    with one_blas_thread(max(G.shape)):
+        pivots = pivoted_qr(G.T)[0]
     if pivots[0] == 0:
         return True
     return bool(np.min(np.abs(pivots - rank_tol * pivots[0])) <= delta)

@@ -31,7 +31,7 @@ import scipy.sparse as sp
 
 from ..eigen import DENSE_EIG_MAX, Classifier
 from ..errors import ConvergenceError, FallbackWarning, MethodError, note
-from ..matrices import first_order_pencil, to_csc, to_dense
+from ..matrices import first_order_pencil, to_dense, to_matrix, use_dense
 from ..terms import first_order_directions, first_order_terms, mass_acceleration_jacobian
 from ..systems.statespace import Realization
 from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, register_method
@@ -61,9 +61,10 @@ class RCS(Method):
     reductions = ("qz", "nullspace")
 
     def terms(self, mech, op, opts, general):
-        T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
+        small = use_dense(mech.n)  # the matrix layer's policy: dense arrays throughout, no scipy.sparse object
+        T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam, dense=small)
         K = T.H - T.f_q
-        dMqdd = mass_acceleration_jacobian(mech, op.q, op.qdd) if general else None
+        dMqdd = to_matrix(mass_acceleration_jacobian(mech, op.q, op.qdd), small) if general else None
         if general:
             K = K + dMqdd
         rows = independent_rows(T.phi_q, opts.rank_tol)
@@ -72,8 +73,9 @@ class RCS(Method):
             notes = (note("singular-configuration",
                           f"singular configuration: Φ_q has rank {len(rows)} < m = {mech.m}; "
                           f"{mech.m - len(rows)} redundant constraint rows removed from the pencil"),)
-        return MethodTerms(M=T.M, C=to_csc(-T.f_qd), K=to_csc(K), F=T.f_u,
-                           R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(T.phi_q[list(rows)]),
+        return MethodTerms(M=T.M, C=to_matrix(-T.f_qd, small), K=to_matrix(K, small), F=T.f_u,
+                           R=np.eye(mech.n) if small else sp.identity(mech.n, format="csc"),
+                           Phi_q=to_matrix(T.phi_q[list(rows)], small),
                            constraint_rows=tuple(rows), constraint_rank=len(rows), states=mech.coordinates,
                            operating_point=op, notes=notes,
                            magnitudes=lambda: (abs(T.M), abs(T.f_qd),
@@ -86,7 +88,7 @@ class RCS(Method):
         from .bounds import PROPAGATION_SAFETY
 
         op = terms.operating_point
-        T = terms.first_order or first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
+        T = terms.first_order or first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam, dense=True)
         dT = first_order_directions(mech, op.q, op.qd, op.u, op.t, op.lam, directions)
         if rank_may_change(T.phi_q, dT["Phi_q"], opts.rank_tol, PROPAGATION_SAFETY):
             raise StructureChange

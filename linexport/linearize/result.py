@@ -15,16 +15,18 @@ method-specific is asked of the method object (:mod:`.method`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Mapping
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..eigen import DENSE_EIG_MAX, Spectrum
 from ..equilibrium import OperatingPoint
 from ..errors import MethodError, Note
-from ..matrices import to_dense
+from ..matrices import to_dense, use_dense
+from ..model import Mechanism
+from ..terms import output_terms
 from .method import Method, MethodTerms
 
 __all__ = ["Linearization"]
@@ -65,9 +67,10 @@ class Linearization:
     inputs, outputs : tuple of str
         Names of the inputs u and of the outputs y = h(q, q̇, u, λ).
     y0 : ndarray
-        Outputs at the operating point.
-    Cq, Cqd, Du, Clam : scipy.sparse.csc_array
-        Exact output Jacobians ∂h/∂q, ∂h/∂q̇ (ny × n), ∂h/∂u and ∂h/∂λ.
+        Outputs at the operating point (evaluated when first read, as the Jacobians below).
+    Cq, Cqd, Du, Clam : numpy.ndarray or scipy.sparse.csc_array
+        Exact output Jacobians ∂h/∂q, ∂h/∂q̇ (ny × n), ∂h/∂u and ∂h/∂λ (dense for a model of at most
+        :data:`~linexport.matrices.DENSE_MAX` coordinates, the policy of :mod:`linexport.matrices`).
     lambda_outputs : tuple of str
         Outputs that depend on the multipliers (reaction forces): only methods
         with multiplier states (RCS) give them.
@@ -77,6 +80,8 @@ class Linearization:
     eigenvalue_bounds : ndarray or None
         An absolute error bound for each entry of ``eigenvalues()``, same order (see
         :func:`linexport.linearize`, ``bounds``); None without a spectrum or with ``bounds=False``.
+    mechanism : Mechanism
+        The mechanism linearized (its outputs are evaluated from it when first read).
     """
 
     method: str
@@ -94,43 +99,70 @@ class Linearization:
     notes: tuple[Note, ...]
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
-    y0: np.ndarray
-    Cq: sp.csc_array
-    Cqd: sp.csc_array
-    Du: sp.csc_array
-    Clam: sp.csc_array
     lambda_outputs: tuple[str, ...]
     method_object: Method
     eigenvalue_bounds: np.ndarray | None = None
+    mechanism: Mechanism | None = field(default=None, repr=False)
+
+    # -- the outputs, evaluated when first read ----------------------------------------------------
+    @cached_property
+    def _output_terms(self) -> tuple:
+        op = self.operating_point
+        return output_terms(self.mechanism, op.q, op.qd, op.u, op.t, op.lam, dense=use_dense(self.n))
+
+    @property
+    def y0(self) -> np.ndarray:
+        """Outputs y = h(q, q̇, u, λ) at the operating point."""
+        return self._output_terms[0]
+
+    @property
+    def Cq(self):
+        """∂h/∂q (ny × n), exact."""
+        return self._output_terms[1]
+
+    @property
+    def Cqd(self):
+        """∂h/∂q̇ (ny × n), exact."""
+        return self._output_terms[2]
+
+    @property
+    def Du(self):
+        """∂h/∂u (ny × inputs), exact: the feedthrough."""
+        return self._output_terms[3]
+
+    @property
+    def Clam(self):
+        """∂h/∂λ (ny × m), exact: reaction-force outputs."""
+        return self._output_terms[4]
 
     # -- the method's terms, by name ------------------------------------------------------------
     @property
-    def M(self) -> sp.csc_array:
+    def M(self):
         """Mass matrix of the second-order form (M_r, M_q or M_p)."""
         return self.terms.M
 
     @property
-    def C(self) -> sp.csc_array:
+    def C(self):
         """Damping matrix (C_r, C_q or C_p)."""
         return self.terms.C
 
     @property
-    def K(self) -> sp.csc_array:
+    def K(self):
         """Stiffness matrix (K_r, K_q or K_p)."""
         return self.terms.K
 
     @property
-    def F(self) -> sp.csc_array:
+    def F(self):
         """Input matrix (F_r, ∂f/∂u or F_p)."""
         return self.terms.F
 
     @property
-    def R(self) -> sp.csc_array:
+    def R(self):
         """δq = R δx: MCS's velocity transformation q̇ = R ż, the identity for RCS and UCS."""
         return self.terms.R
 
     @property
-    def Phi_q(self) -> sp.csc_array:
+    def Phi_q(self):
         """The linearly independent rows of Φ_q at the operating point (all rows for UCS)."""
         return self.terms.Phi_q
 
@@ -161,8 +193,9 @@ class Linearization:
             raise MethodError("this linearization was made with eigs=None; call linearize(..., eigs='all')")
         return self.spectrum.physical
 
-    def pencil(self) -> tuple[sp.csc_array, sp.csc_array, sp.csc_array]:
-        """First-order form (E, A, B) with E ẋ = A x + B u, as sparse matrices (the method's, see its docs).
+    def pencil(self) -> tuple:
+        """First-order form (E, A, B) with E ẋ = A x + B u (the method's, see its docs): dense arrays up to
+        :data:`~linexport.matrices.DENSE_MAX` rows, ``csc_array`` beyond.
 
         MCS and UCS: E = diag(I, M), A = [[0, I], [−K, −C]], B = [0; F]; RCS:
         the descriptor of Eq. 9 with x = [δq; δq̇; δλ] (redundant rows removed).
@@ -219,7 +252,7 @@ class Linearization:
             raise MethodError(f"to_descriptor: a dense descriptor of {E.shape[0]} states is too large; use "
                               "pencil() for the sparse matrices or to_statespace(modes=k) for a modal model")
         cls = self.method_object.classifier(self.terms, self.dof)
-        return descriptor(E.toarray(), A.toarray(), B.toarray(), self.output_map(idx), to_dense(self.Du)[idx],
+        return descriptor(to_dense(E), to_dense(A), to_dense(B), self.output_map(idx), to_dense(self.Du)[idx],
                           states=self.state_names(), inputs=self.inputs, outputs=[self.outputs[i] for i in idx],
                           n_finite=cls.n_physical if cls.kind == "infinite" else None, metadata=self.metadata(idx))
 

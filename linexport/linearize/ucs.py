@@ -33,7 +33,7 @@ import scipy.sparse as sp
 from ..eigen import Classifier
 from ..equilibrium import penalty_equilibrium, static_equilibrium
 from ..errors import AccuracyWarning, MethodError, note
-from ..matrices import gram, solve, to_csc, to_dense, use_dense
+from ..matrices import gram, solve, to_dense, to_matrix, use_dense
 from ..model import Mechanism
 from ..terms import (first_order_directions, first_order_terms, penalty_first_order_terms, penalty_function,
                      penalty_ode_function)
@@ -158,8 +158,9 @@ class UCS(Method):
             fun = penalty_function(mech)
             H3_0, _, _, M_p, _, _ = fun(op.q, op.qd, np.zeros(mech.n), op.u, mech.parameter_values, op.t, *pm)
             op = dataclasses.replace(op, qdd=_frozen(solve(M_p, -H3_0)))
+        small = use_dense(mech.n)  # the matrix layer's policy: dense arrays throughout, no scipy.sparse object
         if not general and op.static:
-            T, lam = penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, pm.Xi * pm.Omega)
+            T, lam = penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, pm.Xi * pm.Omega, dense=small)
             G = T.phi_q
             penalty_mass = gram(G, pm.Xi)
             K = T.H + gram(G, pm.Xi * pm.Omega) - T.f_q
@@ -179,17 +180,18 @@ class UCS(Method):
                                   "the units of the constraints)", AccuracyWarning, stacklevel=4))
         else:  # Eq. 15 at the penalty formulation's own state (q'' = 0 at its equilibrium)
             H3, K, C, M, F, _ = penalty_function(mech)(op.q, op.qd, op.qdd, op.u, mech.parameter_values, op.t, *pm)
-            G = first_order_terms(mech, op.q, op.qd, op.u, op.t, np.zeros(mech.m)).phi_q
+            G = first_order_terms(mech, op.q, op.qd, op.u, op.t, np.zeros(mech.m), dense=small).phi_q
             residuals = {"H3": float(np.linalg.norm(H3, np.inf))}
             magnitudes = None
         G_rank = G if rank_point is op else first_order_terms(mech, rank_point.q, rank_point.qd, rank_point.u,
-                                                                rank_point.t, rank_point.lam).phi_q
+                                                                rank_point.t, rank_point.lam, dense=small).phi_q
         rank = len(independent_rows(G_rank, opts.rank_tol))
         if rank < mech.m:
             notes.append(note("singular-configuration", f"singular configuration: Φ_q has rank {rank} < m = "
                               f"{mech.m}; degrees of freedom {mech.n - rank} instead of {mech.n - mech.m}"))
-        return MethodTerms(M=to_csc(M), C=to_csc(C), K=to_csc(K), F=to_csc(F),
-                           R=sp.identity(mech.n, format="csc"), Phi_q=to_csc(G),
+        M, C, K, F, G = (to_matrix(x, small) for x in (M, C, K, F, G))
+        return MethodTerms(M=M, C=C, K=K, F=F, R=np.eye(mech.n) if small else sp.identity(mech.n, format="csc"),
+                           Phi_q=G,
                            constraint_rows=tuple(range(mech.m)), constraint_rank=rank,
                            states=mech.coordinates, operating_point=op, residuals=MappingProxyType(residuals),
                            notes=tuple(notes), times=MappingProxyType(times), options=opts, magnitudes=magnitudes,
@@ -206,7 +208,7 @@ class UCS(Method):
         op = terms.operating_point
         pm = opts.matrices(mech.m)
         k = pm.Xi * pm.Omega
-        T = terms.first_order or penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, k)[0]
+        T = terms.first_order or penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, k, dense=True)[0]
         dT = first_order_directions(mech, op.q, op.qd, op.u, op.t, k, directions, penalty=True)
         if rank_may_change(T.phi_q, dT["Phi_q"], opts.rank_tol, PROPAGATION_SAFETY):
             raise StructureChange
@@ -271,7 +273,8 @@ class UCS(Method):
         """
         op = terms.operating_point
         pm = opts.matrices(mech.m)
-        T = terms.first_order or penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, pm.Xi * pm.Omega)[0]
+        T = terms.first_order or penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, pm.Xi * pm.Omega,
+                                                           dense=True)[0]
         G, H, K = to_dense(T.phi_q), to_dense(T.H), to_dense(terms.K)
         unit = pm.Xi / opts.alpha  # dΞ/dα
         rhs = -G.T @ (unit * pm.Omega * T.phi)

@@ -26,6 +26,7 @@ from scipy.optimize import linear_sum_assignment
 from threadpoolctl import threadpool_limits
 
 from ..equilibrium import static_equilibrium
+from ..matrices import to_dense
 from ..export.atomic import write_atomically
 from ..errors import LinexportError, LinexportWarning, MethodError, ModelError, Note
 from ..model import Mechanism
@@ -141,7 +142,7 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
         out["error"] = f"{type(exc).__name__}: {exc}"
         return out
     spec = lin.spectrum
-    R = lin.R.toarray() if hasattr(lin.R, "toarray") else np.asarray(lin.R)
+    R = to_dense(lin.R)
     shapes = R @ spec.right[: R.shape[1]] if spec.right is not None else None
     s_phys = np.asarray(lin.eigenvalues())
     if s.sensitivities:  # ds/dp of each eigenvalue: the constrained pencil's, matched to the nearest
@@ -244,7 +245,7 @@ def _recipe(mech: Mechanism, model) -> tuple[str, tuple]:
         q, qd, u = mech.q_guess + 1e-2 * np.sin(k), 1e-2 * np.cos(k), np.zeros(mech.n_inputs)
         a = first_order_terms(mech, q, qd, u, 0.0, np.zeros(mech.m))
         b = first_order_terms(other, q, qd, u, 0.0, np.zeros(mech.m))
-        for x, y in ((a.M.toarray(), b.M.toarray()), (a.f, b.f), (a.phi, b.phi)):
+        for x, y in ((to_dense(a.M), to_dense(b.M)), (a.f, b.f), (a.phi, b.phi)):
             if x.shape != y.shape or not np.allclose(x, y, rtol=1e-12, atol=1e-12 * (np.max(np.abs(x), initial=0) + 1e-300)):
                 same = False
     if not same:

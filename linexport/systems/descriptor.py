@@ -149,8 +149,7 @@ class DescriptorSystem:
             For a singular (non-regular) pencil, no finite eigenvalues, or an improper transfer function.
         """
         # Ruiz equilibration (D1 A D2, D1 E D2, D1 B, C D2) leaves the transfer function unchanged
-        As, Es, r, c = equilibrate_pencil(self.A, self.E)
-        A, E = As.toarray(), Es.toarray()
+        A, E, r, c = equilibrate_pencil(self.A, self.E, dense=True)
         B, C, D = r[:, None] * self.B, self.C * c[None, :], np.asarray(self.D)
 
         def dual(finite_first):
