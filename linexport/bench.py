@@ -1,7 +1,8 @@
 """Benchmarks: run time against error, linexport's methods and the peers in one run, and scaling in n.
 
 ``linexport bench`` measures, on this machine and in one run (the machine is shared and noisy: compare
-medians and ratios measured together):
+medians and ratios measured together) the time against error, where one default call's time goes
+(:func:`profile_call`) and the scaling:
 
 1. **Time against error** on the four-bar at the paper's sizes: every method × eigen path × relevant
    option (MCS's symmetric solver and QZ, RCS's QZ and shift-invert, UCS over α), and the peers of
@@ -38,7 +39,8 @@ from .linearize import METHODS, linearize
 from .peers import FD_STEPS, SYMPY_MAX, available_peers, control_fd
 from .progress import progress_bar
 
-__all__ = ["bench", "format_bench", "plot_bench", "write_csv", "machine", "scaling_case", "CASES", "FOURBAR_SIZES"]
+__all__ = ["bench", "format_bench", "plot_bench", "write_csv", "machine", "profile_call", "scaling_case", "CASES",
+           "FOURBAR_SIZES", "PROFILE_GROUPS"]
 
 #: The paper's Table 1 sizes, with its MATLAB times (ms) of MCS, RCS, UCS (i7-4790K).
 FOURBAR_SIZES = {1: (0.115, 0.108, 0.185), 5: (0.188, 0.356, 0.548), 10: (0.313, 0.954, 1.684),
@@ -170,6 +172,52 @@ def _peer_rows(N: int, repeats: int, peers: tuple[str, ...]) -> list[dict]:
     return rows
 
 
+#: Where one call's time goes (``linexport bench --profile``): cProfile's own time per function, by where
+#: the function lives, first match.
+PROFILE_GROUPS = (
+    ("scipy.sparse", ("scipy/sparse",)),
+    ("scipy's Python (scipy.linalg)", ("scipy/",)),
+    ("threadpoolctl", ("threadpoolctl",)),
+    ("numpy's Python and ufuncs", ("numpy/", "numpy.")),
+    ("CasADi (the compiled terms)", ("casadi",)),
+    ("linexport's own Python", ("linexport/",)),
+)
+
+
+def profile_call(N: int, method: str, bounds: bool, calls: int = 300) -> dict:
+    """Shares of one ``linearize`` call of the four-bar (the equilibrium excluded), from cProfile's own time
+    of ``calls`` calls grouped by :data:`PROFILE_GROUPS` ("LAPACK, C built-ins, other": the rest), scaled to the
+    unprofiled median of as many calls timed beside them (ms)."""
+    import cProfile
+    import pstats
+
+    from .models import fourbar
+
+    mech = fourbar.build(N=N)
+    op = static_equilibrium(mech)
+    point = linearize(mech, op, method, eigs=None).operating_point
+
+    def run():
+        return linearize(mech, point, method, bounds=bounds)
+
+    median = _median_time(run, calls)
+    prof = cProfile.Profile()
+    prof.enable()
+    for _ in range(calls):
+        run()
+    prof.disable()
+    shares = {name: 0.0 for name, _ in PROFILE_GROUPS}
+    shares["LAPACK, C built-ins, other"] = 0.0
+    for (path, _, function), (_, _, own, _, _) in pstats.Stats(prof).stats.items():
+        where = f"{path} {function}"  # a built-in's path is "~": its name says whose it is
+        group = next((name for name, keys in PROFILE_GROUPS if any(k in where for k in keys)),
+                     "LAPACK, C built-ins, other")
+        shares[group] += own
+    total = sum(shares.values()) or 1.0
+    return {"N": N, "method": method, "bounds": bounds, "ms": 1e3 * median,
+            "shares_ms": {k: 1e3 * median * v / total for k, v in shares.items()}}
+
+
 def scaling_case(model: str, size: int) -> dict:
     """One size, meant to run in a fresh process (its peak memory is reported): build, equilibrium, and
     each method with error bounds (four-bar: whole physical spectrum; pendulum: 8 lowest modes)."""
@@ -211,7 +259,8 @@ def _slope(ns, ts) -> float | None:
 
 
 def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progress: bool = False,
-          fourbar_sizes=tuple(FOURBAR_SIZES), scaling=None, case_timeout: float = 900.0) -> dict:
+          fourbar_sizes=tuple(FOURBAR_SIZES), scaling=None, case_timeout: float = 900.0,
+          profile_calls: int = 300) -> dict:
     """Time against error on the four-bar (linexport and the peers), and the scaling in n.
 
     ``peers``: all installed peers (True), none (False) or those named.  ``fourbar_sizes``: the N of the
@@ -220,6 +269,8 @@ def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progr
     each in a fresh process given ``case_timeout`` seconds (a case that fails or times out is reported in
     ``scaling_failed``, the others stand).
     ``show_progress`` draws a progress bar on stderr (the command line does on a terminal).
+    ``profile_calls``: the calls of :func:`profile_call` per method (the default, bounded call at the
+    smallest N; 0: no profile).
     """
     found = (available_peers() if peers else ()) if isinstance(peers, bool) else \
         tuple(p for p in available_peers() if p in peers)
@@ -228,7 +279,7 @@ def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progr
         sizes += [("flexible_pendulum", n) for n in SCALING_PENDULUM + (SCALING_PENDULUM_LARGE if large else ())]
     else:
         sizes = list(scaling)
-    bar = progress_bar(2 * len(fourbar_sizes) + len(sizes), "bench", show_progress)
+    bar = progress_bar(2 * len(fourbar_sizes) + len(sizes) + 1, "bench", show_progress)
     rows = []
     for N in fourbar_sizes:
         bar.set_postfix_str(f"four-bar N = {N}, linexport")
@@ -237,6 +288,10 @@ def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progr
         bar.set_postfix_str(f"four-bar N = {N}, peers")
         rows += _peer_rows(N, max(1, min(repeats, 5)), found)
         bar.update()
+    bar.set_postfix_str("profile")
+    profile = [profile_call(min(fourbar_sizes), meth, True, profile_calls) for meth in METHODS] \
+        if profile_calls else []
+    bar.update()
     scaling, failed = [], []
     for model, size in sizes:
         bar.set_postfix_str(f"{model} {size}")
@@ -263,8 +318,8 @@ def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progr
                          "equilibrium": _slope(ns, [c["equilibrium_s"] for c in cases]),
                          **{m: _slope(ns, [c["methods"][m].get("seconds", np.nan) if "solver" in c["methods"][m]
                                            else np.nan for c in cases]) for m in METHODS}}
-    return {"machine": machine(), "repeats": repeats, "peers": list(found), "accuracy": rows, "scaling": scaling,
-            "scaling_failed": failed, "slopes": slopes}
+    return {"machine": machine(), "repeats": repeats, "peers": list(found), "accuracy": rows, "profile": profile,
+            "scaling": scaling, "scaling_failed": failed, "slopes": slopes}
 
 
 def _fmt(x, spec: str) -> str:
@@ -288,6 +343,13 @@ def format_bench(res: dict) -> str:
         out.append(f"{r['N']:>3}  {r['case']:<30} {r.get('solver', r['kind']):<13} {r['ms']:8.3f} "
                    f"{_fmt(r['ms_1thread'], '8.3f'):>8} {_fmt(r.get('ms_bounded'), '8.3f'):>8} "
                    f"{_fmt(r.get('paper_ms'), '7.3f'):>7} {r['error']:8.1e} {_fmt(r['bound'], '8.1e'):>8}")
+    if res.get("profile"):
+        prof = res["profile"]
+        out += ["", f"where one default (bounded) call's time goes, four-bar N = {prof[0]['N']} (cProfile's own time "
+                    "by module, scaled to the unprofiled median), ms:",
+                f"{'':<30}" + "".join(f"{p['method'].upper() + ' ' + format(p['ms'], '.3f'):>14}" for p in prof)]
+        for group in prof[0]["shares_ms"]:
+            out.append(f"{group:<30}" + "".join(f"{p['shares_ms'][group]:14.3f}" for p in prof))
     out += ["", "scaling (each size in a fresh process; with error bounds; four-bar: whole physical spectrum, "
                 "pendulum: 8 lowest modes), seconds:",
             f"{'model':<18} {'size':>6} {'n':>6} {'build':>7} {'equil.':>7} {'MCS':>7} {'RCS':>7} {'UCS':>7} "

@@ -58,7 +58,7 @@ def test_report_text(report):
 
 def test_bench_small(tmp_path):
     res = bench(repeats=1, fourbar_sizes=(1,), scaling=(("fourbar", 10), ("flexible_pendulum", 10)),
-                peers=("control",))
+                peers=("control",), profile_calls=20)
     rows = {r["case"]: r for r in res["accuracy"]}
     # linexport's exact methods to rounding, UCS to its penalty error, each within its own bound
     for name in ("MCS", "MCS qz", "RCS", "RCS shift-invert"):
@@ -75,8 +75,12 @@ def test_bench_small(tmp_path):
     assert len(modes) == 8 and all(b > 0 for _, b in modes)
     s1 = [m["s1"] for m in pend["methods"].values()]
     np.testing.assert_allclose(s1, 1.3357, atol=5e-5)  # Table 3's s1 (n_p = 10 is coarser than 50)
+    # the profile: each method's default call, its time shared out among the groups
+    assert [p["method"] for p in res["profile"]] == ["mcs", "rcs", "ucs"]
+    for p in res["profile"]:
+        assert sum(p["shares_ms"].values()) == pytest.approx(p["ms"], rel=1e-9)
     text = format_bench(res)
-    assert "machine:" in text and "control FD" in text and "scaling" in text
+    assert "machine:" in text and "control FD" in text and "scaling" in text and "where one default" in text
     pytest.importorskip("matplotlib")
     from linexport.bench import plot_bench
 
