@@ -338,6 +338,20 @@ def _velocity_violation(phi_q, dq: np.ndarray) -> np.ndarray:
     return num / (max(scale, tiny) * np.maximum(np.linalg.norm(dq, axis=0), tiny))
 
 
+def _clearly_physical(measure: np.ndarray, count: int) -> int:
+    """``count`` if the ``count`` least violating of a partial set of eigenpairs are clearly physical (below
+    :data:`VIOLATION_TOL`, and the next :data:`VIOLATION_GAP` times more violating), else how many are below
+    :data:`VIOLATION_TOL` short of that (0 when the gap is missing): a set of spurious pairs alone must not
+    pass for the physical ones."""
+    v = np.sort(measure)
+    below = int(np.sum(v < VIOLATION_TOL))
+    if below < count:
+        return below
+    if v.size > count and v[count] < VIOLATION_GAP * max(v[count - 1], np.finfo(float).tiny):
+        return 0
+    return count
+
+
 def _violation_count(measure: np.ndarray) -> int:
     """How many eigenpairs of a partial spectrum are physical (see the module text)."""
     v = np.sort(np.maximum(measure, np.finfo(float).tiny))
@@ -459,20 +473,30 @@ def _factor(A, E, sigma: complex):
                                "choose another shift (sigma=...)") from None
 
 
-def _arnoldi(A, E, nev: int, sigma: complex):
-    """nev eigenpairs of (A, E) nearest sigma by ARPACK on (A − σE)⁻¹E; non-finite ones dropped."""
+def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False):
+    """nev eigenpairs of (A, E) nearest sigma by ARPACK on (A − σE)⁻¹E; non-finite ones dropped.
+
+    Returns (s, V, complete).  With ``partial``, an ARPACK that does not converge for all nev (a request
+    reaching into a cluster: UCS's 2m penalty eigenvalues at −ω, nearly defective at ξ = 1) gives the pairs
+    that did converge (``complete`` False: the caller checks that the physical ones are among them);
+    otherwise, and where none converged, a ConvergenceError."""
     lu, shifted = _factor(A, E, sigma)
     dtype = complex if np.iscomplexobj(shifted.data) else float
     N = A.shape[0]
     op = spla.LinearOperator(A.shape, matvec=lambda x: lu.solve(np.asarray(E @ x, dtype=dtype)), dtype=dtype)
     v0 = np.ones(N, dtype=dtype) / np.sqrt(N)  # a fixed start: the same eigenpairs on every run
     ncv = min(N, max(2 * nev + 1, 30))
+    complete = True
     while True:
         try:
             nu, V = spla.eigs(op, k=nev, which="LM", tol=0, v0=v0, ncv=ncv)
             break
         except (spla.ArpackNoConvergence, spla.ArpackError) as exc:
             if ncv >= min(N, 4 * nev + 60):  # "no shifts could be applied": a wider subspace, once or twice
+                converged = getattr(exc, "eigenvalues", None)
+                if partial and converged is not None and np.size(converged):
+                    nu, V, complete = np.asarray(converged), np.asarray(exc.eigenvectors), False
+                    break
                 raise ConvergenceError(f"ARPACK did not converge for {nev} eigenpairs near {sigma} ({exc})") from None
             ncv = min(N, 2 * ncv)
     keep = np.abs(nu) > 1e3 * np.finfo(float).eps * np.max(np.abs(nu))  # ν = 0: infinite eigenvalues
@@ -484,7 +508,7 @@ def _arnoldi(A, E, nev: int, sigma: complex):
         if missing:
             s = np.concatenate([s, np.conj(s[missing])])
             V = np.concatenate([V, np.conj(V[:, missing])], axis=1)
-    return s, V
+    return s, V, complete
 
 
 #: Up to this many physical eigenvalues, left eigenvectors come from inverse iteration (one sparse LU each;
@@ -527,7 +551,7 @@ def _left_by_arnoldi(As, Es, s, nev, sigma):
     be unambiguous (nearer than half the distance to the next), not equal to rounding (an ill-conditioned
     eigenvalue of a fine mesh differs in its fourth digit between the two solutions).
     """
-    sl, W = _arnoldi(sp.csc_array(As.T), sp.csc_array(Es.T), nev, np.conj(sigma))
+    sl, W, _ = _arnoldi(sp.csc_array(As.T), sp.csc_array(Es.T), nev, np.conj(sigma))
     out = np.empty((As.shape[0], s.size), dtype=complex)
     for j, v in enumerate(s):
         # Aᵀ w̄ = s Eᵀ w̄: the transposed pencil has the same eigenvalues; its eigenvector is w̄
@@ -686,7 +710,13 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
     # shift-invert: grow the number of eigenpairs until k physical modes (or all physical ones) are among them
     while nev < N - 2:
         try:
-            s, V = _arnoldi(As, Es, nev, sigma)
+            s, V, complete = _arnoldi(As, Es, nev, sigma, partial=whole)
+            if not complete:  # only the pairs ARPACK converged: enough if every physical one is clearly among them
+                keep, _, _, measure = _classify(s, None, V, cls, c, partial=True)
+                found = keep.size if cls.kind != "velocity-constraint" else _clearly_physical(measure, cls.n_physical)
+                if found < cls.n_physical:
+                    raise ConvergenceError(f"ARPACK converged {s.size} of {nev} eigenpairs near {sigma}, "
+                                           f"{found} of the {cls.n_physical} physical ones clearly among them")
         except ConvergenceError as exc:
             if requested == "auto" and k is None and N <= DENSE_EIG_MAX:
                 why = note("solver-fallback", f"the physical spectrum by shift-invert failed ({exc}); dense QZ "
@@ -700,6 +730,10 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         if (keep.size == cls.n_physical) if whole else (nearest_modes(s[keep], k, sigma) is not None):
             spec = _spectrum(s, keep, drop, sep, measure, cls, "shift-invert", k, sigma, V, None, r, c, True,
                              False)
+            if not complete:  # not a loss (the converged pairs are as accurate, the bounds check them): said
+                spec = _with_note(spec, note("arpack-partial", f"ARPACK converged {s.size} of the {nev} eigenpairs "
+                                             "asked for (the rest in a cluster of spurious eigenvalues); every "
+                                             "physical one was among them"))
             if not left:
                 return spec if right else dataclasses.replace(spec, right=None)
             W = None

@@ -36,7 +36,7 @@ import scipy.sparse as sp
 
 from .errors import AccuracyWarning, ConvergenceError, OperatingPointError, SingularConfigurationError, note
 from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, one_blas_thread,
-                       solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
+                       pivoted_qr, solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
 from .terms import constraint_rates, first_order_terms, penalty_first_order_terms
 from .model import Mechanism
 
@@ -150,6 +150,10 @@ def constraint_rank(phi_q, rank_tol: float) -> int:
     pivoting, :func:`~linexport.matrices.sparse_pivots`, or a SingularConfigurationError says it is not)."""
     if phi_q.shape[0] == 0:
         return 0
+    if isinstance(phi_q, np.ndarray):  # the small-model path (the policy of linexport.matrices)
+        with one_blas_thread(max(phi_q.shape)):
+            s = sla.lapack.dgesdd(phi_q[:, np.any(phi_q != 0, axis=0)], compute_uv=0)[1]
+        return int(np.sum(s > rank_tol * s[0])) if s.size and s[0] > 0 else 0
     G = to_csc(phi_q)
     if not use_dense(G.shape[0]):
         cols = np.flatnonzero(np.diff(G.indptr))
@@ -190,10 +194,9 @@ def independent_constraints(phi_q, rank_tol: float) -> np.ndarray:
     m = phi_q.shape[0]
     if m == 0 or not use_dense(m):
         return np.arange(m)
-    G = to_dense(to_csc(phi_q))
-    with one_blas_thread():
-        _, R, piv = sla.qr(G.T, mode="economic", pivoting=True)
-    d = np.abs(np.diag(R))
+    G = to_dense(phi_q)
+    with one_blas_thread(max(G.shape)):
+        d, piv = pivoted_qr(G.T)
     rank = int(np.sum(d > rank_tol * d[0])) if d.size and d[0] > 0 else 0
     return np.arange(m) if rank == m else np.sort(piv[:rank])
 
@@ -208,16 +211,22 @@ def min_norm_multipliers(phi_q, rhs: np.ndarray, rank_tol: float) -> np.ndarray:
     m, n = phi_q.shape
     if m == 0:
         return np.zeros(0)
-    G = to_csc(phi_q)
     if use_dense(m):
-        cols = np.flatnonzero(np.diff(G.indptr))
-        with one_blas_thread():
-            lam, *_ = sla.lstsq(to_dense(G[:, cols]).T, np.asarray(rhs, dtype=float)[cols], cond=rank_tol,
-                                lapack_driver="gelsd")
+        G = to_dense(phi_q)
+        cols = np.flatnonzero(np.any(G != 0, axis=0))
+        with one_blas_thread(max(m, cols.size)):
+            lam, *_ = sla.lstsq(G[:, cols].T, np.asarray(rhs, dtype=float)[cols], cond=rank_tol,
+                                lapack_driver="gelsd", check_finite=False)
         return lam  # rows of rhs outside the involved columns stay residual whatever λ
+    G = to_csc(phi_q)
     gamma = float(abs(G).max()) or 1.0
     K = sp.block_array([[gamma * sp.identity(n, format="csc"), G.T], [G, None]], format="csc")
     return factorize(K, rank_tol)(np.concatenate([np.asarray(rhs, dtype=float), np.zeros(m)]))[n:]
+
+
+def _finite(A) -> bool:
+    """Whether every (stored) entry of a dense or sparse A is finite."""
+    return bool(np.all(np.isfinite(A.data if sp.issparse(A) else A)))
 
 
 def _inputs(mech: Mechanism, u) -> np.ndarray:
@@ -505,12 +514,14 @@ def static_equilibrium(
     uu = _inputs(mech, u)
     zero = np.zeros(n)
 
+    small = use_dense(n)  # the matrix layer's policy: dense arrays throughout, no scipy.sparse object
+
     def terms(q, lam):
-        return first_order_terms(mech, q, zero, uu, t, lam)
+        return first_order_terms(mech, q, zero, uu, t, lam, dense=small)
 
     q0 = mech.guess(q_guess)
     T0 = terms(q0, np.zeros(m))
-    if not all(np.all(np.isfinite(a)) for a in (T0.f, T0.f_q.data, T0.phi, T0.phi_q.data)):
+    if not all(_finite(a) for a in (T0.f, T0.f_q, T0.phi, T0.phi_q)):
         raise ConvergenceError(f"static equilibrium of {mech.name!r}: the model evaluates to non-finite values "
                                "at the initial guess")
     rows = independent_constraints(T0.phi_q, REDUNDANT_TOL)  # redundant constraints left out of Newton's system
@@ -620,12 +631,14 @@ def penalty_equilibrium(
     k = Xi * Omega
 
     what = f"penalty equilibrium of {mech.name!r}"
-    fscale, _ = equation_scales(first_order_terms(mech, np.array(op.q), zero, op.u, op.t, op.lam), np.array(op.q),
-                                np.array(op.lam))
+    fscale, _ = equation_scales(first_order_terms(mech, np.array(op.q), zero, op.u, op.t, op.lam,
+                                                  dense=use_dense(n)), np.array(op.q), np.array(op.lam))
+
+    small = use_dense(n)  # the matrix layer's policy: dense arrays throughout
 
     def solve(kk, q0):
         def residual(q):
-            T, lam = penalty_first_order_terms(mech, q, zero, op.u, op.t, kk)
+            T, lam = penalty_first_order_terms(mech, q, zero, op.u, op.t, kk, dense=small)
             return T.f - T.phi_q.T @ lam, T.f_q - T.H - gram(T.phi_q, kk)
 
         return _newton(residual, q0, fscale, tol, max_iter, rank_tol, what, n)
@@ -641,7 +654,7 @@ def penalty_equilibrium(
                 q, iterations = qq, iterations + it
         except _NewtonFailure:
             raise ConvergenceError(_penalty_failure(mech, op, k, str(first), fscale)) from None
-    T, lam = penalty_first_order_terms(mech, q, zero, op.u, op.t, k)
+    T, lam = penalty_first_order_terms(mech, q, zero, op.u, op.t, k, dense=small)
     # the penalty equilibrium must be the constrained one perturbed, not another branch far away
     moved = _relative_displacement(mech, op, q)
     if moved > MAX_DISPLACEMENT:
@@ -663,7 +676,7 @@ MAX_DISPLACEMENT = 0.1
 
 def _relative_displacement(mech, op, q) -> float:
     """max_j |q_j − q0_j| / (|q0_j| + L), L a length of the mechanism: the largest (|Φ_q| |q0|)_i / ‖∇Φ_i‖₁."""
-    T = first_order_terms(mech, np.array(op.q), np.zeros(mech.n), op.u, op.t, op.lam)
+    T = first_order_terms(mech, np.array(op.q), np.zeros(mech.n), op.u, op.t, op.lam, dense=use_dense(mech.n))
     A = abs(T.phi_q)
     grad = np.asarray(A.sum(axis=1)).ravel()
     lengths = (A @ np.abs(op.q))[grad > 0] / grad[grad > 0]

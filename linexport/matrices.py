@@ -195,13 +195,16 @@ def first_order_pencil(M, C, K, F, G=None) -> tuple:
     return E, A, B
 
 
-def block(rows: list[list]) -> sp.csc_array:
-    """Assemble a sparse block matrix; ``None`` blocks are zero (shapes taken from their row and column)."""
+def block(rows: list[list]):
+    """Assemble a block matrix; ``None`` blocks are zero (shapes taken from their row and column).  Dense
+    blocks (the policy's small-model type) give a dense array up to :data:`DENSE_MAX` rows, else CSC."""
     heights = [next(b.shape[0] for b in row if b is not None) for row in rows]
     widths = [next(row[j].shape[1] for row in rows if row[j] is not None) for j in range(len(rows[0]))]
-    if use_dense(sum(heights)):  # np.block and one conversion: ten times faster than sparse assembly here
-        return to_csc(np.block([[to_dense(b) if b is not None else np.zeros((h, w)) for b, w in zip(row, widths)]
-                                for row, h in zip(rows, heights)]))
+    if use_dense(sum(heights)):  # np.block: ten times faster than sparse assembly here
+        out = np.block([[to_dense(b) if b is not None else np.zeros((h, w)) for b, w in zip(row, widths)]
+                        for row, h in zip(rows, heights)])
+        dense = all(b is None or isinstance(b, np.ndarray) for row in rows for b in row)
+        return out if dense else to_csc(out)
     return sp.block_array(rows, format="csc")
 
 

@@ -143,3 +143,40 @@ def test_reduction_qz_failing_on_every_form_names_the_alternative(pendulum50, mo
     monkeypatch.setattr(scipy.linalg, "ordqz", failing_first(scipy.linalg.ordqz, 4, ORDQZ_FAILURE))
     with pytest.raises(lx.ConvergenceError, match="reduction='nullspace' is the other exact realization"):
         pendulum50.to_statespace(outputs=["th1"], reduction="qz")
+
+
+def arpack_converging_only(keep):
+    """A stand-in for scipy's eigs that runs it, then raises ArpackNoConvergence with only the pairs that
+    ``keep(nu)`` selects (its boolean mask over the Ritz values ν = 1/(s − σ)) as converged."""
+    real = scipy.sparse.linalg.eigs
+
+    def wrapper(*args, **kwargs):
+        nu, V = real(*args, **kwargs)
+        mask = keep(nu)
+        raise scipy.sparse.linalg.ArpackNoConvergence("ARPACK error -1: No convergence (injected)", nu[mask],
+                                                      V[:, mask])
+
+    return wrapper
+
+
+def test_a_partial_arpack_solution_serves_when_every_physical_pair_converged(monkeypatch):
+    """ARPACK stopping with some pairs converged (seen: UCS's 2m penalty eigenvalues clustered at −ω) ends
+    no run whose physical eigenvalues are among them: the reference is the closed form; the largest |ν|
+    (the eigenvalues nearest σ = 0, here the physical pair) are the ones that converged."""
+    mech = fourbar.build(N=100)  # the UCS pencil has 406 rows: the automatic choice is shift-invert
+    op = lx.static_equilibrium(mech)
+    nearest4 = arpack_converging_only(lambda nu: np.abs(nu) >= np.sort(np.abs(nu))[-4])
+    monkeypatch.setattr(scipy.sparse.linalg, "eigs", nearest4)
+    lin = lx.linearize(mech, op, "ucs", solver="shift-invert")
+    assert "arpack-partial" in {n.kind for n in lin.notes}
+    exact = closed_form(100)[1]
+    err = np.array([np.min(np.abs(exact - s)) for s in lin.eigenvalues()])
+    assert lin.eigenvalues().size == 2 and np.all(err <= lin.eigenvalue_bounds)
+    # without the physical pair among the converged ones: an error naming the count
+    monkeypatch.undo()
+    others = arpack_converging_only(lambda nu: np.abs(nu) < np.sort(np.abs(nu))[-2])
+    monkeypatch.setattr(scipy.sparse.linalg, "eigs", others)
+    with pytest.raises(lx.ConvergenceError, match="0 of the 2 physical ones clearly"):
+        lx.linearize(mech, op, "ucs", solver="shift-invert")
+    with pytest.warns(lx.FallbackWarning, match="dense QZ was used"):  # the automatic choice has QZ to go to
+        assert lx.linearize(mech, op, "ucs").spectrum.solver == "qz"
