@@ -10,7 +10,7 @@ model → equilibrium → linearize (one module per method behind one contract)
 
 from .display import format_eigenvalue, format_value
 from .eigen import Classifier, Spectrum, eigenpairs
-from .equilibrium import OperatingPoint, operating_point, penalty_equilibrium, static_equilibrium
+from .equilibrium import OperatingPoint, operating_point, penalty_equilibrium, static_equilibria, static_equilibrium
 from .errors import (
     AccuracyWarning,
     ConvergenceError,
@@ -38,6 +38,7 @@ from .linearize import (
     UCSOptions,
     get_method,
     linearize,
+    linearize_batch,
     methods,
     penalty_ode,
     register_method,
@@ -95,6 +96,7 @@ __all__ = [
     "get_method",
     "grid",
     "linearize",
+    "linearize_batch",
     "load",
     "mechanism",
     "methods",
@@ -105,6 +107,7 @@ __all__ = [
     "register_method",
     "sensitivity",
     "stability_verdict",
+    "static_equilibria",
     "static_equilibrium",
     "sweep",
     "unregister_method",

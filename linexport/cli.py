@@ -495,8 +495,9 @@ def _parser() -> argparse.ArgumentParser:
     bp.add_argument("--plot", metavar="DIR", help="write bench_pareto.png and bench_scaling.png to DIR (matplotlib)")
     bp.add_argument("--csv", metavar="FILE", help="also write the time-against-error rows to FILE (CSV)")
     bp.add_argument("--sweeps", action="store_true",
-                    help="only the sweep throughput: a 10,000-point four-bar and a 200-point pendulum sweep, "
-                         "serially, in 2 processes and on a local Dask cluster (a few minutes)")
+                    help="only the sweep throughput: 10,000-point four-bar sweeps (N = 1 with error bounds, N = 5 "
+                         "without; 3,000 points of N = 5 with them) and a 200-point pendulum sweep, serially, in "
+                         "2 processes and on a local Dask cluster (several minutes)")
     return ap
 
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from numbers import Integral, Real
 from typing import Callable, Mapping, Sequence
 
+import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
@@ -37,10 +38,11 @@ import scipy.sparse as sp
 from .errors import AccuracyWarning, ConvergenceError, OperatingPointError, SingularConfigurationError, note
 from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, one_blas_thread,
                        pivoted_qr, solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
-from .terms import constraint_rates, first_order_terms, penalty_first_order_terms
+from .terms import (FirstOrderTerms, constraint_rates, first_order_terms, first_order_terms_batch,
+                    penalty_first_order_terms)
 from .model import Mechanism
 
-__all__ = ["OperatingPoint", "static_equilibrium", "penalty_equilibrium", "operating_point"]
+__all__ = ["OperatingPoint", "static_equilibrium", "static_equilibria", "penalty_equilibrium", "operating_point"]
 
 
 def _frozen(x) -> np.ndarray:
@@ -443,9 +445,10 @@ def _conditioning_notes(F, what: str) -> tuple:
 
 def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank_tol,
              extra: Mapping[str, float] | None = None, correction=None, uncertainty=None,
-             notes: tuple = ()) -> OperatingPoint:
+             notes: tuple = (), rank: int | None = None, seconds: float | None = None) -> OperatingPoint:
     """The OperatingPoint of a static solution, with its residuals (T: the terms at q); ``extra`` options
-    (the penalty parameters of a penalty equilibrium) are recorded beside the tolerances."""
+    (the penalty parameters of a penalty equilibrium) are recorded beside the tolerances; ``rank`` and
+    ``seconds`` where the caller knows them (a batch)."""
     zero = _frozen(np.zeros(mech.n))
     residuals = {
         "force": float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf)),
@@ -454,8 +457,9 @@ def _at_rest(mech, kind, q, u, t, lam, T, iterations, start, tol, max_iter, rank
     }
     return OperatingPoint(
         q=_frozen(q), qd=zero, qdd=zero, u=_frozen(u), t=float(t), lam=_frozen(lam), kind=kind, static=True,
-        constraint_rank=constraint_rank(T.phi_q, rank_tol), residuals=residuals, iterations=iterations,
-        seconds=time.perf_counter() - start, coordinates=mech.coordinates, parameter_values=mech.parameter_values,
+        constraint_rank=constraint_rank(T.phi_q, rank_tol) if rank is None else rank, residuals=residuals,
+        iterations=iterations, seconds=time.perf_counter() - start if seconds is None else seconds,
+        coordinates=mech.coordinates, parameter_values=mech.parameter_values,
         options={"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol, **dict(extra or {})},
         correction=None if correction is None else _frozen(correction),
         uncertainty=None if uncertainty is None else _frozen_rows(uncertainty, len(q)), notes=tuple(notes),
@@ -776,3 +780,204 @@ def operating_point(
         coordinates=mech.coordinates, parameter_values=mech.parameter_values,
         options={"tol": tol, "rank_tol": rank_tol},
     )
+
+
+#: Full Newton steps a batched equilibrium takes (:func:`static_equilibria`); a point not converged by then
+#: goes the single-point way (:func:`static_equilibrium`, damped).
+BATCH_NEWTON_STEPS = 12
+
+
+def static_equilibria(mechs, guesses=None, *, u=None, t: float = 0.0, tol: float = 1e-11, max_iter: int = 100,
+                      rank_tol: float = 1e-8) -> tuple[OperatingPoint, ...]:
+    r"""Static equilibria of many points of one mechanism graph at once (a sweep's), by a vectorised Newton.
+
+    Every point's KKT system [f − Φ_qᵀλ; Φ] = 0 is solved together: its terms by one mapped CasADi call per
+    :data:`~linexport.terms.BATCH_WIDTH` points, the Newton steps by stacked dense solves, full steps
+    (at most :data:`BATCH_NEWTON_STEPS`, and ``max_iter``) from each point's guess, with :func:`static_equilibrium`'s
+    stopping test, polishing step, minimum-norm multipliers, force balance check, correction and least
+    determined displacements (the Ruiz equilibration and SVD stacked).  A point goes the single-point way
+    — damped Newton, its own checks and error messages — where its Newton does not converge in those steps,
+    a constraint is redundant at its guess, its Newton matrix is singular or has a condition number beyond
+    1/eps, or the model depends on time; also models beyond :data:`~linexport.matrices.DENSE_MAX`
+    coordinates.  The points agree with :func:`static_equilibrium`'s within its tolerance (not bitwise:
+    undamped steps from the same guess).
+
+    Parameters
+    ----------
+    mechs : Mechanism or sequence of Mechanism
+        One mechanism, or one per point sharing its graph (``mech.with_parameters(...)``).
+    guesses : array (B, n) or sequence, optional
+        One guess per point (None entries, or None for all: the model's guess).
+    u, t, tol, max_iter, rank_tol
+        As for :func:`static_equilibrium` (the same for every point; ``max_iter`` for the single-point way).
+
+    Returns
+    -------
+    tuple of OperatingPoint
+        One per point; a point whose equilibrium fails raises that point's ConvergenceError.
+    """
+    mechs = list(mechs) if not isinstance(mechs, Mechanism) else None if guesses is None else \
+        [mechs] * len(guesses)
+    if mechs is None:
+        raise OperatingPointError("static_equilibria: pass one guess per point with a single mechanism, or one "
+                                  "mechanism per point")
+    for mk in mechs:
+        _check_mechanism(mk)
+        if mk.graph is not mechs[0].graph:
+            raise OperatingPointError("static_equilibria: the mechanisms must share one graph (mech.with_parameters)")
+    _check_settings(tol, max_iter, rank_tol)
+    t = _time(t)
+    B = len(mechs)
+    guesses = [None] * B if guesses is None else list(guesses)
+    if len(guesses) != B:
+        raise OperatingPointError(f"static_equilibria: expected {B} guesses, received {len(guesses)}")
+    out: list[OperatingPoint | None] = [None] * B
+    mech = mechs[0] if B else None
+    if B and use_dense(mech.n) and mech.m and not ca.depends_on(mech.graph.phi, mech.graph.t):
+        done = _equilibria_batch(mechs, [mk.guess(g) for mk, g in zip(mechs, guesses)], _inputs(mech, u), t, tol,
+                                 max_iter, rank_tol)
+        for i, op in done.items():
+            out[i] = op
+    for i, op in enumerate(out):
+        if op is None:
+            out[i] = static_equilibrium(mechs[i], guesses[i], u=u, t=t, tol=tol, max_iter=max_iter,
+                                        rank_tol=rank_tol)
+    return tuple(out)
+
+
+def _ruiz_stack(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`~linexport.matrices.equilibrate` of each matrix of a dense stack (B × N × N), the same sweeps."""
+    A = np.abs(J)
+    B, N, _ = A.shape
+    r, c = np.ones((B, N)), np.ones((B, N))
+    big = A.max(axis=(1, 2))
+    floor = (np.finfo(float).eps * big)[:, None]
+    noise_r, noise_c = A.max(axis=2) <= floor, A.max(axis=1) <= floor
+    noise_r |= (big <= 0)[:, None]
+    noise_c |= (big <= 0)[:, None]
+    for _ in range(8):
+        rm, cm = A.max(axis=2), A.max(axis=1)
+        dr = np.where(noise_r, 1.0, np.exp2(-np.round(0.5 * np.log2(np.where(rm > 0, rm, 1.0)))))
+        dc = np.where(noise_c, 1.0, np.exp2(-np.round(0.5 * np.log2(np.where(cm > 0, cm, 1.0)))))
+        if np.all(dr == 1.0) and np.all(dc == 1.0):
+            break
+        A = dr[:, :, None] * A * dc[:, None, :]
+        r, c = r * dr, c * dc
+    return r, c
+
+
+def _equilibria_batch(mechs, Q0, uu, t, tol, max_iter, rank_tol) -> dict:
+    """The points the vectorised Newton settles (by index); the others are left out."""
+    start = time.perf_counter()
+    mech = mechs[0]
+    n, m = mech.n, mech.m
+    B = len(mechs)
+    Q0 = np.array(Q0, dtype=float).reshape(B, n)
+    P = np.array([mk.parameter_values for mk in mechs]).reshape(B, -1)
+    Z, U, Tt = np.zeros((B, n)), np.broadcast_to(uu, (B, uu.size)), np.full((B, 1), t)
+
+    def terms(Q, L):
+        return first_order_terms_batch(mech, Q, Z, U, P, Tt, L)
+
+    T0 = terms(Q0, np.zeros((B, m)))
+    alive = np.all(np.isfinite(T0["f"]), axis=1) & np.all(np.isfinite(T0["Phi"]), axis=1) \
+        & np.all(np.isfinite(T0["f_q"]), axis=(1, 2)) & np.all(np.isfinite(T0["Phi_q"]), axis=(1, 2))
+    G0 = np.where(alive[:, None, None], T0["Phi_q"], 0.0)
+    sv0 = np.linalg.svd(G0, compute_uv=False)
+    alive &= sv0[:, -1] > REDUNDANT_TOL * sv0[:, 0]  # every constraint independent (no redundant rows)
+    if not np.any(alive):
+        return {}
+
+    def min_norm(G, f):  # λ of Gᵀλ ≈ f by QR (G of full row rank: gelsd's minimum-norm solution)
+        Qm, Rm = np.linalg.qr(G.transpose(0, 2, 1))
+        return np.linalg.solve(Rm, np.einsum("bnm,bn->bm", Qm, f)[..., None])[..., 0]
+
+    idx = np.flatnonzero(alive)
+    L0 = np.zeros((B, m))
+    L0[idx] = min_norm(G0[idx], T0["f"][idx])
+    fscale = np.abs(T0["f"]) + np.einsum("bmn,bm->bn", np.abs(T0["Phi_q"]), np.abs(L0))
+    cscale = np.abs(T0["Phi"]) + np.einsum("bmn,bn->bm", np.abs(T0["Phi_q"]), np.abs(Q0))
+
+    def filled(v):
+        top = v.max(axis=1, keepdims=True)
+        big = np.where(top > 0, top, 1.0)
+        return np.maximum(np.where(v > 0, v, big), SCALE_FLOOR * big)
+
+    scale = np.concatenate([filled(fscale), filled(cscale)], axis=1)
+    X = np.concatenate([Q0, L0], axis=1)
+
+    def residual(X):
+        T = terms(X[:, :n], X[:, n:])
+        G = T["Phi_q"]
+        res = np.concatenate([T["f"] - np.einsum("bmn,bm->bn", G, X[:, n:]), T["Phi"]], axis=1)
+        J = np.zeros((B, n + m, n + m))
+        J[:, :n, :n] = T["f_q"] - T["H"]
+        J[:, :n, n:] = -G.transpose(0, 2, 1)
+        J[:, n:, :n] = G
+        return res, J
+
+    res, J = residual(X)
+    iterations = np.zeros(B, int)
+    converged = alive & np.all(np.abs(res) <= tol * scale, axis=1)
+    for _ in range(min(BATCH_NEWTON_STEPS, max_iter)):
+        active = alive & ~converged
+        if not np.any(active):
+            break
+        a = np.flatnonzero(active)
+        try:
+            step = np.linalg.solve(J[a], -res[a][..., None])[..., 0]
+        except np.linalg.LinAlgError:  # a singular Newton matrix among them: they go the single-point way
+            alive[a] = False
+            break
+        X[a] += step
+        iterations[a] += 1
+        res, J = residual(X)
+        ok = np.all(np.isfinite(res), axis=1)
+        alive &= ok | ~active
+        converged = alive & np.all(np.abs(res) <= tol * scale, axis=1)
+    good = np.flatnonzero(converged)
+    if not good.size:
+        return {}
+    # one polishing Newton step, kept where it lowers the scaled residual (as the single-point way)
+    try:
+        polished = X[good] + np.linalg.solve(J[good], -res[good][..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        return {}
+    Xp = X.copy()
+    Xp[good] = polished
+    res_p, J_p = residual(Xp)
+    better = np.all(np.isfinite(res_p), axis=1) & (np.max(np.abs(res_p) / scale, axis=1)
+                                                    <= np.max(np.abs(res) / scale, axis=1))
+    use = np.zeros(B, bool)
+    use[good] = better[good]
+    X[use], res[use], J[use] = Xp[use], res_p[use], J_p[use]
+    Q = X[:, :n]
+    T = terms(Q, np.zeros((B, m)))
+    lam = np.zeros((B, m))
+    lam[good] = min_norm(T["Phi_q"][good], T["f"][good])
+    unbalanced = np.max(np.abs(T["f"] - np.einsum("bmn,bm->bn", T["Phi_q"], lam)), axis=1)
+    good = good[unbalanced[good] <= UNBALANCED_MAX * np.max(scale[good, :n], axis=1)]
+    # the correction and the least determined displacements, from the equilibrated Newton matrix
+    r, c = _ruiz_stack(J[good])
+    Js = r[:, :, None] * J[good] * c[:, None, :]
+    _, sv, Vt = np.linalg.svd(Js)
+    regular = (sv[:, -1] > 0) & (sv[:, -1] > np.finfo(float).eps * sv[:, 0])  # cond ≤ 1/eps, as LU is kept
+    correction = np.linalg.solve(np.where(regular[:, None, None], J[good], np.eye(n + m)),
+                                 -res[good][..., None])[..., 0][:, :n]
+    floor = UNCERTAINTY_ULPS * np.finfo(float).eps * np.einsum("bij,bj->bi", np.abs(J[good]), np.abs(X[good]))
+    width = np.linalg.norm(r * (np.abs(res[good]) + floor), axis=1)
+    gsv = np.linalg.svd(T["Phi_q"][good], compute_uv=False)
+    ranks = np.sum(gsv > rank_tol * gsv[:, :1], axis=1)  # constraint_rank's decision, from the same SVD
+    results = {}
+    seconds = (time.perf_counter() - start) / max(int(np.sum(regular)), 1)  # each point's share
+    for j, i in enumerate(good):
+        if not regular[j]:
+            continue
+        near = np.flatnonzero(sv[j] <= UNCERTAIN_SPREAD * sv[j, -1])[::-1][:UNCERTAIN_DIRECTIONS]
+        uncertainty = (width[j] / sv[j, near])[:, None] * (c[j][None, :] * Vt[j, near])[:, :n]
+        Ti = FirstOrderTerms(T["M"][i], T["f"][i], T["f_q"][i], T["f_qd"][i], T["f_u"][i], T["Phi"][i],
+                             T["Phi_q"][i], T["H"][i])
+        results[int(i)] = _at_rest(mechs[i], "constrained", Q[i], uu, t, lam[i], Ti, int(iterations[i]), 0.0, tol,
+                                   max_iter, rank_tol, correction=correction[j], uncertainty=uncertainty,
+                                   rank=int(ranks[j]), seconds=seconds)
+    return results

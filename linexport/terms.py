@@ -36,6 +36,9 @@ __all__ = [
     "first_order_terms",
     "first_order_terms_derivative",
     "first_order_directions",
+    "first_order_terms_batch",
+    "first_order_directions_batch",
+    "BATCH_WIDTH",
     "mass_acceleration_jacobian",
     "output_terms",
     "penalty_first_order_terms",
@@ -593,3 +596,93 @@ def projected_function(
     key = ("projected", tuple(rows), tuple(dependent), tuple(independent))
     return _cached(mech, key, _build_projected(tuple(rows), tuple(dependent), tuple(independent)),
                    ("H1", "qd", "qdd"))
+
+
+#: The batched evaluations (:func:`first_order_terms_batch`, :func:`first_order_directions_batch`) take this
+#: many points per call of one mapped CasADi function per graph (fewer are padded with the last point).
+BATCH_WIDTH = 32
+
+
+def _mapped(mech: Mechanism, key: tuple, base: ca.Function) -> Evaluator:
+    """``base.map(BATCH_WIDTH)`` as a cached Evaluator (its inputs and outputs side by side, point after point)."""
+    mkey = (*key, "map", BATCH_WIDTH)
+    functions = mech.graph.functions
+    if mkey not in functions:
+        functions[mkey] = Evaluator(base.map(BATCH_WIDTH))
+    return functions[mkey]
+
+
+def _chunks(count: int):
+    """(start, stop) of the batches of :data:`BATCH_WIDTH` points."""
+    return [(a, min(a + BATCH_WIDTH, count)) for a in range(0, count, BATCH_WIDTH)]
+
+
+def _padded(X: np.ndarray, a: int, b: int) -> np.ndarray:
+    """Rows a:b of X, padded to :data:`BATCH_WIDTH` rows with the last one."""
+    part = X[a:b]
+    if part.shape[0] < BATCH_WIDTH:
+        part = np.concatenate([part, np.repeat(part[-1:], BATCH_WIDTH - part.shape[0], axis=0)])
+    return part
+
+
+def first_order_terms_batch(mech: Mechanism, Q, QD, U, P, T, LAM) -> dict:
+    """:func:`first_order_terms` at B points at once (row i of each argument: point i; P the parameter values,
+    T the times), by one mapped CasADi function per :data:`BATCH_WIDTH` points, as dense stacks:
+    ``{"M": (B, n, n), "f": (B, n), "f_q", "f_qd", "f_u", "Phi": (B, m), "Phi_q": (B, m, n), "H"}``."""
+    ev = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
+    fun = _mapped(mech, ("first_order",), ev.fun)
+    args = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, U, P, T, LAM)]
+    B = args[0].shape[0]
+    names = ev.fun.name_out()
+    parts = {name: [] for name in names}
+    for a, b in _chunks(B):
+        out = fun.dense(*(_padded(x.reshape(B, -1), a, b) for x in args))
+        for o, name in zip(out, names):
+            width = o.shape[1] // BATCH_WIDTH
+            parts[name].append(o.reshape(o.shape[0], BATCH_WIDTH, width).transpose(1, 0, 2)[:b - a])
+    stacks = {name: np.concatenate(p) for name, p in parts.items()}
+    for name in ("f", "Phi"):
+        stacks[name] = stacks[name][:, :, 0]
+    return stacks
+
+
+def first_order_directions_batch(mech: Mechanism, Q, QD, U, P, T, LAM, D) -> dict:
+    """:func:`first_order_directions` at B points at once along each point's J directions (D: B × J × n), by
+    one mapped forward-mode function: ``{"M": (B, J, n, n), "f_q", …, "Phi_q": (B, J, m, n), "H"}``."""
+    ev = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
+    fkey = ("first_order", "forward", DIRECTIONS_PER_CALL)
+    functions = mech.graph.functions
+    if fkey not in functions:
+        first_order_directions(mech, Q[0], QD[0], U[0], T[0], LAM[0], np.zeros((1, Q.shape[1])))  # builds it
+    fwd = functions[fkey]
+    mapped = _mapped(mech, fkey, fwd.fun)
+    nom = _mapped(mech, ("first_order",), ev.fun)
+    args = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, U, P, T, LAM)]
+    B, J, n = D.shape
+    names = ev.fun.name_out()
+    parts = {name: [] for name in names}
+    for a, b in _chunks(B):
+        xs = [_padded(x.reshape(B, -1), a, b) for x in args]
+        if any(fwd.reads):
+            nom.evaluate(*xs)
+        nominal = [r if reads else np.zeros(0) for r, reads in zip(nom._res, fwd.reads)]
+        Dp = _padded(D, a, b)
+        for start in range(0, J, DIRECTIONS_PER_CALL):
+            chunk = Dp[:, start:start + DIRECTIONS_PER_CALL]
+            width_k = chunk.shape[1]
+            seed = np.zeros((BATCH_WIDTH, DIRECTIONS_PER_CALL, n))
+            seed[:, :width_k] = chunk
+            seeds = [seed] + [np.zeros((BATCH_WIDTH, DIRECTIONS_PER_CALL, x.shape[1])) for x in xs[1:]]
+            out = mapped.dense(*xs, *nominal, *seeds)
+            for o, name in zip(out, names):
+                width = o.shape[1] // (BATCH_WIDTH * DIRECTIONS_PER_CALL)
+                stack = o.reshape(o.shape[0], BATCH_WIDTH, DIRECTIONS_PER_CALL, width).transpose(1, 2, 0, 3)
+                parts[name].append((a, start, stack[:b - a, :width_k]))
+    stacks = {}
+    for name in names:
+        rows, width = parts[name][0][2].shape[2:]
+        full = np.zeros((B, J, rows, width))
+        for a, start, stack in parts[name]:
+            full[a:a + stack.shape[0], start:start + stack.shape[1]] = stack
+        stacks[name] = full[:, :, :, 0] if name in ("f", "Phi") else full
+    return stacks

@@ -27,9 +27,10 @@ from .mcs import MCS, MCSOptions
 from .method import Method, MethodOptions, MethodTerms, get_method, methods, register_method, unregister_method
 from .rcs import RCS, RCSOptions
 from .result import Linearization
+from .batch import linearize_batch
 from .ucs import UCS, PenaltyMatrices, UCSOptions, penalty_ode
 
-__all__ = ["METHODS", "Linearization", "MCS", "MCSOptions", "Method", "MethodOptions", "MethodTerms", "RCS",
+__all__ = ["METHODS", "Linearization", "linearize_batch", "MCS", "MCSOptions", "Method", "MethodOptions", "MethodTerms", "RCS",
            "RCSOptions", "UCS", "UCSOptions", "PenaltyMatrices", "get_method", "linearize",
            "methods", "penalty_ode", "register_method", "unregister_method", "SEPARATION_MIN", "BOUND_WARN"]
 

@@ -23,10 +23,9 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from threadpoolctl import threadpool_limits
 
 from ..equilibrium import static_equilibrium
-from ..matrices import to_dense
+from ..matrices import one_blas_thread, to_dense
 from ..export.atomic import write_atomically
 from ..errors import LinexportError, LinexportWarning, MethodError, ModelError, Note
 from ..model import Mechanism
@@ -189,10 +188,25 @@ def _jumped(q: np.ndarray, guess: np.ndarray, step_size: float) -> bool:
     return moved > JUMP_FACTOR * step_size + 1e-6 * max(float(np.linalg.norm(guess, np.inf)), 1.0)
 
 
+def _batchable(mech: Mechanism, s: _Settings) -> bool:
+    """Whether a chunk's points are solved together (:func:`_batched_chunk`): MCS, the whole spectrum, no
+    sensitivities, a model that :func:`linexport.linearize_batch` and :func:`linexport.static_equilibria`
+    vectorise (at most DENSE_MAX coordinates, with constraints)."""
+    from ..matrices import use_dense
+
+    opts = dict(s.options)
+    return (s.method == "mcs" and s.eigs == "all" and not s.sensitivities and use_dense(mech.n) and mech.m > 0
+            and opts.get("basis", "partition") == "partition" and "solver" not in opts)
+
+
 def _chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings) -> list[dict]:
-    """A chunk of consecutive points, each continued from the last (secant predictor), on one BLAS thread."""
+    """A chunk of consecutive points, each continued from the last (secant predictor), on one BLAS thread;
+    solved together where the model allows (:func:`_batched_chunk`)."""
+    if _batchable(mech, s):
+        with one_blas_thread():
+            return _batched_chunk(mech, chunk, names, start_guess, s)
     results, history = [], []
-    with threadpool_limits(1):
+    with one_blas_thread():
         for row in chunk:
             values = dict(zip(names, row))
             guess, step_size = _predict(history, row, start_guess)
@@ -205,6 +219,103 @@ def _chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings)
             res["continuation"] = how
             results.append(res)
     return results
+
+
+def _batched_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings) -> list[dict]:
+    """A chunk solved in blocks of :data:`~linexport.terms.BATCH_WIDTH` points: the first two points one by
+    one (as :func:`_chunk`), then each block's equilibria together from the secant predictor of the last
+    two solved points (:func:`linexport.static_equilibria`; where the rows are not collinear, from the
+    last point), and all linearizations together (:func:`linexport.linearize_batch`).  A point the batch
+    leaves goes the single-point way inside those calls; a point whose equilibrium fails is solved again
+    alone from its predictor, and reports its own error."""
+    from ..equilibrium import static_equilibria
+    from ..linearize import linearize_batch
+    from ..terms import BATCH_WIDTH
+
+    B = len(chunk)
+    mechs = [mech.with_parameters(**dict(zip(names, row))) for row in chunk]
+    ops, how, t_eq = [None] * B, ["continued"] * B, [0.0] * B
+    errors: list = [None] * B
+    history: list = []
+    with warnings.catch_warnings():  # a point's warnings travel in its rows' notes, not on stderr
+        warnings.simplefilter("ignore", LinexportWarning)
+        i = 0
+        while i < B:
+            width = 1 if len(history) < 2 else BATCH_WIDTH
+            block = list(range(i, min(i + width, B)))
+            guesses = [(_predict(history, chunk[j], start_guess) if len(history) < 2
+                        else _extrapolate(history, chunk[j]))[0] for j in block]
+            t0 = time.perf_counter()
+            try:
+                solved = list(static_equilibria([mechs[j] for j in block], guesses))
+            except LinexportError:  # one of them failed: each is solved alone below, from its own predictor
+                solved = [None] * len(block)
+            share = (time.perf_counter() - t0) / len(block)
+            i = block[-1] + 1
+            for j, op in zip(block, solved):
+                t_eq[j] = share
+                guess, step = _predict(history, chunk[j], start_guess)  # the one-by-one predictor
+                if op is None or (len(block) > 1 and _jumped(np.asarray(op.q), guess, step)):
+                    # the block's far predictor may have found another solution, or none: this point from its
+                    # own predictor, as one by one, and the rest of the block anew from it
+                    t0 = time.perf_counter()
+                    try:
+                        op = static_equilibrium(mechs[j], guess)
+                    except LinexportError as exc:
+                        op, errors[j] = None, f"{type(exc).__name__}: {exc}"
+                    t_eq[j] += time.perf_counter() - t0
+                    i = j + 1
+                if op is not None:
+                    ops[j] = op
+                    how[j] = "start" if not history else ("jumped" if _jumped(np.asarray(op.q), guess, step)
+                                                          else "continued")
+                    history.append((chunk[j], np.asarray(op.q)))
+                if i == j + 1:
+                    break
+        good = [j for j in range(B) if ops[j] is not None]
+        t0 = time.perf_counter()
+        try:
+            lins = dict(zip(good, linearize_batch([mechs[j] for j in good], [ops[j] for j in good], s.method,
+                                                  eigs=s.eigs, vectors=True, bounds=s.bounds, **dict(s.options))))
+        except LinexportError:  # one of them failed: each alone (and reports its error)
+            lins = {}
+            for j in good:
+                try:
+                    lins[j] = linearize_batch([mechs[j]], [ops[j]], s.method, eigs=s.eigs, vectors=True,
+                                              bounds=s.bounds, **dict(s.options))[0]
+                except LinexportError as exc:
+                    errors[j] = f"{type(exc).__name__}: {exc}"
+        t_lin = (time.perf_counter() - t0) / max(len(good), 1)
+    results = []
+    for j in range(B):
+        out: dict = {"values": dict(zip(names, chunk[j])), "error": errors[j], "q": None, "continuation": how[j]}
+        lin = lins.get(j)
+        if lin is not None and errors[j] is None:
+            op = ops[j]
+            spec = lin.spectrum
+            R = to_dense(lin.R)
+            s_phys = np.asarray(spec.physical)
+            bounds = np.full(s_phys.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
+            out.update(q=np.asarray(op.q), eigenvalues=s_phys, bounds=bounds, states=tuple(lin.states),
+                       shapes=R @ spec.right[: R.shape[1]] if spec.right is not None else None, t_eq=t_eq[j],
+                       t_lin=t_lin, notes=",".join(sorted({n.kind for n in lin.notes})) or None,
+                       coords={c: float(op.q[mechs[j].index(c)]) for c in s.coordinates})
+        results.append(out)
+    return results
+
+
+def _extrapolate(history: list, row: np.ndarray) -> tuple[np.ndarray, float]:
+    """A guess for a point further along the line of the last two solved ones (the secant, any distance
+    ahead, with the step it predicts), or the last q where ``row`` is off that line."""
+    (p1, q1), (p0, q0) = history[-1], history[-2]
+    step, last = row - p1, p1 - p0
+    if not last @ last > 0:
+        return q1, math.inf
+    ratio = float(step @ last / (last @ last))
+    collinear = abs(float(step @ last)) >= (1 - 1e-9) * np.linalg.norm(step) * np.linalg.norm(last)
+    if not (collinear and ratio > 0):
+        return q1, math.inf
+    return q1 + ratio * (q1 - q0), ratio * float(np.linalg.norm(q1 - q0, np.inf))
 
 
 # worker side: each process builds a model once and reuses its compiled functions; the lock keeps one
@@ -317,7 +428,7 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
     starts = list(range(0, len(grid), chunk))
     # the coarse pass: each chunk's first equilibrium, continued along the chunk starts
     default, seeds, history, start_jumped = mech.guess(guess), [], [], []
-    with threadpool_limits(1):
+    with one_blas_thread():
         for i in starts:
             trial, step_size = _predict(history, grid.values[i], default)
             jumped = False

@@ -1,7 +1,8 @@
 """Sweep throughput (``linexport bench --sweeps``): points per second serially, in 2 processes and on Dask.
 
-The sweeps of the issue that asked for them: the four-bar (N = 5, damped, MCS, every eigenvalue) over
-10,000 stiffness values on its leaning branch without error bounds and over 1,000 with them, and the
+The sweeps of the issues that asked for them: the four-bar (N = 1, damped, MCS, every eigenvalue, error
+bounds) over 10,000 stiffness values on its leaning branch; the four-bar N = 5 likewise without error bounds
+and over 3,000 with them; and the
 flexible pendulum (n_p = 50, MCS, 8 modes, with bounds) over 200 values of Young's modulus.  Each runs with every executor; the table gives the wall time,
 points per second, the time inside equilibrium + linearization per point, and the rest per point (the
 sweep's own overhead: continuation, tracking, the table, and for the parallel executors start-up and
@@ -23,6 +24,8 @@ from .sweep import sweep
 __all__ = ["measure", "format_throughput"]
 
 CASES = {
+    "fourbar1_bounds": dict(model="fourbar", build={"N": 1}, params={"c": 1.0}, axis=("k", 15.0, 60.0), eigs="all",
+                            bounds=True),
     "fourbar": dict(model="fourbar", build={"N": 5}, params={"c": 1.0}, axis=("k", 15.0, 60.0), eigs="all",
                     bounds=False),
     "fourbar_bounds": dict(model="fourbar", build={"N": 5}, params={"c": 1.0}, axis=("k", 15.0, 60.0),
@@ -35,10 +38,10 @@ CASES = {
 def measure(points: dict | None = None, executors=("serial", "processes", "dask"), workers: int = 2,
             progress: bool = False) -> dict:
     """Run the sweeps and return their timings (a JSON-ready dict).  ``points``: case -> number of points
-    (default: 10,000 four-bar, 200 pendulum)."""
+    (default: 10,000 four-bar N = 1 with bounds, 10,000 and 3,000 N = 5 without and with them, 200 pendulum)."""
     from .. import models
 
-    points = points or {"fourbar": 10_000, "fourbar_bounds": 1000, "flexible_pendulum": 200}
+    points = points or {"fourbar1_bounds": 10_000, "fourbar": 10_000, "fourbar_bounds": 3000, "flexible_pendulum": 200}
     rows = []
     for case, count in points.items():
         spec = CASES[case]

@@ -1,0 +1,134 @@
+"""Batched equilibria and linearizations (lx.static_equilibria, lx.linearize_batch; issue 20 item 3).
+
+References: the four-bar's closed form (tests/closed_forms.py, mpmath) at every stiffness of a sweep; the
+single-point path, which the batch must agree with within the two results' own bounds (not bitwise:
+another eigen-solver on the same terms, undamped Newton steps)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import linexport as lx
+from closed_forms import fourbar as closed_form
+from linexport.models import fourbar
+
+pytestmark = pytest.mark.uses_bounds
+
+STIFFNESS = np.linspace(25.0, 60.0, 37)  # the paper's k = 25 and stiffer: more than one batch of 32 points
+
+
+def branch(mech, ks):
+    """The leaning branch's equilibria one by one, each continued from the last."""
+    mechs, ops, guess = [], [], None
+    for k in ks:
+        m = mech.with_parameters(k=float(k))
+        op = lx.static_equilibrium(m, guess)
+        guess = op.q
+        mechs.append(m)
+        ops.append(op)
+    return mechs, ops
+
+
+@pytest.mark.parametrize("N, c", [(1, 0.0), (1, 1.0), (5, 1.0)], ids=["N1", "N1-damped", "N5-damped"])
+def test_batch_matches_the_closed_form_and_the_single_point_path(N, c):
+    mechs, ops = branch(fourbar.build(N=N, c=c), STIFFNESS)
+    batch = lx.linearize_batch(mechs, ops)
+    assert all(lin.times["batched"] == 1.0 for lin in batch)  # every point of this smooth branch in the batch
+    assert {lin.spectrum.solver for lin in batch} == {"eigh" if c == 0 else "qz"}
+    for k, b, m, op in zip(STIFFNESS, batch, mechs, ops):
+        exact = closed_form(N, k=float(k), c=c)[1]
+        err = np.array([np.min(np.abs(exact - s)) for s in b.eigenvalues()])
+        assert b.eigenvalues().size == 2 and np.all(err <= b.eigenvalue_bounds)
+        single = lx.linearize(m, op)
+        assert b.states == single.states
+        gap = np.abs(b.eigenvalues() - single.eigenvalues())
+        assert np.all(gap <= b.eigenvalue_bounds + single.eigenvalue_bounds)
+        # the same propagation of the same point's error: the bounds agree to the solver part's rounding
+        np.testing.assert_allclose(b.eigenvalue_bounds, single.eigenvalue_bounds, rtol=0.1)
+        np.testing.assert_allclose(b.K, single.K, rtol=1e-12, atol=1e-12 * np.abs(single.K).max())
+
+
+def test_batch_vectors_and_results_are_complete_linearizations():
+    mechs, ops = branch(fourbar.build(N=2, c=0.5), STIFFNESS[:5])
+    lin = lx.linearize_batch(mechs, ops, vectors=True)[2]
+    E, A, _ = lin.pencil()
+    V, W, s = lin.spectrum.right, lin.spectrum.left, lin.eigenvalues()
+    scale = np.abs(A).max() + np.abs(s).max() * np.abs(E).max()
+    assert np.max(np.abs(A @ V - E @ V * s)) <= 1e3 * np.finfo(float).eps * scale * np.abs(V).max()
+    assert np.max(np.abs(W.conj().T @ A - s[:, None] * (W.conj().T @ E))) <= \
+        1e3 * np.finfo(float).eps * scale * np.abs(W).max()
+    ss = lin.to_statespace()  # outputs evaluated when read, from the point's own mechanism
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(ss.A)), np.sort_complex(s), rtol=1e-9)
+    assert lin.parameters["k"] == pytest.approx(STIFFNESS[2])
+
+
+def test_other_methods_and_requests_go_the_single_point_way():
+    mechs, ops = branch(fourbar.build(N=1), STIFFNESS[:3])
+    for method in ("rcs", "ucs"):
+        batch = lx.linearize_batch(mechs, ops, method)
+        for b, m, op in zip(batch, mechs, ops):
+            assert "batched" not in b.times
+            np.testing.assert_array_equal(b.eigenvalues(), lx.linearize(m, op, method).eigenvalues())
+    assert all("batched" not in b.times for b in lx.linearize_batch(mechs, ops, solver="qz"))
+    assert all(b.spectrum is None for b in lx.linearize_batch(mechs, ops, eigs=None))
+
+
+def test_a_point_near_the_singular_configuration_goes_the_single_point_way():
+    """Gravity tilted by t from the singular case of Section 5.1 (as tests/test_bounds.py): at t = 1e-8 the
+    structure may change within the equilibrium's own error, which the single-point path's re-evaluations
+    judge; at t = 1e-2 the point stays in the batch.  Closed form: s = ±i sqrt(11.772) at every t."""
+    base = fourbar.build(N=1, k=0.0, phi_guess=0.1)
+    mechs = [base.with_parameters(gx=9.81 * np.cos(t), gy=9.81 * np.sin(t)) for t in (1e-2, 1e-8)]
+    ops = [lx.static_equilibrium(m) for m in mechs]
+    batch = lx.linearize_batch(mechs, ops)
+    assert batch[0].times.get("batched") == 1.0 and "batched" not in batch[1].times
+    np.testing.assert_array_equal(batch[1].eigenvalue_bounds, lx.linearize(mechs[1], ops[1]).eigenvalue_bounds)
+    exact = np.sqrt(9.81 * 2 / (2 / 3 + 1))
+    for lin in batch:
+        err = np.min(np.abs(lin.eigenvalues()[:, None] - np.array([1j, -1j])[None, :] * exact), axis=1)
+        assert np.all(err <= lin.eigenvalue_bounds)
+
+
+def test_batched_equilibria_agree_with_the_single_point_ones_within_their_error():
+    mech = fourbar.build(N=5, c=1.0)
+    mechs, single = branch(mech, STIFFNESS)
+    guesses = [op.q + 1e-4 * np.sin(np.arange(mech.n)) for op in single]  # a predictor's error
+    batch = lx.static_equilibria(mechs, guesses)
+    for a, b in zip(single, batch):
+        # each point's possible error: its correction and its least determined displacements
+        err = sum(np.abs(np.asarray(x.correction)) + np.abs(np.asarray(x.uncertainty)).sum(axis=0) for x in (a, b))
+        assert np.all(np.abs(np.asarray(a.q) - np.asarray(b.q)) <= 10 * err + 8 * np.finfo(float).eps * np.abs(a.q))
+        assert b.kind == "constrained" and b.constraint_rank == mech.m and b.iterations >= 1
+        np.testing.assert_allclose(b.lam, a.lam, rtol=1e-8, atol=1e-8 * np.abs(a.lam).max())
+
+
+def test_batched_equilibria_fall_back_and_fail_like_the_single_point_path():
+    mech = fourbar.build(N=1)
+    far = mech.guess()  # the model's own guess: far from the solution, the damped single-point Newton's job
+    (op,) = lx.static_equilibria([mech], [far])
+    np.testing.assert_allclose(op.q, lx.static_equilibrium(mech).q, atol=1e-9)
+    with pytest.raises(lx.OperatingPointError, match="expected 2 guesses"):
+        lx.static_equilibria([mech, mech], [far])
+    with pytest.raises(lx.OperatingPointError, match="share one graph"):
+        lx.static_equilibria([mech, fourbar.build(N=1)], [far, far])
+    with pytest.raises(lx.MethodError, match="share one graph"):
+        lx.linearize_batch([mech, fourbar.build(N=1)], [op, op])
+    with pytest.raises(lx.MethodError, match="one mechanism or one per point"):
+        lx.linearize_batch([mech, mech], [op])
+    # a point that fails: its own error, as the single-point path raises it
+    with pytest.raises(lx.ModelError, match="leaves no digits"):
+        lx.static_equilibria([mech, mech], [far, np.full(mech.n, 1e200)])
+    with pytest.raises(lx.ConvergenceError, match="no convergence in 1 iterations"):
+        lx.static_equilibria([mech], [far], max_iter=1)
+
+
+def test_the_sweep_throughput_measures_the_batched_sweeps():
+    """`linexport bench --sweeps` on a small count: the four-bar sweep with bounds runs batched (its
+    linearizations' times say so) and every point succeeds."""
+    from linexport.study.throughput import format_throughput, measure
+
+    res = measure(points={"fourbar1_bounds": 40}, executors=("serial",))
+    (row,) = res["rows"]
+    assert row["failed"] == 0 and row["points"] == 40 and row["points_per_second"] > 0
+    assert "fourbar1_bounds" in format_throughput(res)
