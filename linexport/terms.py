@@ -37,6 +37,8 @@ __all__ = [
     "first_order_terms_derivative",
     "first_order_directions",
     "first_order_terms_batch",
+    "eigen_gradients",
+    "phi_q_directions",
     "first_order_directions_batch",
     "BATCH_WIDTH",
     "mass_acceleration_jacobian",
@@ -686,3 +688,105 @@ def first_order_directions_batch(mech: Mechanism, Q, QD, U, P, T, LAM, D) -> dic
             full[a:a + stack.shape[0], start:start + stack.shape[1]] = stack
         stacks[name] = full[:, :, :, 0] if name in ("f", "Phi") else full
     return stacks
+
+
+def _eigen_gradient_terms(graph, penalty: bool):
+    """The symbolic K, C, M, Φ_q of :func:`eigen_gradients` (and the symbols they are built from)."""
+    q, qd, u, p, t, lam = _symbols(graph)
+    S = graph.sym
+    m = graph.phi.numel()
+    g = [S.sym(name, m) for name in ("gK", "gC", "gM")]
+    phi_q = jacobian(graph.phi, q)
+    H = jacobian(ca.mtimes(phi_q.T, lam), q)
+    K, C, M = H - jacobian(graph.f, q), -jacobian(graph.f, qd), graph.M
+    if penalty:  # UCS's static terms (Eq. 18): H at λ = k ∘ Φ(q), which follows q, and the Gram terms
+
+        def gram(w):
+            return ca.mtimes(phi_q.T, ca.mtimes(ca.diag(w), phi_q))
+
+        K = ca.substitute(K, lam, lam * graph.phi) + gram(g[0])
+        C, M = C + gram(g[1]), M + gram(g[2])
+    return (q, qd, u, p, t, lam, *g), (K, C, M, phi_q)
+
+
+def _build_eigen_gradient(penalty: bool, P: int):
+    r"""∇_q of ⟨K, Z_K⟩ + ⟨C, Z_C⟩ + ⟨M, Z_M⟩ + ⟨Φ_q, Z_Φ⟩ for P sets of weights Z (each with its matrix's
+    sparsity: only the structural entries count), by reverse mode, one sweep per set."""
+
+    def build(graph):
+        args, mats = _eigen_gradient_terms(graph, penalty)
+        q = args[0]
+        Zs, parts = [], []
+        for name, X in zip(("ZK", "ZC", "ZM", "ZG"), mats):
+            X = ca.sparsify(X) if isinstance(X, ca.SX) else X
+            Z = graph.sym.sym(name, ca.repmat(X.sparsity(), 1, P))
+            Zs.append(Z)
+            parts.append([ca.dot(Z[:, c * X.shape[1]:(c + 1) * X.shape[1]], X) for c in range(P)])
+        total = ca.vertcat(*[sum(p[c] for p in parts) for c in range(P)])
+        return ca.Function("eigen_gradient", [*args, *Zs], [jacobian(total, q)],
+                           ["q", "qd", "u", "p", "t", "lam", "gK", "gC", "gM", "ZK", "ZC", "ZM", "ZG"], ["grad"])
+
+    return build
+
+
+def eigen_gradients(mech: Mechanism, q, qd, u, t, lam, pairs: dict, weights=None, *, penalty: bool = False):
+    r"""The gradients in q of complex bilinear forms of the first-order terms, one per eigenvalue, exactly
+    (CasADi's reverse mode: one sweep per real part, whatever the number of directions they are applied to).
+
+    ``pairs``: for each of ``"K"`` (H(λ) − f_q), ``"C"`` (−f_q̇), ``"M"`` and ``"Phi_q"``, a list of (u, v) with
+    u, v complex arrays (rows × E, n × E): eigenvalue e's form is Σ u[:, e]ᵀ X(q) v[:, e] over its pairs,
+    that is ⟨X, Σ u vᵀ⟩, of which only X's structural entries count.  With ``penalty``, ``lam`` is UCS's
+    penalty k, H follows λ = k ∘ Φ(q), and ``weights`` (g_K, g_C, g_M) add the Gram terms Φ_qᵀ diag(g) Φ_q
+    (Eq. 18).  Returns (E × n) complex: row e dotted with a displacement dq is the form's first-order
+    change along it."""
+    E = next(uu.shape[1] for plist in pairs.values() for uu, _ in plist)
+    P = 2 * E
+    key = ("eigen_gradient", penalty, P)
+    functions = mech.graph.functions
+    if key not in functions:
+        fun = Evaluator(_build_eigen_gradient(penalty, P)(mech.graph))
+        fun.patterns = []
+        for j in range(4):  # each matrix's structural entries (the first of the P blocks), column-major
+            spj = fun.fun.sparsity_in(9 + j)
+            width = spj.size2() // P
+            rows, cols = _pattern(spj)
+            first = cols < width
+            fun.patterns.append((rows[first], cols[first]))
+        functions[key] = fun
+    fun = functions[key]
+    m = mech.m
+    mats = []
+    for name, (rows, cols) in zip(("K", "C", "M", "Phi_q"), fun.patterns):
+        Z = np.zeros((rows.size, E), complex)  # Σ u vᵀ at the structural entries only
+        for uu, vv in pairs.get(name, ()):
+            Z += np.asarray(uu, complex)[rows] * np.asarray(vv, complex)[cols]
+        # the P blocks in turn: eigenvalue e's real part, then its imaginary part
+        mats.append(np.stack([Z.real, Z.imag], axis=2).reshape(rows.size, P).T.reshape(-1))
+    g = np.zeros((3, m)) if weights is None else np.asarray(weights, dtype=float).reshape(3, m)
+    (grad,) = fun.dense(q, qd, u, mech.parameter_values, t, lam, *g, *mats)
+    return grad[0::2] + 1j * grad[1::2]
+
+
+def _build_phi_q_forward(graph) -> ca.Function:
+    q, _, _, p, t, _ = _symbols(graph)
+    phi_q = jacobian(graph.phi, q)
+    dq = graph.sym.sym("dq", q.numel(), DIRECTIONS_PER_CALL)
+    return ca.Function("phi_q_forward", [q, p, t, dq],
+                       [ca.horzcat(*[ca.jtimes(phi_q, q, dq[:, j]) for j in range(DIRECTIONS_PER_CALL)])],
+                       ["q", "p", "t", "dq"], ["dPhi_q"])
+
+
+def phi_q_directions(mech: Mechanism, q, t, directions) -> np.ndarray:
+    """The directional derivatives of Φ_q along each row of ``directions`` (k × n), exactly (forward mode),
+    as a dense (k × m × n) stack: what the structure tests of the error bounds need, without the other terms."""
+    fun = _cached(mech, ("phi_q_forward",), _build_phi_q_forward)
+    D = np.atleast_2d(np.asarray(directions, dtype=float))
+    k, n, m = D.shape[0], mech.n, mech.m
+    out = np.zeros((k, m, n))
+    for start in range(0, k, DIRECTIONS_PER_CALL):
+        chunk = D[start:start + DIRECTIONS_PER_CALL]
+        seed = np.zeros((DIRECTIONS_PER_CALL, n))
+        seed[:chunk.shape[0]] = chunk
+        (res,) = fun.dense(q, mech.parameter_values, t, seed)
+        out[start:start + chunk.shape[0]] = res.reshape(m, DIRECTIONS_PER_CALL, n).transpose(1, 0, 2)[:chunk.shape[0]]
+    return out

@@ -193,3 +193,25 @@ def test_ucs_bound_covers_the_stabilisation_error_away_from_equilibrium():
         assert np.all(err <= lin.eigenvalue_bounds)
         assert np.all(lin.eigenvalue_bounds < 300 * np.maximum(err, rounding_floor(lin)))
         assert "accuracy" in {n.kind for n in lin.notes}
+
+
+@pytest.mark.parametrize("N, c", [(1, 0.0), (5, 1.0), (20, 0.0)])
+@pytest.mark.parametrize("method", ["mcs", "rcs", "ucs"])
+def test_reverse_mode_gradients_equal_the_forward_mode_changes(method, N, c):
+    """The bounds' propagation by reverse mode (Method.eigenvalue_gradient: one sweep per eigenvalue) and by
+    forward mode along each displacement (term_derivatives + pencil_change) are two exact derivatives of the
+    same numerator wᴴ(δA − s δE)v: equal to rounding (a few ulps of the largest, 1e-12 leaves a margin)."""
+    from linexport.linearize import bounds, get_method
+
+    mech = fourbar.build(N=N, c=c)
+    lin = lx.linearize(mech, lx.static_equilibrium(mech), method, vectors=True)
+    meth, terms, spec = get_method(method), lin.terms, lin.spectrum
+    opts = terms.options or meth.options()
+    corr, unc = bounds._displacements(terms.operating_point)
+    D = np.vstack([corr[None, :], unc]) if corr is not None else unc
+    rng = np.random.default_rng(3)
+    D = np.vstack([D, rng.standard_normal((3, mech.n)) * 1e-9])  # and arbitrary ones
+    Wc = np.conj(spec.left)
+    reverse = D @ meth.eigenvalue_gradient(mech, terms, opts, D, spec.right, Wc, spec.physical).T
+    forward = meth.pencil_change(terms, meth.term_derivatives(mech, terms, opts, D), spec.right, Wc, spec.physical)
+    assert np.max(np.abs(reverse - forward)) <= 1e-12 * np.max(np.abs(forward))

@@ -334,7 +334,8 @@ def _propagated(mech, args, ops, opts, T, G, Gd, R, rows, dep, s, V, W, M, ok):
     dGr = dG[:, :, rows]
     dR = np.zeros((B, J, n, k))
     dR[:, :, dep] = -(inv[:, None] @ (dGr @ R[:, None]))
-    move = np.sqrt(np.sum(np.square(inv[:, None] @ dGr[:, :, :, dep]), axis=(1, 2, 3)))
+    # the partition's test as the single-point path makes it: ‖Φ_d⁻¹‖_F ‖δΦ_q‖_F bounds ‖Φ_d⁻¹δΦ_d‖_F
+    move = np.linalg.norm(inv, axis=(1, 2)) * np.sqrt(np.sum(np.square(dG), axis=(1, 2, 3)))
     structure &= PROPAGATION_SAFETY * move < 0.5
     X = {"M": T["M"], "C": -T["f_qd"], "K": T["H"] - T["f_q"]}
     dX = {"M": dT["M"], "C": -dT["f_qd"], "K": dT["H"] - dT["f_q"]}

@@ -11,9 +11,12 @@ Three parts, added:
                             {\mathbf w^{\mathrm H}\mathbf E\mathbf v},
 
   δA, δE the change of the method's pencil when q moves by it: at a static point with the static
-  formulas, the exact directional derivatives of the method's terms (:meth:`Method.term_derivatives`:
-  CasADi's forward mode along every displacement in one call, no re-linearization); elsewhere, and for
-  methods without that hook, the change of a re-evaluation at the displaced point.  The displacements'
+  formulas, exactly — the gradient in q of each eigenvalue's numerator by reverse mode
+  (:meth:`Method.eigenvalue_gradient`, one sweep per eigenvalue whatever the number of displacements:
+  where the eigenvalues' real parts are fewer than the displacements, on an SX graph), or the directional
+  derivatives of the method's terms along every displacement
+  (:meth:`Method.term_derivatives`, forward mode) — with no re-linearization; elsewhere, and for methods
+  without those hooks, the change of a re-evaluation at the displaced point.  The displacements'
   effects add in quadrature (the residual's components along them are bounded jointly), and the result is
   taken :data:`PROPAGATION_SAFETY` times, for the nonlinearity near singular configurations.  Where the
   structure — the constraint rank, or MCS's partition — might change within that error to first order
@@ -30,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import warnings
 
+import casadi as ca
 import numpy as np
 
 from ..eigen import error_bounds
@@ -114,6 +118,14 @@ def _propagated(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
 def _derivative_changes(meth, mech, terms, opts, spec, directions, Wc, denom):
     """|δs| along each displacement from the method's exact term derivatives, or None without the hook
     (StructureChange, from the hook, where the structure may change within the displacements)."""
+    # reverse mode where it is the cheaper: fewer real parts than displacements, on an SX graph (building
+    # the gradient function of an MX graph took minutes for the flexible pendulum's 16 eigenvalues)
+    grad = None
+    if 2 * spec.physical.size < directions.shape[0] and isinstance(mech.graph.q, ca.SX):
+        grad = meth.eigenvalue_gradient(mech, terms, opts, directions, spec.right, Wc, spec.physical)
+    if grad is not None:  # every displacement from one reverse-mode gradient per eigenvalue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.abs(directions @ grad.T) / denom[None, :]
     derivs = meth.term_derivatives(mech, terms, opts, directions)
     if derivs is None:
         return None

@@ -41,7 +41,7 @@ import scipy.sparse as sp
 from ..eigen import DENSE_EIG_MAX
 from ..errors import FallbackWarning, MethodError, note
 from ..matrices import congruence, one_blas_thread, partition_basis, solve, to_dense, to_matrix, use_dense
-from ..terms import first_order_directions, first_order_terms, projected_function
+from ..terms import eigen_gradients, first_order_directions, first_order_terms, phi_q_directions, projected_function
 from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, register_method
 from .partition import independent_rows, partition, rank_may_change
 
@@ -150,6 +150,54 @@ class MCS(Method):
             if PROPAGATION_SAFETY * move >= 0.5:
                 raise StructureChange
         return TermDerivative(M=M, C=-Cq, K=Hq, R=R, dR=dR, dM=dT["M"], dC=-dT["f_qd"], dK=dT["H"] - dT["f_q"])
+
+    def eigenvalue_gradient(self, mech, terms, opts, directions, V, Wc, s):
+        r"""Reverse-mode gradients of each eigenvalue's numerator, the partition kept (as
+        :meth:`term_derivatives`): with a = R w̄₂, b₁ = R v₁, b₂ = R v₂, c = s b₂ and X = H − f_q, −f_q̇, M,
+
+        .. math:: N = -\bigl(a^{\mathrm T}\delta K b_1 + a^{\mathrm T}\delta C b_2 + a^{\mathrm T}\delta M c\bigr)
+                     + \xi_1^{\mathrm T}\delta\Phi_r a + \xi_2^{\mathrm T}\delta\Phi_r b_1
+                     + \xi_3^{\mathrm T}\delta\Phi_r b_2 + \xi_4^{\mathrm T}\delta\Phi_r c,
+
+        the δR terms of δ(RᵀXR) through δR_d = −Φ_d⁻¹ δΦ_r R: ξ₁ = Φ_d⁻ᵀ(K b₁ + C b₂ + M c)_d,
+        ξ₂ = Φ_d⁻ᵀ(Kᵀa)_d, ξ₃ = Φ_d⁻ᵀ(Cᵀa)_d, ξ₄ = Φ_d⁻ᵀ(Mᵀa)_d.  The structure tests are
+        :meth:`term_derivatives`' on δΦ_q alone (:func:`~linexport.terms.phi_q_directions`), the partition's
+        with the upper bound ‖Φ_d⁻¹‖_F ‖δΦ_q‖_F of ‖Φ_d⁻¹δΦ_d‖_F (so at least as often a change)."""
+        from .bounds import PROPAGATION_SAFETY
+
+        if opts.basis != "partition":
+            return None
+        op = terms.operating_point
+        T = terms.first_order or first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam, dense=True)
+        dG = phi_q_directions(mech, op.q, op.t, directions)
+        if rank_may_change(T.phi_q, dG, opts.rank_tol, PROPAGATION_SAFETY):
+            raise StructureChange
+        rows = list(terms.constraint_rows)
+        ind = set(mech.index(c) for c in terms.states)
+        dep = [i for i in range(mech.n) if i not in ind]
+        R = to_dense(terms.R)
+        k = R.shape[1]
+        a, b1, b2 = R @ Wc[k:2 * k], R @ V[:k], R @ V[k:2 * k]
+        c = b2 * s[None, :]
+        Kf, Cf, Mf = to_dense(T.H) - to_dense(T.f_q), -to_dense(T.f_qd), to_dense(T.M)
+        pairs = {"K": [(-a, b1)], "C": [(-a, b2)], "M": [(-a, c)]}
+        if dep:
+            Gd = to_dense(T.phi_q)[rows][:, dep]
+            inv = np.linalg.inv(Gd)  # r x r, once; an estimate's accuracy suffices
+            # ‖Φ_d⁻¹δΦ_d‖_F ≤ ‖Φ_d⁻¹‖_F ‖δΦ_q‖_F: the bound, not the product (k r³ flops, 0.35 ms at N = 20)
+            move = float(np.linalg.norm(inv) * np.sqrt(np.sum(np.square(dG))))
+            if PROPAGATION_SAFETY * move >= 0.5:
+                raise StructureChange
+            m = mech.m
+
+            def xi(y):  # Φ_d⁻ᵀ y_d, on the retained rows of Φ
+                out = np.zeros((m, y.shape[1]), complex)
+                out[rows] = inv.T @ y[dep]
+                return out
+
+            y = Kf @ b1 + Cf @ b2 + Mf @ c
+            pairs["Phi_q"] = [(xi(y), a), (xi(Kf.T @ a), b1), (xi(Cf.T @ a), b2), (xi(Mf.T @ a), c)]
+        return eigen_gradients(mech, op.q, op.qd, op.u, op.t, op.lam, pairs)
 
     def terms(self, mech, op, opts, general):
         n, m = mech.n, mech.m

@@ -235,6 +235,16 @@ class Method:
         Raises :class:`StructureChange` where the structure may change within the displacements."""
         return None
 
+    def eigenvalue_gradient(self, mech: Mechanism, terms: MethodTerms, opts: MethodOptions, directions,
+                            V: np.ndarray, Wc: np.ndarray, s: np.ndarray) -> np.ndarray | None:
+        """The gradient in q of each eigentriple's first-order numerator wᴴ(δA − s δE)v (E × n complex: its
+        product with a displacement dq is that numerator along dq), at a static operating point with the
+        static formulas, by reverse mode (:func:`linexport.terms.eigen_gradients`: its cost does not grow
+        with the number of displacements); None where the method does not provide it (the bounds then use
+        :meth:`term_derivatives`).  Raises :class:`StructureChange` where the structure may change within
+        the rows of ``directions``."""
+        return None
+
     def pencil_change(self, terms: MethodTerms, d: TermDerivative, V: np.ndarray, Wc: np.ndarray,
                       s: np.ndarray) -> np.ndarray:
         """wᴴ(δA − s δE)v (k × eigenvalues) for each displacement of ``d`` and eigentriple (columns of V, of

@@ -32,7 +32,8 @@ import scipy.sparse as sp
 from ..eigen import DENSE_EIG_MAX, Classifier
 from ..errors import ConvergenceError, FallbackWarning, MethodError, note
 from ..matrices import first_order_pencil, to_dense, to_matrix, use_dense
-from ..terms import first_order_directions, first_order_terms, mass_acceleration_jacobian
+from ..terms import (eigen_gradients, first_order_directions, first_order_terms, mass_acceleration_jacobian,
+                     phi_q_directions)
 from ..systems.statespace import Realization
 from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, register_method
 from .partition import independent_rows, rank_may_change
@@ -94,6 +95,29 @@ class RCS(Method):
             raise StructureChange
         return TermDerivative(M=dT["M"], C=-dT["f_qd"], K=dT["H"] - dT["f_q"],
                               Phi_q=dT["Phi_q"][:, list(terms.constraint_rows)])
+
+    def eigenvalue_gradient(self, mech, terms, opts, directions, V, Wc, s):
+        """Reverse-mode gradients of each numerator of :meth:`pencil_change`: −w̄₂ᵀ(δK v₁ + δC v₂ + s δM v₂)
+        − v₃ᵀ δΦ_r w̄₂ − w̄₃ᵀ δΦ_r v₁ (:func:`~linexport.terms.eigen_gradients`); the rank test on δΦ_q."""
+        from .bounds import PROPAGATION_SAFETY
+
+        op = terms.operating_point
+        T = terms.first_order or first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam, dense=True)
+        if rank_may_change(T.phi_q, phi_q_directions(mech, op.q, op.t, directions), opts.rank_tol,
+                           PROPAGATION_SAFETY):
+            raise StructureChange
+        n, rows = mech.n, list(terms.constraint_rows)
+        v1, v2, v3 = V[:n], V[n:2 * n], V[2 * n:]
+        w2, w3 = Wc[n:2 * n], Wc[2 * n:]
+
+        def embedded(x):  # the retained rows' values among all m
+            out = np.zeros((mech.m, x.shape[1]), complex)
+            out[rows] = x
+            return out
+
+        pairs = {"K": [(-w2, v1)], "C": [(-w2, v2)], "M": [(-w2, v2 * s[None, :])],
+                 "Phi_q": [(-embedded(v3), w2), (-embedded(w3), v1)]}
+        return eigen_gradients(mech, op.q, op.qd, op.u, op.t, op.lam, pairs)
 
     def pencil_change(self, terms, d, V, Wc, s):
         """For the descriptor of Eq. 9: −w₂ᴴ(δK v₁ + δC v₂ + δΦ_qᵀ v₃ + s δM v₂) − w₃ᴴ δΦ_q v₁."""

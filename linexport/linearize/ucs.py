@@ -35,8 +35,8 @@ from ..equilibrium import penalty_equilibrium, static_equilibrium
 from ..errors import AccuracyWarning, MethodError, note
 from ..matrices import gram, solve, to_dense, to_matrix, use_dense
 from ..model import Mechanism
-from ..terms import (first_order_directions, first_order_terms, penalty_first_order_terms, penalty_function,
-                     penalty_ode_function)
+from ..terms import (eigen_gradients, first_order_directions, first_order_terms, penalty_first_order_terms,
+                     penalty_function, penalty_ode_function, phi_q_directions)
 from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, check_number, register_method
 from .partition import independent_rows, rank_may_change
 
@@ -220,6 +220,24 @@ class UCS(Method):
 
         return TermDerivative(M=dT["M"] + gram_change(pm.Xi), C=gram_change(pm.Xi * pm.Theta) - dT["f_qd"],
                               K=dT["H"] + gram_change(k) - dT["f_q"])
+
+    def eigenvalue_gradient(self, mech, terms, opts, directions, V, Wc, s):
+        """Reverse-mode gradients of each numerator −w̄₂ᵀ(δK_p v₁ + δC_p v₂ + s δM_p v₂) of the static penalty
+        terms (Eq. 18), the multipliers λ = ΞΩΦ(q) following q (:func:`~linexport.terms.eigen_gradients`
+        with ``penalty``); the rank test on δΦ_q."""
+        from .bounds import PROPAGATION_SAFETY
+
+        op = terms.operating_point
+        pm = opts.matrices(mech.m)
+        k = pm.Xi * pm.Omega
+        T = terms.first_order or penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, k, dense=True)[0]
+        if rank_may_change(T.phi_q, phi_q_directions(mech, op.q, op.t, directions), opts.rank_tol,
+                           PROPAGATION_SAFETY):
+            raise StructureChange
+        n = mech.n
+        v1, v2, w2 = V[:n], V[n:2 * n], Wc[n:2 * n]
+        pairs = {"K": [(-w2, v1)], "C": [(-w2, v2)], "M": [(-w2, v2 * s[None, :])]}
+        return eigen_gradients(mech, op.q, op.qd, op.u, op.t, k, pairs, (k, pm.Xi * pm.Theta, pm.Xi), penalty=True)
 
     def classifier(self, terms, dof):
         return Classifier.velocity_constraint(2 * dof, terms.Phi_q, terms.M.shape[0])
