@@ -380,9 +380,10 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
     method, eigs, **options
         As for :func:`linexport.linearize` (``eigs``: "all" or k modes).
     bounds : bool
-        Every eigenvalue's error bound (the ``bound`` column, and ``stability`` judged against it).  They
-        are most of a small model's time (the four-bar N = 5: 66 of 74 ms a point); ``bounds=False`` leaves
-        the column NaN and judges stability by the sign against rounding alone.
+        Every eigenvalue's error bound (the ``bound`` column, and ``stability`` judged against it).  On the
+        four-bar N = 5 a point takes 1.24 ms in equilibrium and linearization with them, 0.72 without
+        (batched, README "Stability studies"); ``bounds=False`` leaves the column NaN and judges stability
+        by the sign against rounding alone.
     sensitivities : bool
         Add each eigenvalue's exact derivative with respect to each swept parameter (:func:`.sensitivity`:
         the constrained system's, which UCS's approach as α grows), as columns ``d<name>_real`` and
