@@ -189,8 +189,8 @@ class Spectrum:
         physical eigenvalue (larger is clearer; ``inf`` when nothing was set apart).
     measure : ndarray
         The criterion's value for each physical eigenvalue, same order.
-    solver : {"qz", "shift-invert", "eigh", "eigsh"}
-        The solver used.
+    solver : {"qz", "shift-invert", "eigh", "eigsh", "eig"}
+        The solver used ("eig": the standard eigen-solution of E⁻¹A, in :func:`linexport.linearize_batch`).
     k, sigma
         Modes requested and shift (None, None for the whole spectrum).
     right, left : ndarray or None

@@ -35,7 +35,7 @@ def test_batch_matches_the_closed_form_and_the_single_point_path(N, c):
     mechs, ops = branch(fourbar.build(N=N, c=c), STIFFNESS)
     batch = lx.linearize_batch(mechs, ops)
     assert all(lin.times["batched"] == 1.0 for lin in batch)  # every point of this smooth branch in the batch
-    assert {lin.spectrum.solver for lin in batch} == {"eigh" if c == 0 else "qz"}
+    assert {lin.spectrum.solver for lin in batch} == {"eigh" if c == 0 else "eig"}
     for k, b, m, op in zip(STIFFNESS, batch, mechs, ops):
         exact = closed_form(N, k=float(k), c=c)[1]
         err = np.array([np.min(np.abs(exact - s)) for s in b.eigenvalues()])
@@ -132,3 +132,13 @@ def test_the_sweep_throughput_measures_the_batched_sweeps():
     (row,) = res["rows"]
     assert row["failed"] == 0 and row["points"] == 40 and row["points_per_second"] > 0
     assert "fourbar1_bounds" in format_throughput(res)
+
+
+def test_a_batched_sweep_keeps_a_point_whose_parameter_is_invalid_or_whose_equilibrium_fails():
+    """A point with a parameter out of range keeps its row with the error, in a sweep the batch solves."""
+    mech = fourbar.build(N=1)
+    res = lx.sweep(mech, lx.grid(l=[1.0, 1.01, -1.0, 1.02, 1.03]), "mcs")
+    assert res.failures["point"].tolist() == [2]
+    assert res.failures["error"].iloc[0].startswith("ParameterError")
+    ok = res.table[res.table["error"].isna()]
+    assert sorted(ok["point"].unique()) == [0, 1, 3, 4]

@@ -11,7 +11,8 @@ parameter values may differ) and returns the same :class:`~linexport.Linearizati
   undamped point with symmetric M and K by two stacked symmetric eigen-solutions (M = U diag(m) Uᵀ,
   S = U diag(m)^(-1/2) Uᵀ, then SKS = Y diag(μ) Yᵀ, x = S y, s = ±i√μ: the pencil K x = μ M x of
   :func:`~linexport.eigen.symmetric_eigenpairs`); a damped one by the stacked eigen-solution of
-  E⁻¹A = [[0, I], [−M⁻¹K, −M⁻¹C]], its left eigenvectors the rows of V⁻¹E⁻¹;
+  E⁻¹A = [[0, I], [−M⁻¹K, −M⁻¹C]], its left eigenvectors the rows of V⁻¹E⁻¹ (``spectrum.solver``
+  ``"eig"``: not the single call's QZ);
 * the bounds as in :mod:`.bounds`: the solver's part from each pair's residual in the original pencil
   (so whichever algorithm found it, the bound checks it), the propagation of the point's possible error by
   the exact first-order change along each displacement, :data:`~.bounds.PROPAGATION_SAFETY` times.
@@ -172,7 +173,7 @@ def _mcs_group(meth, opts, mechs, ops, T, args, dep, ind, bounds, vectors, t_par
     s = np.zeros((len(ops), 2 * k), complex)
     V = np.zeros((len(ops), 2 * k, 2 * k), complex)
     W = np.zeros_like(V)
-    solver = np.array(["eigh" if x else "qz" for x in sym])
+    solver = np.array(["eigh" if x else "eig" for x in sym])  # "eig": LAPACK's geev of E⁻¹A, stacked
     ok &= _eigh(K, M, sym & ok, s, V, W) | (~sym)
     ok &= _eig(K, C, M, ~sym & ok, s, V, W) | sym
     t_eigen = time.perf_counter() - t1

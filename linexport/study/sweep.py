@@ -233,26 +233,33 @@ def _batched_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _S
     from ..terms import BATCH_WIDTH
 
     B = len(chunk)
-    mechs = [mech.with_parameters(**dict(zip(names, row))) for row in chunk]
     ops, how, t_eq = [None] * B, ["continued"] * B, [0.0] * B
     errors: list = [None] * B
+    mechs: list = [None] * B
+    for j, row in enumerate(chunk):
+        try:
+            mechs[j] = mech.with_parameters(**dict(zip(names, row)))
+        except LinexportError as exc:  # a parameter value out of range: that point's row says so
+            errors[j] = f"{type(exc).__name__}: {exc}"
+    valid = [j for j in range(B) if mechs[j] is not None]
     history: list = []
     with warnings.catch_warnings():  # a point's warnings travel in its rows' notes, not on stderr
         warnings.simplefilter("ignore", LinexportWarning)
-        i = 0
-        while i < B:
+        i = 0  # position in ``valid``
+        while i < len(valid):
             width = 1 if len(history) < 2 else BATCH_WIDTH
-            block = list(range(i, min(i + width, B)))
+            block = valid[i:i + width]
             guesses = [(_predict(history, chunk[j], start_guess) if len(history) < 2
                         else _extrapolate(history, chunk[j]))[0] for j in block]
             t0 = time.perf_counter()
+            alone = False
             try:
                 solved = list(static_equilibria([mechs[j] for j in block], guesses))
             except LinexportError:  # one of them failed: each is solved alone below, from its own predictor
-                solved = [None] * len(block)
+                solved, alone = [None] * len(block), True
             share = (time.perf_counter() - t0) / len(block)
-            i = block[-1] + 1
-            for j, op in zip(block, solved):
+            i += len(block)
+            for pos, (j, op) in enumerate(zip(block, solved)):
                 t_eq[j] = share
                 guess, step = _predict(history, chunk[j], start_guess)  # the one-by-one predictor
                 if op is None or (len(block) > 1 and _jumped(np.asarray(op.q), guess, step)):
@@ -264,13 +271,17 @@ def _batched_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _S
                     except LinexportError as exc:
                         op, errors[j] = None, f"{type(exc).__name__}: {exc}"
                     t_eq[j] += time.perf_counter() - t0
-                    i = j + 1
+                    # the rest of the block anew from this point (a failed block: each one by one)
+                    restart = not alone and pos + 1 < len(block)
+                else:
+                    restart = False
                 if op is not None:
                     ops[j] = op
                     how[j] = "start" if not history else ("jumped" if _jumped(np.asarray(op.q), guess, step)
                                                           else "continued")
                     history.append((chunk[j], np.asarray(op.q)))
-                if i == j + 1:
+                if restart:
+                    i = valid.index(j) + 1
                     break
         good = [j for j in range(B) if ops[j] is not None]
         t0 = time.perf_counter()
