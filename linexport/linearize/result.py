@@ -107,6 +107,9 @@ class Linearization:
     # -- the outputs, evaluated when first read ----------------------------------------------------
     @cached_property
     def _output_terms(self) -> tuple:
+        if self.mechanism is None:
+            raise MethodError("this Linearization was made without its mechanism, so its outputs cannot be "
+                              "evaluated; make it with lx.linearize or lx.linearize_batch")
         op = self.operating_point
         return output_terms(self.mechanism, op.q, op.qd, op.u, op.t, op.lam, dense=use_dense(self.n))
 
