@@ -392,7 +392,7 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
         As for :func:`linexport.linearize` (``eigs``: "all" or k modes).
     bounds : bool
         Every eigenvalue's error bound (the ``bound`` column, and ``stability`` judged against it).  On the
-        four-bar N = 5 a point takes 1.24 ms in equilibrium and linearization with them, 0.72 without
+        four-bar N = 5 a point takes 1.4 ms in equilibrium and linearization with them, 0.9 without
         (batched, README "Stability studies"); ``bounds=False`` leaves the column NaN and judges stability
         by the sign against rounding alone.
     sensitivities : bool
