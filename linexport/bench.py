@@ -172,8 +172,8 @@ def _peer_rows(N: int, repeats: int, peers: tuple[str, ...]) -> list[dict]:
     return rows
 
 
-#: Where one call's time goes (``linexport bench --profile``): cProfile's own time per function, by where
-#: the function lives, first match.
+#: Where one call's time goes (:func:`profile_call`, in every ``linexport bench`` run): cProfile's own time
+#: per function, grouped by where the function lives, the first match.
 PROFILE_GROUPS = (
     ("scipy.sparse", ("scipy/sparse",)),
     ("scipy's Python (scipy.linalg)", ("scipy/",)),

@@ -153,6 +153,9 @@ def constraint_rank(phi_q, rank_tol: float) -> int:
     if phi_q.shape[0] == 0:
         return 0
     if isinstance(phi_q, np.ndarray):  # the small-model path (the policy of linexport.matrices)
+        if not np.all(np.isfinite(phi_q)):
+            raise ConvergenceError("the constraint Jacobian holds non-finite entries (NaN or inf) here: its rank "
+                                   "is undefined; check the operating point and the parameter values")
         with one_blas_thread(max(phi_q.shape)):
             s = sla.lapack.dgesdd(phi_q[:, np.any(phi_q != 0, axis=0)], compute_uv=0)[1]
         return int(np.sum(s > rank_tol * s[0])) if s.size and s[0] > 0 else 0
@@ -798,7 +801,8 @@ def static_equilibria(mechs, guesses=None, *, u=None, t: float = 0.0, tol: float
     determined displacements (the Ruiz equilibration and SVD stacked).  A point goes the single-point way
     — damped Newton, its own checks and error messages — where its Newton does not converge in those steps,
     a constraint is redundant at its guess, its Newton matrix is singular or has a condition number beyond
-    1/eps, or the model depends on time; also models beyond :data:`~linexport.matrices.DENSE_MAX`
+    1/eps, its constraint rank falls below m at the solution (a singular configuration, whose minimum-norm
+    multipliers need the rank decision), or the model depends on time; also models beyond :data:`~linexport.matrices.DENSE_MAX`
     coordinates.  The points agree with :func:`static_equilibrium`'s within its tolerance (not bitwise:
     undamped steps from the same guess).
 
@@ -843,27 +847,6 @@ def static_equilibria(mechs, guesses=None, *, u=None, t: float = 0.0, tol: float
             out[i] = static_equilibrium(mechs[i], guesses[i], u=u, t=t, tol=tol, max_iter=max_iter,
                                         rank_tol=rank_tol)
     return tuple(out)
-
-
-def _ruiz_stack(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`~linexport.matrices.equilibrate` of each matrix of a dense stack (B × N × N), the same sweeps."""
-    A = np.abs(J)
-    B, N, _ = A.shape
-    r, c = np.ones((B, N)), np.ones((B, N))
-    big = A.max(axis=(1, 2))
-    floor = (np.finfo(float).eps * big)[:, None]
-    noise_r, noise_c = A.max(axis=2) <= floor, A.max(axis=1) <= floor
-    noise_r |= (big <= 0)[:, None]
-    noise_c |= (big <= 0)[:, None]
-    for _ in range(8):
-        rm, cm = A.max(axis=2), A.max(axis=1)
-        dr = np.where(noise_r, 1.0, np.exp2(-np.round(0.5 * np.log2(np.where(rm > 0, rm, 1.0)))))
-        dc = np.where(noise_c, 1.0, np.exp2(-np.round(0.5 * np.log2(np.where(cm > 0, cm, 1.0)))))
-        if np.all(dr == 1.0) and np.all(dc == 1.0):
-            break
-        A = dr[:, :, None] * A * dc[:, None, :]
-        r, c = r * dr, c * dc
-    return r, c
 
 
 def _equilibria_batch(mechs, Q0, uu, t, tol, max_iter, rank_tol) -> dict:
@@ -958,7 +941,7 @@ def _equilibria_batch(mechs, Q0, uu, t, tol, max_iter, rank_tol) -> dict:
     unbalanced = np.max(np.abs(T["f"] - np.einsum("bmn,bm->bn", T["Phi_q"], lam)), axis=1)
     good = good[unbalanced[good] <= UNBALANCED_MAX * np.max(scale[good, :n], axis=1)]
     # the correction and the least determined displacements, from the equilibrated Newton matrix
-    r, c = _ruiz_stack(J[good])
+    r, c = equilibrate(J[good])  # each matrix's, the stack at once
     Js = r[:, :, None] * J[good] * c[:, None, :]
     _, sv, Vt = np.linalg.svd(Js)
     regular = (sv[:, -1] > 0) & (sv[:, -1] > np.finfo(float).eps * sv[:, 0])  # cond ≤ 1/eps, as LU is kept
@@ -969,10 +952,11 @@ def _equilibria_batch(mechs, Q0, uu, t, tol, max_iter, rank_tol) -> dict:
     gsv = np.linalg.svd(T["Phi_q"][good], compute_uv=False)
     ranks = np.sum(gsv > rank_tol * gsv[:, :1], axis=1)  # constraint_rank's decision, from the same SVD
     results = {}
-    seconds = (time.perf_counter() - start) / max(int(np.sum(regular)), 1)  # each point's share
+    kept = regular & (ranks == m)
+    seconds = (time.perf_counter() - start) / max(int(np.sum(kept)), 1)  # each point's share
     for j, i in enumerate(good):
-        if not regular[j]:
-            continue
+        if not kept[j]:  # singular Newton matrix, or a singular configuration: its multipliers are the
+            continue     # minimum-norm ones of gelsd's rank decision, the single-point way's to make
         near = np.flatnonzero(sv[j] <= UNCERTAIN_SPREAD * sv[j, -1])[::-1][:UNCERTAIN_DIRECTIONS]
         uncertainty = (width[j] / sv[j, near])[:, None] * (c[j][None, :] * Vt[j, near])[:, :n]
         Ti = FirstOrderTerms(T["M"][i], T["f"][i], T["f_q"][i], T["f_qd"][i], T["f_u"][i], T["Phi"][i],

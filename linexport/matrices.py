@@ -72,7 +72,11 @@ def to_csc(A) -> sp.csc_array:
 def pivoted_qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(|diag R|, the column permutation) of QR with column pivoting of a dense A: LAPACK's geqp3 called
     directly (3 µs for the four-bar's Φ_q; scipy.linalg.qr adds 50 µs of checks and copies)."""
-    qr, jpvt, _, _, info = sla.lapack.dgeqp3(np.asarray(A, dtype=float))
+    A = np.asarray(A, dtype=float)
+    if not np.all(np.isfinite(A)):  # LAPACK would decide a rank from NaN, silently
+        raise ConvergenceError("a rank decision met non-finite entries (the constraint Jacobian at this point "
+                               "holds NaN or inf): check the operating point and the parameter values")
+    qr, jpvt, _, _, info = sla.lapack.dgeqp3(A)
     if info < 0:  # an argument error: not a property of the matrix
         raise ValueError(f"LAPACK dgeqp3: argument {-info} was illegal")
     k = min(qr.shape)
@@ -219,13 +223,46 @@ def equilibrate(J, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
     Rows and columns whose largest entry is below eps times the matrix's
     largest are rounding noise and are left alone.  Powers of two make the
     scaling exact: ``diag(r) J diag(c)`` has the same eigenvalues and
-    solutions (rescaled) without a rounding error.
+    solutions (rescaled) without a rounding error.  A dense stack (B × N × M,
+    a batch's Newton matrices) gives each matrix's scalings, B × N and B × M,
+    by the same sweeps.
     """
-    sparse = sp.issparse(J) and not use_dense(J.shape[0])
-    A = abs(sp.csc_array(J)) if sparse else np.abs(to_dense(J).astype(float))
-    r, c = np.ones(A.shape[0]), np.ones(A.shape[1])
-    if A.shape[0] == 0 or A.shape[1] == 0:
+    def halving(largest, noise):  # 2^(−round(½ log₂ largest)), 1 for the noise and for empty lines
+        return np.where(noise, 1.0, np.exp2(-np.round(0.5 * np.log2(np.where(largest > 0, largest, 1.0)))))
+
+    if sp.issparse(J) and not use_dense(J.shape[0]):
+        A = abs(sp.csc_array(J))
+
+        def maxima(axis):
+            return np.asarray(A.max(axis=axis).toarray(), dtype=float).ravel()
+
+        r, c = np.ones(A.shape[0]), np.ones(A.shape[1])
+        if A.nnz == 0:
+            return r, c
+        floor = np.finfo(float).eps * float(A.max())
+        # rows and columns that are rounding noise of the original matrix stay unscaled in every sweep
+        # (rescaled, noise of 1e-11 beside 1e8 would become O(1) and hide a singular direction)
+        noise_r, noise_c = maxima(1) <= floor, maxima(0) <= floor
+        for _ in range(iterations):
+            dr, dc = halving(maxima(1), noise_r), halving(maxima(0), noise_c)
+            if np.all(dr == 1.0) and np.all(dc == 1.0):
+                break
+            A = sp.csc_array(sp.diags_array(dr) @ A @ sp.diags_array(dc))
+            r, c = r * dr, c * dc
         return r, c
+    A = np.abs(np.asarray(to_dense(J), dtype=float))
+    r, c = np.ones(A.shape[:-1]), np.ones(A.shape[:-2] + A.shape[-1:])
+    if A.shape[-1] == 0 or A.shape[-2] == 0:
+        return r, c
+    floor = np.finfo(float).eps * A.max(axis=(-2, -1))[..., None]  # per matrix: a zero matrix is all noise
+    noise_r, noise_c = A.max(axis=-1) <= floor, A.max(axis=-2) <= floor
+    for _ in range(iterations):
+        dr, dc = halving(A.max(axis=-1), noise_r), halving(A.max(axis=-2), noise_c)
+        if np.all(dr == 1.0) and np.all(dc == 1.0):
+            break
+        A = dr[..., :, None] * A * dc[..., None, :]
+        r, c = r * dr, c * dc
+    return r, c
     big = float(A.max())
     if not big > 0:
         return r, c

@@ -244,16 +244,22 @@ class FirstOrderTerms:
     H: sp.csc_array
 
 
-def _build_first_order(graph) -> ca.Function:
+def _first_order_expressions(graph) -> tuple:
+    """The symbols (q, q̇, u, p, t, λ) and the expressions M, f, f_q, f_q̇, f_u, Φ, Φ_q, H(λ) of
+    :func:`first_order_terms` (also differentiated again by :func:`eigen_gradients`)."""
     q, qd, u, p, t, lam = _symbols(graph)
     M, f, phi = graph.M, graph.f, graph.phi
     phi_q = jacobian(phi, q)
     H = jacobian(ca.mtimes(phi_q.T, lam), q)
-    outs = [M, f, jacobian(f, q), jacobian(f, qd), jacobian(f, u), phi, phi_q, H]
+    return (q, qd, u, p, t, lam), (M, f, jacobian(f, q), jacobian(f, qd), jacobian(f, u), phi, phi_q, H)
+
+
+def _build_first_order(graph) -> ca.Function:
+    args, outs = _first_order_expressions(graph)
     return ca.Function(
         "first_order_terms",
-        [q, qd, u, p, t, lam],
-        outs,
+        list(args),
+        list(outs),
         ["q", "qd", "u", "p", "t", "lam"],
         ["M", "f", "f_q", "f_qd", "f_u", "Phi", "Phi_q", "H"],
     )
@@ -320,6 +326,23 @@ def _build_penalty_first_order(graph) -> ca.Function:
 DIRECTIONS_PER_CALL = 8
 
 
+def _first_order_forward(mech: Mechanism, penalty: bool = False) -> tuple[Evaluator, Evaluator]:
+    """The (penalty) first-order function and its forward derivative along :data:`DIRECTIONS_PER_CALL`
+    directions, one per graph (the directions go in fixed-width chunks); ``reads`` on the latter: which
+    nominal outputs it reads (CasADi declares the others empty)."""
+    key = ("penalty_first_order",) if penalty else ("first_order",)
+    build = _build_penalty_first_order if penalty else _build_first_order
+    ev = _cached(mech, key, build, ("f", "Phi", "lam") if penalty else ("f", "Phi"))
+    fkey = (*key, "forward", DIRECTIONS_PER_CALL)
+    functions = mech.graph.functions
+    if fkey not in functions:
+        fwd = Evaluator(ev.fun.forward(DIRECTIONS_PER_CALL))
+        n_in = ev.fun.n_in()
+        fwd.reads = [fwd.fun.sparsity_in(n_in + i).nnz() > 0 for i in range(ev.fun.n_out())]
+        functions[fkey] = fwd
+    return ev, functions[fkey]
+
+
 def first_order_directions(mech: Mechanism, q, qd, u, t, lam, directions, *, penalty: bool = False) -> dict:
     """Directional derivatives of :func:`first_order_terms` along each row dq of ``directions`` (k × n), in
     one call of CasADi's forward mode with k directions (exact; q̇, u, p, t and λ fixed), as dense stacks:
@@ -337,19 +360,8 @@ def first_order_directions(mech: Mechanism, q, qd, u, t, lam, directions, *, pen
     if D.shape[0] > n:  # more directions than coordinates: the n unit ones, combined (the map is linear)
         unit = first_order_directions(mech, q, qd, u, t, lam, np.eye(n), penalty=penalty)
         return {name: (D @ x.reshape(n, -1)).reshape(D.shape[0], *x.shape[1:]) for name, x in unit.items()}
-    key = ("penalty_first_order",) if penalty else ("first_order",)
-    build = _build_penalty_first_order if penalty else _build_first_order
-    ev = _cached(mech, key, build, ("f", "Phi", "lam") if penalty else ("f", "Phi"))
+    ev, fwd = _first_order_forward(mech, penalty)
     k = D.shape[0]
-    fkey = (*key, "forward", DIRECTIONS_PER_CALL)
-    functions = mech.graph.functions
-    if fkey not in functions:  # one forward function per graph: the directions go in fixed-width chunks
-        fwd = Evaluator(ev.fun.forward(DIRECTIONS_PER_CALL))
-        n_in = ev.fun.n_in()
-        # the nominal outputs the forward function reads (CasADi declares the others empty)
-        fwd.reads = [fwd.fun.sparsity_in(n_in + i).nnz() > 0 for i in range(ev.fun.n_out())]
-        functions[fkey] = fwd
-    fwd = functions[fkey]
     args = [q, qd, u, mech.parameter_values, t, lam]
     if any(fwd.reads):
         ev.evaluate(*args)
@@ -651,13 +663,8 @@ def first_order_terms_batch(mech: Mechanism, Q, QD, U, P, T, LAM) -> dict:
 def first_order_directions_batch(mech: Mechanism, Q, QD, U, P, T, LAM, D) -> dict:
     """:func:`first_order_directions` at B points at once along each point's J directions (D: B × J × n), by
     one mapped forward-mode function: ``{"M": (B, J, n, n), "f_q", …, "Phi_q": (B, J, m, n), "H"}``."""
-    ev = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
-    fkey = ("first_order", "forward", DIRECTIONS_PER_CALL)
-    functions = mech.graph.functions
-    if fkey not in functions:
-        first_order_directions(mech, Q[0], QD[0], U[0], T[0], LAM[0], np.zeros((1, Q.shape[1])))  # builds it
-    fwd = functions[fkey]
-    mapped = _mapped(mech, fkey, fwd.fun)
+    ev, fwd = _first_order_forward(mech)
+    mapped = _mapped(mech, ("first_order", "forward", DIRECTIONS_PER_CALL), fwd.fun)
     nom = _mapped(mech, ("first_order",), ev.fun)
     args = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, U, P, T, LAM)]
     B, J, n = D.shape
@@ -692,13 +699,9 @@ def first_order_directions_batch(mech: Mechanism, Q, QD, U, P, T, LAM, D) -> dic
 
 def _eigen_gradient_terms(graph, penalty: bool):
     """The symbolic K, C, M, Φ_q of :func:`eigen_gradients` (and the symbols they are built from)."""
-    q, qd, u, p, t, lam = _symbols(graph)
-    S = graph.sym
-    m = graph.phi.numel()
-    g = [S.sym(name, m) for name in ("gK", "gC", "gM")]
-    phi_q = jacobian(graph.phi, q)
-    H = jacobian(ca.mtimes(phi_q.T, lam), q)
-    K, C, M = H - jacobian(graph.f, q), -jacobian(graph.f, qd), graph.M
+    (q, qd, u, p, t, lam), (M, _, f_q, f_qd, _, _, phi_q, H) = _first_order_expressions(graph)
+    g = [graph.sym.sym(name, graph.phi.numel()) for name in ("gK", "gC", "gM")]
+    K, C = H - f_q, -f_qd
     if penalty:  # UCS's static terms (Eq. 18): H at λ = k ∘ Φ(q), which follows q, and the Gram terms
 
         def gram(w):

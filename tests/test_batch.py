@@ -44,8 +44,10 @@ def test_batch_matches_the_closed_form_and_the_single_point_path(N, c):
         assert b.states == single.states
         gap = np.abs(b.eigenvalues() - single.eigenvalues())
         assert np.all(gap <= b.eigenvalue_bounds + single.eigenvalue_bounds)
-        # the same propagation of the same point's error: the bounds agree to the solver part's rounding
-        np.testing.assert_allclose(b.eigenvalue_bounds, single.eigenvalue_bounds, rtol=0.1)
+        # the same propagation of the same point's error and the same rounding part (BOUND_ULPS = 16 ulps of
+        # |w|ᵀ|A||v|, free of the eigenvectors' scaling): the bounds differ by the two solvers' residuals |wᴴr|,
+        # a few ulps of that same scale for a backward-stable solver on these 2 × 2 pencils, so within 50 %
+        np.testing.assert_allclose(b.eigenvalue_bounds, single.eigenvalue_bounds, rtol=0.5)
         np.testing.assert_allclose(b.K, single.K, rtol=1e-12, atol=1e-12 * np.abs(single.K).max())
 
 

@@ -143,3 +143,24 @@ def test_ill_conditioned_but_regular_sparse_lu_is_kept_and_flagged():
     assert np.max(np.abs(J @ x - J @ np.ones(J.shape[0]))) < 1e-13  # backward stable
     well = factorize(sp.identity(1000, format="csc") * 2.0)
     assert not well.ill_conditioned
+
+
+def test_a_rank_decision_on_non_finite_entries_is_an_error():
+    """LAPACK's pivoted QR (called directly, without scipy's check) would decide a rank from NaN silently."""
+    with pytest.raises(lx.ConvergenceError, match="non-finite"):
+        mx.pivoted_qr(np.array([[np.nan, 1.0], [0.0, 1.0]]))
+    d, piv = mx.pivoted_qr(np.array([[0.0, 2.0], [0.0, 1.0]]))
+    np.testing.assert_allclose(d, [np.sqrt(5.0), 0.0], atol=1e-15)  # |R_11| = the largest column's norm
+    assert piv[0] == 1
+
+
+def test_equilibrate_a_stack_as_each_matrix():
+    """The batch's Ruiz scalings of a stack are each matrix's own (the same sweeps, powers of two)."""
+    J = rng.standard_normal((3, 5, 5)) * np.logspace(-6, 6, 5)[None, :, None]
+    J[2] = 0.0  # a zero matrix: all noise, left unscaled
+    r, c = mx.equilibrate(J)
+    for k in range(3):
+        rk, ck = mx.equilibrate(J[k])
+        np.testing.assert_array_equal(r[k], rk)
+        np.testing.assert_array_equal(c[k], ck)
+    assert np.all(r[2] == 1.0) and np.all(c[2] == 1.0)

@@ -124,8 +124,8 @@ class MCS(Method):
         R = P[I; −Φ_d⁻¹Φ_z] moves with q: δR_d = −Φ_d⁻¹ (δΦ_r R) (differentiating Φ_r R = 0 with δR_z = 0),
         and K_r = Rᵀ(H − f_q)R gives δK_r = δRᵀ(H − f_q)R + Rᵀ(δH − δf_q)R + Rᵀ(H − f_q)δR, alike for C_r and
         M_r (λ fixed, as the point's own error leaves it).  The partition may change where Φ_d moves by half
-        itself (‖Φ_d⁻¹δΦ_d‖₂, the displacements in quadrature, :data:`~linexport.linearize.bounds.PROPAGATION_SAFETY`
-        times) or the rank decision may: :class:`StructureChange`.  Null-space bases: None (re-evaluated).
+        itself (:func:`_partition_move`, :data:`~linexport.linearize.bounds.PROPAGATION_SAFETY` times) or the
+        rank decision may: :class:`StructureChange`.  Null-space bases: None (re-evaluated).
         """
         from .bounds import PROPAGATION_SAFETY
 
@@ -146,8 +146,7 @@ class MCS(Method):
             dGr = dT["Phi_q"][:, rows]
             inv = np.linalg.inv(to_dense(T.phi_q)[rows][:, dep])  # r x r, once; an estimate's accuracy suffices
             dR[:, dep] = -inv @ (dGr @ R)
-            move = float(np.sqrt(np.sum(np.square(inv @ dGr[:, :, dep]))))  # ‖Φ_d⁻¹δΦ_d‖, Frobenius, quadrature
-            if PROPAGATION_SAFETY * move >= 0.5:
+            if PROPAGATION_SAFETY * _partition_move(inv, dT["Phi_q"]) >= 0.5:
                 raise StructureChange
         return TermDerivative(M=M, C=-Cq, K=Hq, R=R, dR=dR, dM=dT["M"], dC=-dT["f_qd"], dK=dT["H"] - dT["f_q"])
 
@@ -161,8 +160,7 @@ class MCS(Method):
 
         the δR terms of δ(RᵀXR) through δR_d = −Φ_d⁻¹ δΦ_r R: ξ₁ = Φ_d⁻ᵀ(K b₁ + C b₂ + M c)_d,
         ξ₂ = Φ_d⁻ᵀ(Kᵀa)_d, ξ₃ = Φ_d⁻ᵀ(Cᵀa)_d, ξ₄ = Φ_d⁻ᵀ(Mᵀa)_d.  The structure tests are
-        :meth:`term_derivatives`' on δΦ_q alone (:func:`~linexport.terms.phi_q_directions`), the partition's
-        with the upper bound ‖Φ_d⁻¹‖_F ‖δΦ_q‖_F of ‖Φ_d⁻¹δΦ_d‖_F (so at least as often a change)."""
+        :meth:`term_derivatives`' on δΦ_q alone (:func:`~linexport.terms.phi_q_directions`)."""
         from .bounds import PROPAGATION_SAFETY
 
         if opts.basis != "partition":
@@ -184,9 +182,7 @@ class MCS(Method):
         if dep:
             Gd = to_dense(T.phi_q)[rows][:, dep]
             inv = np.linalg.inv(Gd)  # r x r, once; an estimate's accuracy suffices
-            # ‖Φ_d⁻¹δΦ_d‖_F ≤ ‖Φ_d⁻¹‖_F ‖δΦ_q‖_F: the bound, not the product (k r³ flops, 0.35 ms at N = 20)
-            move = float(np.linalg.norm(inv) * np.sqrt(np.sum(np.square(dG))))
-            if PROPAGATION_SAFETY * move >= 0.5:
+            if PROPAGATION_SAFETY * _partition_move(inv, dG) >= 0.5:
                 raise StructureChange
             m = mech.m
 
@@ -280,6 +276,13 @@ class MCS(Method):
                            residuals=MappingProxyType(residuals), notes=tuple(notes),
                            V=None if V is None else to_matrix(V, small), magnitudes=magnitudes,
                            first_order=None if general else T)
+
+
+def _partition_move(inv, dG) -> float:
+    """How far the dependent block Φ_d moves relative to itself under the displacements (in quadrature):
+    the upper bound ‖Φ_d⁻¹‖_F ‖δΦ_q‖_F of ‖Φ_d⁻¹δΦ_d‖_F, not the k r³ product (0.35 ms at N = 20), so a change
+    of partition is assumed at least as often; the same test whichever derivative serves the bounds."""
+    return float(np.linalg.norm(inv) * np.sqrt(np.sum(np.square(dG))))
 
 
 register_method(MCS())
