@@ -38,7 +38,7 @@ import scipy.sparse as sp
 from .errors import AccuracyWarning, ConvergenceError, OperatingPointError, SingularConfigurationError, note
 from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, one_blas_thread,
                        pivoted_qr, solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
-from .terms import (FirstOrderTerms, constraint_rates, first_order_terms, first_order_terms_batch,
+from .terms import (constraint_rates, first_order_terms, first_order_terms_batch,
                     penalty_first_order_terms)
 from .model import Mechanism
 
@@ -849,16 +849,61 @@ def static_equilibria(mechs, guesses=None, *, u=None, t: float = 0.0, tol: float
     return tuple(out)
 
 
+@dataclass(frozen=True)
+class EquilibriumStack:
+    """The points a vectorised Newton settled (:func:`equilibria_arrays`), as stacks: ``index`` (K,) their
+    positions in the batch, ``q`` (K, n), ``lam`` (K, m), ``iterations`` (K,), ``correction`` (K, n), and
+    ``uncertainty`` (K, U, n; all-zero rows beyond each point's directions), the ``force`` and ``constraint``
+    residuals (K,), each point's share of the time (``seconds``), and the settings they were solved with."""
+
+    index: np.ndarray
+    q: np.ndarray
+    lam: np.ndarray
+    iterations: np.ndarray
+    correction: np.ndarray
+    uncertainty: np.ndarray
+    force: np.ndarray
+    constraint: np.ndarray
+    u: np.ndarray
+    t: float
+    seconds: float
+    options: Mapping[str, float]
+
+    def point(self, mech: Mechanism, j: int) -> OperatingPoint:
+        """The OperatingPoint of the j-th settled point (``mech``: its mechanism)."""
+        n = mech.n
+        zero = _frozen(np.zeros(n))
+        U = self.uncertainty[j]
+        return OperatingPoint(
+            q=_frozen(self.q[j]), qd=zero, qdd=zero, u=_frozen(self.u), t=self.t, lam=_frozen(self.lam[j]),
+            kind="constrained", static=True, constraint_rank=mech.m,
+            residuals={"force": float(self.force[j]), "constraint": float(self.constraint[j]), "velocity": 0.0},
+            iterations=int(self.iterations[j]), seconds=self.seconds, coordinates=mech.coordinates,
+            parameter_values=mech.parameter_values, options=dict(self.options), correction=_frozen(self.correction[j]),
+            uncertainty=_frozen_rows(U[np.any(U != 0, axis=1)], n))
+
+
 def _equilibria_batch(mechs, Q0, uu, t, tol, max_iter, rank_tol) -> dict:
     """The points the vectorised Newton settles (by index); the others are left out."""
-    start = time.perf_counter()
-    mech = mechs[0]
-    n, m = mech.n, mech.m
-    B = len(mechs)
-    Q0 = np.array(Q0, dtype=float).reshape(B, n)
-    P = np.array([mk.parameter_values for mk in mechs]).reshape(B, -1)
-    Z, U, Tt = np.zeros((B, n)), np.broadcast_to(uu, (B, uu.size)), np.full((B, 1), t)
+    P = np.array([mk.parameter_values for mk in mechs]).reshape(len(mechs), -1)
+    stack = equilibria_arrays(mechs[0], P, Q0, uu, t, tol, max_iter, rank_tol)
+    return {int(i): stack.point(mechs[i], j) for j, i in enumerate(stack.index)}
 
+
+def equilibria_arrays(mech: Mechanism, P, Q0, uu, t: float, tol: float, max_iter: int,
+                      rank_tol: float) -> EquilibriumStack:
+    """:func:`static_equilibria`'s vectorised Newton on arrays: the points (parameter values P, B × p, guesses
+    Q0, B × n) it settles; the others are left out of the stack (for the single-point way)."""
+    start = time.perf_counter()
+    n, m = mech.n, mech.m
+    Q0 = np.array(Q0, dtype=float).reshape(-1, n)
+    B = Q0.shape[0]
+    P = np.asarray(P, dtype=float).reshape(B, -1)
+    options = {"tol": tol, "max_iter": max_iter, "rank_tol": rank_tol}
+    none = EquilibriumStack(np.zeros(0, int), np.zeros((0, n)), np.zeros((0, m)), np.zeros(0, int),
+                            np.zeros((0, n)), np.zeros((0, 0, n)), np.zeros(0), np.zeros(0), uu, float(t), 0.0,
+                            options)
+    Z, U, Tt = np.zeros((B, n)), np.broadcast_to(uu, (B, uu.size)), np.full((B, 1), t)
     def terms(Q, L):
         return first_order_terms_batch(mech, Q, Z, U, P, Tt, L)
 
@@ -869,7 +914,7 @@ def _equilibria_batch(mechs, Q0, uu, t, tol, max_iter, rank_tol) -> dict:
     sv0 = np.linalg.svd(G0, compute_uv=False)
     alive &= sv0[:, -1] > REDUNDANT_TOL * sv0[:, 0]  # every constraint independent (no redundant rows)
     if not np.any(alive):
-        return {}
+        return none
 
     def min_norm(G, f):  # λ of Gᵀλ ≈ f by QR (G of full row rank: gelsd's minimum-norm solution)
         Qm, Rm = np.linalg.qr(G.transpose(0, 2, 1))
@@ -920,12 +965,12 @@ def _equilibria_batch(mechs, Q0, uu, t, tol, max_iter, rank_tol) -> dict:
         converged = alive & np.all(np.abs(res) <= tol * scale, axis=1)
     good = np.flatnonzero(converged)
     if not good.size:
-        return {}
+        return none
     # one polishing Newton step, kept where it lowers the scaled residual (as the single-point way)
     try:
         polished = X[good] + np.linalg.solve(J[good], -res[good][..., None])[..., 0]
     except np.linalg.LinAlgError:
-        return {}
+        return none
     Xp = X.copy()
     Xp[good] = polished
     res_p, J_p = residual(Xp)
@@ -951,17 +996,19 @@ def _equilibria_batch(mechs, Q0, uu, t, tol, max_iter, rank_tol) -> dict:
     width = np.linalg.norm(r * (np.abs(res[good]) + floor), axis=1)
     gsv = np.linalg.svd(T["Phi_q"][good], compute_uv=False)
     ranks = np.sum(gsv > rank_tol * gsv[:, :1], axis=1)  # constraint_rank's decision, from the same SVD
-    results = {}
+    # a singular Newton matrix, or a singular configuration (its multipliers are the minimum-norm ones of
+    # gelsd's rank decision): the single-point way's to make
     kept = regular & (ranks == m)
     seconds = (time.perf_counter() - start) / max(int(np.sum(kept)), 1)  # each point's share
-    for j, i in enumerate(good):
-        if not kept[j]:  # singular Newton matrix, or a singular configuration: its multipliers are the
-            continue     # minimum-norm ones of gelsd's rank decision, the single-point way's to make
-        near = np.flatnonzero(sv[j] <= UNCERTAIN_SPREAD * sv[j, -1])[::-1][:UNCERTAIN_DIRECTIONS]
-        uncertainty = (width[j] / sv[j, near])[:, None] * (c[j][None, :] * Vt[j, near])[:, :n]
-        Ti = FirstOrderTerms(T["M"][i], T["f"][i], T["f_q"][i], T["f_qd"][i], T["f_u"][i], T["Phi"][i],
-                             T["Phi_q"][i], T["H"][i])
-        results[int(i)] = _at_rest(mechs[i], "constrained", Q[i], uu, t, lam[i], Ti, int(iterations[i]), 0.0, tol,
-                                   max_iter, rank_tol, correction=correction[j], uncertainty=uncertainty,
-                                   rank=int(ranks[j]), seconds=seconds)
-    return results
+    keep = np.flatnonzero(kept)
+    idx = good[keep]
+    near = sv[keep] <= UNCERTAIN_SPREAD * sv[keep, -1:]  # the least determined directions, smallest first
+    count = min(int(np.max(np.sum(near, axis=1), initial=0)), UNCERTAIN_DIRECTIONS)
+    uncertainty = np.zeros((keep.size, count, n))
+    for j in range(count):  # along the j-th smallest singular value's direction, where within the spread
+        col = sv.shape[1] - 1 - j
+        vec = (width[keep] / sv[keep, col])[:, None] * c[keep] * Vt[keep, col]
+        uncertainty[:, j] = np.where(near[:, col][:, None], vec[:, :n], 0.0)
+    return EquilibriumStack(idx, Q[idx], lam[idx], iterations[idx], correction[keep], uncertainty,
+                            unbalanced[idx], np.max(np.abs(T["Phi"][idx]), axis=1, initial=0.0), uu, float(t),
+                            seconds, options)

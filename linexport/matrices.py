@@ -25,7 +25,7 @@ from threadpoolctl import ThreadpoolController
 from .errors import ConvergenceError, FallbackWarning
 
 __all__ = ["DENSE_MAX", "THREAD_MIN", "use_dense", "to_matrix", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
-           "first_order_pencil", "block", "pivoted_qr", "qr_diagonal", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
+           "first_order_pencil", "block", "pivoted_qr", "qr_square", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
            "Factorization", "factorize", "sparse_pivots", "SparsePivotError"]
 
 #: Largest matrix dimension solved with dense LAPACK rather than SuperLU.
@@ -83,14 +83,19 @@ def pivoted_qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.abs(np.diag(qr[:k, :k])), jpvt - 1
 
 
-def qr_diagonal(A: np.ndarray) -> np.ndarray:
-    """|diag R| of the unpivoted QR of a dense A (each column's residual against the span of those before
-    it): LAPACK's geqrf called directly."""
-    qr, _, _, info = sla.lapack.dgeqrf(np.asarray(A, dtype=float))
+def qr_square(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Q, |diag R|) of the unpivoted QR of a dense A (p × c, c ≥ p): Q the complete p × p orthogonal factor
+    of its first p columns, |R_kk| each column's residual against the span of those before it; LAPACK's
+    geqrf and orgqr called directly."""
+    A = np.asarray(A, dtype=float)
+    p = A.shape[0]
+    qr, tau, _, info = sla.lapack.dgeqrf(A[:, :p])
     if info < 0:
         raise ValueError(f"LAPACK dgeqrf: argument {-info} was illegal")
-    k = min(qr.shape)
-    return np.abs(np.diag(qr[:k, :k]))
+    q, _, info = sla.lapack.dorgqr(qr, tau)
+    if info < 0:
+        raise ValueError(f"LAPACK dorgqr: argument {-info} was illegal")
+    return q, np.abs(np.diag(qr))
 
 
 def to_matrix(A, dense: bool):
@@ -261,27 +266,6 @@ def equilibrate(J, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
         if np.all(dr == 1.0) and np.all(dc == 1.0):
             break
         A = dr[..., :, None] * A * dc[..., None, :]
-        r, c = r * dr, c * dc
-    return r, c
-    big = float(A.max())
-    if not big > 0:
-        return r, c
-    floor = np.finfo(float).eps * big
-
-    def maxima(B, axis):
-        v = B.max(axis=axis)
-        return np.asarray(v.toarray() if sp.issparse(v) else v, dtype=float).ravel()
-
-    # rows and columns that are rounding noise of the original matrix stay unscaled in every sweep
-    # (rescaled, noise of 1e-11 beside 1e8 would become O(1) and hide a singular direction)
-    noise_r, noise_c = maxima(A, 1) <= floor, maxima(A, 0) <= floor
-    for _ in range(iterations):
-        rm, cm = maxima(A, 1), maxima(A, 0)
-        dr = np.where(noise_r, 1.0, np.exp2(-np.round(0.5 * np.log2(np.where(rm > 0, rm, 1.0)))))
-        dc = np.where(noise_c, 1.0, np.exp2(-np.round(0.5 * np.log2(np.where(cm > 0, cm, 1.0)))))
-        if np.all(dr == 1.0) and np.all(dc == 1.0):
-            break
-        A = sp.csc_array(sp.diags_array(dr) @ A @ sp.diags_array(dc)) if sparse else dr[:, None] * A * dc[None, :]
         r, c = r * dr, c * dc
     return r, c
 

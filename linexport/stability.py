@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import MethodError
 
-__all__ = ["KINDS", "UNSTABLE_TOL", "Verdict", "stability_verdict"]
+__all__ = ["KINDS", "UNSTABLE_TOL", "Verdict", "stability_kinds", "stability_verdict"]
 
 #: The verdicts, from the mildest to the most severe (an equilibrium is as unstable as its worst eigenvalue).
 KINDS = ("stable", "marginally stable", "unstable")
@@ -46,6 +46,19 @@ class Verdict:
     kinds: tuple[str, ...]
 
 
+def stability_kinds(s: np.ndarray, b: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
+    """Each eigenvalue's own kind as an index into :data:`KINDS`, for stacks of spectra (… × k eigenvalues
+    and absolute bounds, NaN for rounding alone): :func:`stability_verdict`'s rule, row by row.  ``scale``:
+    each eigenvalue's spectrum's max |s| where the spectra are concatenated (default: the last axis's)."""
+    s = np.asarray(s, dtype=complex)
+    b = np.asarray(b, dtype=float)
+    if scale is None:
+        scale = np.max(np.abs(s), axis=-1, keepdims=True, initial=0.0)
+    scale = np.maximum(scale, 1.0)
+    margin = np.maximum(np.where(np.isnan(b), 0.0, b), UNSTABLE_TOL * scale)
+    return np.where(s.real > margin, 2, np.where(s.real >= -margin, 1, 0))
+
+
 def stability_verdict(eigenvalues, bounds=None) -> Verdict:
     """Judge an equilibrium by its eigenvalues and their absolute error bounds.
 
@@ -77,7 +90,7 @@ def stability_verdict(eigenvalues, bounds=None) -> Verdict:
     if b.shape != s.shape:
         raise MethodError(f"stability_verdict: expected one bound per eigenvalue ({s.size}), received {b.size}")
     margin = np.maximum(np.where(np.isnan(b), 0.0, b), UNSTABLE_TOL * max(float(np.max(np.abs(s))), 1.0))
-    kinds = tuple(KINDS[2] if z.real > m else KINDS[1] if z.real >= -m else KINDS[0] for z, m in zip(s, margin))
+    kinds = tuple(KINDS[i] for i in stability_kinds(s, b))
     kind = max(kinds, key=KINDS.index)
     pick = max((i for i, k in enumerate(kinds) if k == kind), key=lambda i: s[i].real)
     z = complex(s[pick])

@@ -41,6 +41,7 @@ __all__ = [
     "phi_q_directions",
     "first_order_directions_batch",
     "BATCH_WIDTH",
+    "BATCH_WIDTH_LARGE",
     "mass_acceleration_jacobian",
     "output_terms",
     "penalty_first_order_terms",
@@ -613,29 +614,37 @@ def projected_function(
 
 
 #: The batched evaluations (:func:`first_order_terms_batch`, :func:`first_order_directions_batch`) take this
-#: many points per call of one mapped CasADi function per graph (fewer are padded with the last point).
+#: many points per call of one mapped CasADi function per graph (fewer are padded with the last point)…
 BATCH_WIDTH = 32
+#: … and this many where at least that many remain (a sweep's blocks: a call's overhead over more points).
+BATCH_WIDTH_LARGE = 256
 
 
-def _mapped(mech: Mechanism, key: tuple, base: ca.Function) -> Evaluator:
-    """``base.map(BATCH_WIDTH)`` as a cached Evaluator (its inputs and outputs side by side, point after point)."""
-    mkey = (*key, "map", BATCH_WIDTH)
+def _mapped(mech: Mechanism, key: tuple, base: ca.Function, width: int = BATCH_WIDTH) -> Evaluator:
+    """``base.map(width)`` as a cached Evaluator (its inputs and outputs side by side, point after point)."""
+    mkey = (*key, "map", width)
     functions = mech.graph.functions
     if mkey not in functions:
-        functions[mkey] = Evaluator(base.map(BATCH_WIDTH))
+        functions[mkey] = Evaluator(base.map(width))
     return functions[mkey]
 
 
 def _chunks(count: int):
-    """(start, stop) of the batches of :data:`BATCH_WIDTH` points."""
-    return [(a, min(a + BATCH_WIDTH, count)) for a in range(0, count, BATCH_WIDTH)]
+    """(start, stop, width) of the calls for ``count`` points: :data:`BATCH_WIDTH_LARGE` at a time while that
+    many remain, then :data:`BATCH_WIDTH`."""
+    out, a = [], 0
+    while a < count:
+        width = BATCH_WIDTH_LARGE if count - a >= BATCH_WIDTH_LARGE else BATCH_WIDTH
+        out.append((a, min(a + width, count), width))
+        a += width
+    return out
 
 
-def _padded(X: np.ndarray, a: int, b: int) -> np.ndarray:
-    """Rows a:b of X, padded to :data:`BATCH_WIDTH` rows with the last one."""
+def _padded(X: np.ndarray, a: int, b: int, width: int) -> np.ndarray:
+    """Rows a:b of X, padded to ``width`` rows with the last one."""
     part = X[a:b]
-    if part.shape[0] < BATCH_WIDTH:
-        part = np.concatenate([part, np.repeat(part[-1:], BATCH_WIDTH - part.shape[0], axis=0)])
+    if part.shape[0] < width:
+        part = np.concatenate([part, np.repeat(part[-1:], width - part.shape[0], axis=0)])
     return part
 
 
@@ -644,16 +653,15 @@ def first_order_terms_batch(mech: Mechanism, Q, QD, U, P, T, LAM) -> dict:
     T the times), by one mapped CasADi function per :data:`BATCH_WIDTH` points, as dense stacks:
     ``{"M": (B, n, n), "f": (B, n), "f_q", "f_qd", "f_u", "Phi": (B, m), "Phi_q": (B, m, n), "H"}``."""
     ev = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
-    fun = _mapped(mech, ("first_order",), ev.fun)
     args = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, U, P, T, LAM)]
     B = args[0].shape[0]
     names = ev.fun.name_out()
     parts = {name: [] for name in names}
-    for a, b in _chunks(B):
-        out = fun.dense(*(_padded(x.reshape(B, -1), a, b) for x in args))
+    for a, b, w in _chunks(B):
+        out = _mapped(mech, ("first_order",), ev.fun, w).dense(*(_padded(x.reshape(B, -1), a, b, w) for x in args))
         for o, name in zip(out, names):
-            width = o.shape[1] // BATCH_WIDTH
-            parts[name].append(o.reshape(o.shape[0], BATCH_WIDTH, width).transpose(1, 0, 2)[:b - a])
+            width = o.shape[1] // w
+            parts[name].append(o.reshape(o.shape[0], w, width).transpose(1, 0, 2)[:b - a])
     stacks = {name: np.concatenate(p) for name, p in parts.items()}
     for name in ("f", "Phi"):
         stacks[name] = stacks[name][:, :, 0]
@@ -664,28 +672,28 @@ def first_order_directions_batch(mech: Mechanism, Q, QD, U, P, T, LAM, D) -> dic
     """:func:`first_order_directions` at B points at once along each point's J directions (D: B × J × n), by
     one mapped forward-mode function: ``{"M": (B, J, n, n), "f_q", …, "Phi_q": (B, J, m, n), "H"}``."""
     ev, fwd = _first_order_forward(mech)
-    mapped = _mapped(mech, ("first_order", "forward", DIRECTIONS_PER_CALL), fwd.fun)
-    nom = _mapped(mech, ("first_order",), ev.fun)
     args = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, U, P, T, LAM)]
     B, J, n = D.shape
     names = ev.fun.name_out()
     parts = {name: [] for name in names}
-    for a, b in _chunks(B):
-        xs = [_padded(x.reshape(B, -1), a, b) for x in args]
+    for a, b, w in _chunks(B):
+        mapped = _mapped(mech, ("first_order", "forward", DIRECTIONS_PER_CALL), fwd.fun, w)
+        nom = _mapped(mech, ("first_order",), ev.fun, w)
+        xs = [_padded(x.reshape(B, -1), a, b, w) for x in args]
         if any(fwd.reads):
             nom.evaluate(*xs)
         nominal = [r if reads else np.zeros(0) for r, reads in zip(nom._res, fwd.reads)]
-        Dp = _padded(D, a, b)
+        Dp = _padded(D, a, b, w)
         for start in range(0, J, DIRECTIONS_PER_CALL):
             chunk = Dp[:, start:start + DIRECTIONS_PER_CALL]
             width_k = chunk.shape[1]
-            seed = np.zeros((BATCH_WIDTH, DIRECTIONS_PER_CALL, n))
+            seed = np.zeros((w, DIRECTIONS_PER_CALL, n))
             seed[:, :width_k] = chunk
-            seeds = [seed] + [np.zeros((BATCH_WIDTH, DIRECTIONS_PER_CALL, x.shape[1])) for x in xs[1:]]
+            seeds = [seed] + [np.zeros((w, DIRECTIONS_PER_CALL, x.shape[1])) for x in xs[1:]]
             out = mapped.dense(*xs, *nominal, *seeds)
             for o, name in zip(out, names):
-                width = o.shape[1] // (BATCH_WIDTH * DIRECTIONS_PER_CALL)
-                stack = o.reshape(o.shape[0], BATCH_WIDTH, DIRECTIONS_PER_CALL, width).transpose(1, 2, 0, 3)
+                width = o.shape[1] // (w * DIRECTIONS_PER_CALL)
+                stack = o.reshape(o.shape[0], w, DIRECTIONS_PER_CALL, width).transpose(1, 2, 0, 3)
                 parts[name].append((a, start, stack[:b - a, :width_k]))
     stacks = {}
     for name in names:

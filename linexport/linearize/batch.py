@@ -35,8 +35,9 @@ most 2 % of their combined bounds, and the bounds by 0.6 %).
 from __future__ import annotations
 
 import time
-import warnings
+from dataclasses import dataclass
 from types import MappingProxyType
+from typing import Mapping
 
 import numpy as np
 
@@ -48,10 +49,11 @@ from ..model import Mechanism
 from ..terms import first_order_directions_batch, first_order_terms_batch
 from .bounds import PROPAGATION_SAFETY
 from .method import MethodTerms, get_method
-from .partition import partition, rank_may_change
+from .partition import partition, partition_stack, rank_may_change, rank_may_change_stack, sigma_bounds
 from .result import Linearization
 
-__all__ = ["linearize_batch", "VECTOR_CONDITION_MAX"]
+__all__ = ["linearize_batch", "mcs_arrays", "MCSStack", "error_directions", "stack_directions",
+           "VECTOR_CONDITION_MAX"]
 
 #: A damped point whose right eigenvector matrix has a condition number above this (nearly defective
 #: eigenvalues) goes the single-point way (QZ with LAPACK's own left eigenvectors).
@@ -116,53 +118,149 @@ def _stack(ops, mechs):
             np.array([[op.t] for op in ops]), np.array([op.lam for op in ops]).reshape(len(ops), -1))
 
 
+def error_directions(correction, uncertainty, n: int) -> tuple[bool, np.ndarray]:
+    """A point's possible error as :func:`mcs_arrays` takes it: whether its first direction is the Newton
+    correction, and the directions (the correction where nonzero, then the nonzero uncertainty rows)."""
+    first = correction is not None and bool(np.any(correction))
+    U = np.zeros((0, n)) if uncertainty is None else np.atleast_2d(uncertainty)
+    U = U[np.any(U != 0, axis=1)]
+    return first, (np.vstack([np.asarray(correction)[None], U]) if first else U)
+
+
+def stack_directions(directions: list, n: int) -> np.ndarray:
+    """Points' directions (:func:`error_directions`) as one stack (B × J × n, zero rows beyond each's own)."""
+    D = np.zeros((len(directions), max((d.shape[0] for d in directions), default=0), n))
+    for i, d in enumerate(directions):
+        D[i, :d.shape[0]] = d
+    return D
+
+
+def _directions(ops, n: int):
+    """Each point's possible error (:func:`error_directions`): the flags (B,) and the stack (B × J × n)."""
+    pairs = [error_directions(op.correction, op.uncertainty, n) for op in ops]
+    return np.array([f for f, _ in pairs], bool), stack_directions([d for _, d in pairs], n)
+
+
+@dataclass(frozen=True)
+class MCSStack:
+    """The points :func:`mcs_arrays` linearized, as stacks: ``index`` (K,) their positions in the batch; the
+    independent coordinates (K × k); R (K × n × k); the terms M, C, K (K × k × k), F; the terms' Φ_q;
+    the eigenvalues ``s`` (K × 2k, sorted as :func:`~linexport.eigen.sort_order`), their vectors V, W
+    (K × 2k × 2k, columns in that order) and bounds (K × 2k, None without), each point's solver ("eigh" or
+    "eig"), ‖Φ_q R‖ (``projection``), and each point's share of the times."""
+
+    index: np.ndarray
+    independent: np.ndarray
+    R: np.ndarray
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    F: np.ndarray
+    Phi_q: np.ndarray
+    s: np.ndarray
+    V: np.ndarray
+    W: np.ndarray
+    bounds: np.ndarray | None
+    solver: np.ndarray
+    projection: np.ndarray
+    times: Mapping[str, float]
+
+
 def _mcs(meth, opts, mechs, ops, bounds, vectors) -> dict[int, Linearization]:
     """The batched MCS points, by index; the others are left out (they go the single-point way)."""
-    t0 = time.perf_counter()
     mech = mechs[0]
     for op, mk in zip(ops, mechs):
         op.check(mk)
-    args = _stack(ops, mechs)
+    first, D = _directions(ops, mech.n)
+    st = mcs_arrays(opts, mech, _stack(ops, mechs), first, D, bounds)
+    results = {}
+    options_used = MappingProxyType(opts.as_dict())
+    times = MappingProxyType(dict(st.times))
+    n, m = mech.n, mech.m
+    for j, i in enumerate(st.index):
+        op, mk = ops[i], mechs[i]
+        si = st.s[j]
+        spec = Spectrum(si, np.zeros(0, complex), 0, "none", np.inf, np.zeros(si.size), str(st.solver[j]), None,
+                        None, st.V[j] if vectors else None, st.W[j] if vectors else None)
+        notes = list(op.notes)
+        e = None if st.bounds is None else st.bounds[j]
+        if e is not None:
+            worst = float(np.max(e / np.maximum(np.abs(si), 1e-300))) if e.size else 0.0
+            if worst > 1e-4:  # as linearize's BOUND_WARN
+                notes.append(note("accuracy", f"an eigenvalue's error bound is {worst:.1e} of its size (more than "
+                                  "0.0001): it may have few correct digits", AccuracyWarning))
+        names = tuple(mech.coordinates[c] for c in st.independent[j])
+        terms = MethodTerms(M=st.M[j], C=st.C[j], K=st.K[j], F=st.F[j], R=st.R[j], Phi_q=st.Phi_q[j],
+                            constraint_rows=tuple(range(m)), constraint_rank=m, states=names, operating_point=op,
+                            residuals=MappingProxyType({"projection": float(st.projection[j])}))
+        residuals = {f"operating_point_{key}": v for key, v in op.residuals.items()}
+        residuals["projection"] = float(st.projection[j])
+        results[int(i)] = Linearization(
+            method=meth.name, model=mk.name, parameters=MappingProxyType(mk.parameter_dict),
+            coordinates=mk.coordinates, options=options_used, terms=terms, n=n, m=m, dof=n - m,
+            spectrum=spec, residuals=MappingProxyType(residuals), times=times, notes=tuple(dict.fromkeys(notes)),
+            inputs=mk.inputs, outputs=mk.outputs, lambda_outputs=tuple(sorted(mk.graph.lambda_outputs)),
+            method_object=meth, eigenvalue_bounds=e, mechanism=mk)
+    return results
+
+
+def mcs_arrays(opts, mech: Mechanism, args, first: np.ndarray, D: np.ndarray, bounds: bool) -> MCSStack:
+    """MCS linearizations of B static points on arrays (:func:`linearize_batch`'s core, which a sweep calls
+    directly): ``args`` the stacked (q, q̇, u, p, t, λ) of :func:`~linexport.terms.first_order_terms_batch`,
+    ``first`` and ``D`` each point's possible error (:func:`error_directions`, :func:`stack_directions`).  The points left out of the
+    stack go the single-point way (the module's description says which)."""
+    t0 = time.perf_counter()
+    n, m = mech.n, mech.m
+    B = args[0].shape[0]
+    k = n - m
     T = first_order_terms_batch(mech, *args)
-    groups: dict[tuple, list[int]] = {}
-    for i, G in enumerate(T["Phi_q"]):  # each point's structure, chosen as the single-point path chooses it
+    G = T["Phi_q"]
+    user = None
+    if opts.independent is not None:
+        user = tuple(mech.coordinates.index(c) for c in opts.independent if c in mech.coordinates)
+    if user is not None and len(user) != len(opts.independent):  # an unknown name: the single-point way
+        dep, decided = np.full((B, m), -1), np.zeros(B, bool)     # says so
+        undecided = np.zeros(0, int)
+    else:
+        parts = partition_stack(G, user, opts.rank_tol)
+        dep, decided = parts.dependent.copy(), parts.decided.copy()
+        undecided = np.flatnonzero(~decided)
+    for i in undecided:  # each point's structure as the single path chooses it, where the stack is unsure
         try:
-            part = partition(G, mech.coordinates, opts.independent, opts.on_singular, opts.rank_tol)
+            part = partition(G[i], mech.coordinates, opts.independent, opts.on_singular, opts.rank_tol)
         except LinexportError:  # the single-point path raises its own error for it
             continue
-        if len(part.rows) == mech.m and not part.reselected and part.independent:
+        if len(part.rows) == m and not part.reselected and part.independent:
             # (a singular configuration or a re-selection: the single-point path says so in its notes)
-            groups.setdefault((part.dependent, part.independent), []).append(i)
-    t_partition = (time.perf_counter() - t0) / len(ops)
-    out = {}
-    for (dep, ind), idx in groups.items():
-        sub = np.array(idx)
-        found = _mcs_group(meth, opts, [mechs[i] for i in idx], [ops[i] for i in idx],
-                           {key: x[sub] for key, x in T.items()}, tuple(a[sub] for a in args), list(dep), list(ind),
-                           bounds, vectors, t_partition)
-        out.update({idx[j]: lin for j, lin in found.items()})
-    return out
-
-
-def _mcs_group(meth, opts, mechs, ops, T, args, dep, ind, bounds, vectors, t_partition):
-    """The points of one partition (dependent ``dep``, independent ``ind``), by index within the group."""
-    t0 = time.perf_counter()
-    mech = mechs[0]
-    n, m = mech.n, mech.m
-    rows = list(range(m))
-    r, k = m, len(ind)
+            dep[i], decided[i] = part.dependent, True
+    ok = decided & (k > 0)
+    idx = np.flatnonzero(ok)
+    if not idx.size:
+        z = np.zeros((0, k, k))
+        return MCSStack(idx, np.zeros((0, k), int), np.zeros((0, n, k)), z, z, z, np.zeros((0, k, 0)),
+                        np.zeros((0, m, n)), np.zeros((0, 2 * k), complex), np.zeros((0, 2 * k, 2 * k), complex),
+                        np.zeros((0, 2 * k, 2 * k), complex), None, np.zeros(0, str), np.zeros(0), {})
+    T = {key: x[idx] for key, x in T.items()}
+    args = tuple(a[idx] for a in args)
+    first, D, dep = first[idx], D[idx], dep[idx]
+    Bk = idx.size
+    rows = np.arange(Bk)[:, None]
+    mask = np.ones((Bk, n), bool)
+    mask[rows, dep] = False
+    ind = np.nonzero(mask)[1].reshape(Bk, k)
     G = T["Phi_q"]
-    ok = np.ones(len(ops), bool)
-    Gd, Gz = G[:, :, dep], G[:, :, ind]
-    R = np.zeros((len(ops), n, k))
-    R[:, ind, np.arange(k)] = 1.0
-    R[:, dep] = -np.linalg.solve(Gd, Gz)  # regular: the partition's choice
+    Gd = np.take_along_axis(G, dep[:, None, :], axis=2)
+    Gz = np.take_along_axis(G, ind[:, None, :], axis=2)
+    R = np.zeros((Bk, n, k))
+    R[rows, ind, np.arange(k)[None, :]] = 1.0
+    R[rows, dep] = -np.linalg.solve(Gd, Gz)  # regular: the partition's choice
     Rt = R.transpose(0, 2, 1)
     Kq, Cq, Mq = T["H"] - T["f_q"], T["f_qd"], T["M"]
     K, C, M, F = Rt @ Kq @ R, -(Rt @ Cq @ R), Rt @ Mq @ R, Rt @ T["f_u"]
-    t_terms = time.perf_counter() - t0 + len(ops) * t_partition
+    t_terms = time.perf_counter() - t0
     # the eigen-solutions: undamped symmetric points by eigh, damped ones by eig of E⁻¹A
     t1 = time.perf_counter()
+    keep = np.ones(Bk, bool)
     undamped = ~np.any(C != 0, axis=(1, 2))
 
     def symmetric(X):
@@ -170,12 +268,12 @@ def _mcs_group(meth, opts, mechs, ops, T, args, dep, ind, bounds, vectors, t_par
         return np.abs(X - X.transpose(0, 2, 1)).max(axis=(1, 2)) <= SYMMETRY_TOL * big
 
     sym = undamped & symmetric(M) & symmetric(K)
-    s = np.zeros((len(ops), 2 * k), complex)
-    V = np.zeros((len(ops), 2 * k, 2 * k), complex)
+    s = np.zeros((Bk, 2 * k), complex)
+    V = np.zeros((Bk, 2 * k, 2 * k), complex)
     W = np.zeros_like(V)
-    solver = np.array(["eigh" if x else "eig" for x in sym])  # "eig": LAPACK's geev of E⁻¹A, stacked
-    ok &= _eigh(K, M, sym & ok, s, V, W) | (~sym)
-    ok &= _eig(K, C, M, ~sym & ok, s, V, W) | sym
+    solver = np.where(sym, "eigh", "eig")  # "eig": LAPACK's geev of E⁻¹A, stacked
+    keep &= _eigh(K, M, sym, s, V, W) | (~sym)
+    keep &= _eig(K, C, M, ~sym, s, V, W) | sym
     t_eigen = time.perf_counter() - t1
     t2 = time.perf_counter()
     errs = None
@@ -185,47 +283,23 @@ def _mcs_group(meth, opts, mechs, ops, T, args, dep, ind, bounds, vectors, t_par
         mags = (absRt @ np.abs(Mq) @ absR, absRt @ np.abs(Cq) @ absR,
                 absRt @ (np.abs(T["H"]) + np.abs(T["f_q"])) @ absR)
         errs = _solver_bounds(K, C, M, mags, s, V, W)
-        prop, structure = _propagated(mech, args, ops, opts, T, G, Gd, R, rows, dep, s, V, W, M, ok)
-        ok &= structure
+        prop, structure = _propagated(mech, args, first, D, opts, T, G, Gd, R, dep, s, V, W, M)
+        keep &= structure
         errs = errs + PROPAGATION_SAFETY * prop
     t_bounds = time.perf_counter() - t2
-    keep = np.flatnonzero(ok)
-    share = 1.0 / max(keep.size, 1)
-    results = {}
-    names = tuple(mech.coordinates[i] for i in ind)
-    options_used = MappingProxyType(opts.as_dict())
+    order = sort_order(s)
+    s = np.take_along_axis(s, order, axis=1)
+    V = np.take_along_axis(V, order[:, None, :], axis=2)
+    W = np.take_along_axis(W, order[:, None, :], axis=2)
+    if errs is not None:
+        errs = np.take_along_axis(errs, order, axis=1)[keep]
+    share = 1.0 / max(int(np.sum(keep)), 1)
+    times = {"terms": share * t_terms, "eigen": share * t_eigen, "batched": 1.0}
+    if bounds:
+        times["bounds"] = share * t_bounds
     projection = np.abs(G @ R).max(axis=(1, 2))
-    dof = n - r
-    for i in keep:
-        op, mk = ops[i], mechs[i]
-        order = sort_order(s[i])
-        si = s[i][order]
-        spec = Spectrum(si, np.zeros(0, complex), 0, "none", np.inf, np.zeros(si.size), str(solver[i]), None, None,
-                        V[i][:, order] if vectors else None, W[i][:, order] if vectors else None)
-        notes = list(op.notes)
-        e = None
-        if errs is not None:
-            e = errs[i][order]
-            worst = float(np.max(e / np.maximum(np.abs(si), 1e-300))) if e.size else 0.0
-            if worst > 1e-4:  # as linearize's BOUND_WARN
-                notes.append(note("accuracy", f"an eigenvalue's error bound is {worst:.1e} of its size (more than "
-                                  "0.0001): it may have few correct digits", AccuracyWarning))
-        terms = MethodTerms(M=M[i], C=C[i], K=K[i], F=F[i], R=R[i], Phi_q=G[i], constraint_rows=tuple(rows),
-                            constraint_rank=r, states=names, operating_point=op,
-                            residuals=MappingProxyType({"projection": float(projection[i])}))
-        times = {"terms": share * t_terms, "eigen": share * t_eigen, "batched": 1.0}
-        if bounds:
-            times["bounds"] = share * t_bounds
-        residuals = {f"operating_point_{key}": v for key, v in op.residuals.items()}
-        residuals["projection"] = float(projection[i])
-        results[i] = Linearization(
-            method=meth.name, model=mk.name, parameters=MappingProxyType(mk.parameter_dict),
-            coordinates=mk.coordinates, options=options_used, terms=terms, n=n, m=m, dof=dof,
-            spectrum=spec, residuals=MappingProxyType(residuals),
-            times=MappingProxyType(times), notes=tuple(dict.fromkeys(notes)), inputs=mk.inputs,
-            outputs=mk.outputs, lambda_outputs=tuple(sorted(mk.graph.lambda_outputs)), method_object=meth,
-            eigenvalue_bounds=e, mechanism=mk)
-    return results
+    return MCSStack(idx[keep], ind[keep], R[keep], M[keep], C[keep], K[keep], F[keep], G[keep], s[keep], V[keep],
+                    W[keep], errs, solver[keep], projection[keep], times)
 
 
 def _eigh(K, M, use, s, V, W) -> np.ndarray:
@@ -305,36 +379,32 @@ def _solver_bounds(K, C, M, mags, s, V, W) -> np.ndarray:
         return np.where(denom > 0, (residual + rounding) / denom, np.inf)
 
 
-def _propagated(mech, args, ops, opts, T, G, Gd, R, rows, dep, s, V, W, M, ok):
+def _propagated(mech, args, first, D, opts, T, G, Gd, R, dep, s, V, W, M):
     """The first-order change of each point's eigenvalues under its possible error (:mod:`.bounds`), and
     which points kept their structure within it (the others go the single-point way)."""
     B, n, k = R.shape
-    first = np.array([op.correction is not None and bool(np.any(op.correction)) for op in ops])
-    dirs = []
-    for op, f in zip(ops, first):
-        U = np.zeros((0, n)) if op.uncertainty is None else np.atleast_2d(op.uncertainty)
-        U = U[np.any(U != 0, axis=1)]
-        dirs.append(np.vstack([np.asarray(op.correction)[None], U]) if f else U)
-    count = np.array([d.shape[0] for d in dirs])
-    J = int(count.max(initial=0))
+    count = np.sum(np.any(D != 0, axis=2), axis=1)
+    J = D.shape[1]
     structure = np.ones(B, bool)
     if J == 0:
         return np.zeros(s.shape), structure
-    D = np.zeros((B, J, n))
-    for i, d in enumerate(dirs):
-        D[i, :d.shape[0]] = d
     if J > n:  # more directions than coordinates: along the n unit vectors, combined (the map is linear)
         unit = first_order_directions_batch(mech, *args, np.broadcast_to(np.eye(n), (B, n, n)))
         dT = {name: (D @ x.reshape(B, n, -1)).reshape(B, J, *x.shape[2:]) for name, x in unit.items()}
     else:
         dT = first_order_directions_batch(mech, *args, D)
     dG = dT["Phi_q"]  # (B, J, m, n)
-    for i in range(B):  # the rank decision, as the single-point path judges it (MCS.term_derivatives)
-        structure[i] = not rank_may_change(G[i], dG[i, :count[i]], opts.rank_tol, PROPAGATION_SAFETY)
+    # the rank decision, as the single-point path judges it (MCS.term_derivatives): certain from the
+    # singular values where they tell, else by its own pivoted QR
+    delta = PROPAGATION_SAFETY * np.sqrt(np.sum(np.square(dG), axis=(1, 2, 3)))
+    may = rank_may_change_stack(*sigma_bounds(G), delta, opts.rank_tol)
+    for i in np.flatnonzero(np.isnan(may)):
+        may[i] = rank_may_change(G[i], dG[i, :count[i]], opts.rank_tol, PROPAGATION_SAFETY)
+    structure &= may == 0.0
     inv = np.linalg.inv(Gd)
-    dGr = dG[:, :, rows]
+    rows = np.arange(B)[:, None]
     dR = np.zeros((B, J, n, k))
-    dR[:, :, dep] = -(inv[:, None] @ (dGr @ R[:, None]))
+    dR[rows, :, dep] = -np.einsum("bmr,bjrn,bnk->bmjk", inv, dG, R, optimize=True)
     # the partition's test as the single-point path makes it: ‖Φ_d⁻¹‖_F ‖δΦ_q‖_F bounds ‖Φ_d⁻¹δΦ_d‖_F
     move = np.linalg.norm(inv, axis=(1, 2)) * np.sqrt(np.sum(np.square(dG), axis=(1, 2, 3)))
     structure &= PROPAGATION_SAFETY * move < 0.5
@@ -342,13 +412,14 @@ def _propagated(mech, args, ops, opts, T, G, Gd, R, rows, dep, s, V, W, M, ok):
     dX = {"M": dT["M"], "C": -dT["f_qd"], "K": dT["H"] - dT["f_q"]}
     v1, v2 = V[:, :k], V[:, k:]
     w2 = np.conj(W[:, k:])
+    Rw = R @ w2
 
     def change(name, v):  # wᵀ δ(RᵀXR) v per direction: (δR w)ᵀ X R v + (R w)ᵀ δX R v + (R w)ᵀ X δR v
         Xn, dXn = X[name], dX[name]
-        Rw, Rv = R @ w2, R @ v
-        return (np.sum((dR @ w2[:, None]) * (Xn @ Rv)[:, None], axis=2)
-                + np.sum(Rw[:, None] * (dXn @ Rv[:, None]), axis=2)
-                + np.sum((Xn.transpose(0, 2, 1) @ Rw)[:, None] * (dR @ v[:, None]), axis=2))
+        Rv = R @ v
+        return (np.einsum("bjnk,bka,bna->bja", dR, w2, Xn @ Rv, optimize=True)
+                + np.einsum("bna,bjnm,bma->bja", Rw, dXn, Rv, optimize=True)
+                + np.einsum("bna,bjnk,bka->bja", Xn.transpose(0, 2, 1) @ Rw, dR, v, optimize=True))
 
     ds = -(change("K", v1) + change("C", v2) + s[:, None, :] * change("M", v2))  # (B, J, 2k)
     EV = np.concatenate([v1, M @ v2], axis=1)

@@ -9,8 +9,12 @@ The dependent coordinates are chosen by threshold pivoting in the model's
 declared order: with each row of Φ_q scaled by its largest entry (so that the
 units of the constraints do not matter), a coordinate is taken as dependent if
 its column's residual against the span of those taken before it is at least
-:data:`PIVOT_THRESHOLD` times the pivot that QR with column pivoting (the best
-conditioned choice) has at that step.  The independent coordinates z are the
+:data:`PIVOT_THRESHOLD` times the largest residual any column has against that
+span (the best pivot available at that step, as threshold pivoting in sparse LU
+compares with the largest entry of its column).  The rule reads no pivot order,
+so ties between equally long columns — which a symmetric mechanism has exactly,
+and which LAPACK's pivoted QR breaks by rounding — cannot change it, and a stack
+of Jacobians can be decided at once (:func:`partition_stack`).  The independent coordinates z are the
 ones left: the last declared that the constraints allow (the builder's angle
 coordinates, declared after the points, and the four-bar's φ).  The choice is
 deterministic and changes with the parameters only where a preferred column
@@ -28,10 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import MethodError, SingularConfigurationError
-from ..matrices import (SparsePivotError, factorize, one_blas_thread, pivoted_qr, qr_diagonal, sparse_pivots, to_csc,
+from ..matrices import (SparsePivotError, factorize, one_blas_thread, pivoted_qr, qr_square, sparse_pivots, to_csc,
                         to_dense, use_dense)
 
-__all__ = ["rank_may_change", "Partition", "independent_rows", "partition"]
+__all__ = ["rank_may_change", "rank_may_change_stack", "Partition", "StackPartition", "independent_rows", "partition",
+           "partition_stack", "sigma_bounds"]
 
 
 @dataclass(frozen=True)
@@ -49,7 +54,7 @@ DENSE_ENTRIES = 4_000_000
 #: A coordinate is taken as dependent, in declared order, if its column's residual against those taken
 #: before it is at least this fraction of the pivot that QR with column pivoting has at that step (the
 #: threshold of threshold pivoting, as in sparse LU; on the gallery models the dependent block is then at
-#: most 3.2 times worse conditioned than pivoted QR's).
+#: most 3.3 times worse conditioned than pivoted QR's: the flyball governor).
 PIVOT_THRESHOLD = 0.1
 
 
@@ -62,22 +67,31 @@ def _pivoted_rank(A: np.ndarray, rank_tol: float) -> tuple[int, np.ndarray]:
     return r, piv
 
 
-def _declared_order(A: np.ndarray, reference: np.ndarray, floor: float) -> list[int] | None:
-    """The first columns of A, in order, whose residual against the span of those taken before is at least
-    :data:`PIVOT_THRESHOLD` times ``reference[k]`` (k taken so far) and above ``floor``, until
-    ``len(reference)`` are taken; None if fewer qualify.
+def _references(Q: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """The largest residual of any column of A (p × c) against the span of Q's first k columns, for
+    k = 0 … p − 1 (Q complete orthogonal, p × p): the tails of the columns of QᵀA, no cancellation."""
+    C = np.swapaxes(Q, -1, -2) @ A
+    tails = np.sqrt(np.cumsum((C ** 2)[..., ::-1, :], axis=-2)[..., ::-1, :])
+    return tails.max(axis=-1)
+
+
+def _declared_order(A: np.ndarray, floor: float) -> list[int] | None:
+    """The first columns of A (r × k, rank r), in order, whose residual against the span of those taken
+    before is at least :data:`PIVOT_THRESHOLD` times the largest residual of any column against that span
+    and above ``floor``, until r are taken; None if fewer qualify.
 
     Unpivoted QR of the columns taken followed by the candidates gives each candidate's residual against
-    those before it, |R_kk|: the leading candidates that pass are taken, and the QR is redone without the
-    first that fails (one LAPACK call per refused coordinate, none in the common case).
+    those before it, |R_kk|, and its complete Q every column's (:func:`_references`): the leading
+    candidates that pass are taken, and the QR is redone without the first that fails (one LAPACK call per
+    refused coordinate, none in the common case).
     """
-    r = reference.size
+    r = A.shape[0]
     taken: list[int] = []
-    norms = np.linalg.norm(A, axis=0)  # a residual is at most the column's norm: the rest cannot pass
-    candidates = [int(j) for j in np.flatnonzero((norms > floor) & (norms >= PIVOT_THRESHOLD * reference[-1]))]
-    while len(taken) + len(candidates) >= r:
+    candidates = [int(j) for j in np.flatnonzero(np.linalg.norm(A, axis=0) > floor)]  # a residual is at
+    while len(taken) + len(candidates) >= r:                                          # most the norm
         order = taken + candidates
-        residual = qr_diagonal(A[:, order])
+        Q, residual = qr_square(A[:, order])
+        reference = _references(Q, A)
         k = len(taken)
         while k < r and residual[k] > floor and residual[k] >= PIVOT_THRESHOLD * reference[k]:
             k += 1
@@ -100,7 +114,7 @@ def _dependent_columns(A: np.ndarray, r: int, rank_tol: float) -> list[int] | No
         rank = int(np.sum(d > rank_tol * d[0])) if d[0] > 0 else 0
         if rank < r:
             return None
-        chosen = _declared_order(A, d[:r], rank_tol * d[0])
+        chosen = _declared_order(A, rank_tol * d[0])
     return chosen if chosen is not None else [int(i) for i in piv[:r]]
 
 
@@ -257,3 +271,107 @@ def partition(
         if chosen is not None:
             return split(cols.full([rest_local[i] for i in chosen]), reselected=True)
     return split(auto_dep, reselected=True)
+
+
+#: The stacked decisions (:func:`partition_stack`) leave a point to :func:`partition` where a threshold
+#: test is within this relative distance of its threshold (the stacked QR and LAPACK's round differently).
+DECISION_MARGIN = 1e-8
+
+
+def sigma_bounds(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds [lo, hi] on the extreme singular values σ_min, σ_max of each matrix of a stack G (B × m × n,
+    m ≤ n), from the eigenvalues of the Gram matrices G Gᵀ (a third of an SVD's time): their rounding,
+    forming and solving, is below 4(n + m) eps λ_max."""
+    lam = np.linalg.eigvalsh(G @ G.transpose(0, 2, 1))
+    err = 4 * (G.shape[1] + G.shape[2]) * np.finfo(float).eps * np.maximum(lam[:, -1], 0.0)
+    return np.sqrt(np.maximum(lam[:, 0] - err, 0.0)), np.sqrt(np.maximum(lam[:, -1], 0.0) + err)
+
+
+def _near(x, threshold, floor) -> np.ndarray:
+    """Whether x is within :data:`DECISION_MARGIN` (relative) or ``floor`` (absolute) of ``threshold``."""
+    return np.abs(x - threshold) <= DECISION_MARGIN * np.maximum(np.abs(x), np.abs(threshold)) + floor
+
+
+@dataclass(frozen=True)
+class StackPartition:
+    """The decisions of :func:`partition_stack`: ``decided`` (B,) where the decision is certain, and there
+    ``dependent`` (B × m, ascending) the dependent coordinates (every constraint row retained, nothing
+    re-selected; rows of −1 elsewhere, for :func:`partition` to decide); bounds on each Φ_q's extreme
+    singular values (``sigma_min`` below, ``sigma_max`` above)."""
+
+    decided: np.ndarray
+    dependent: np.ndarray
+    sigma_min: np.ndarray
+    sigma_max: np.ndarray
+
+
+def partition_stack(phi_q: np.ndarray, independent: tuple[int, ...] | None, rank_tol: float) -> StackPartition:
+    """:func:`partition` of a stack of dense Φ_q (B × m × n, m ≥ 1) at once, where its decision is certain.
+
+    A point's decision is the single-point one wherever it is returned: the full-rank decisions are
+    certified by the singular values (pivoted QR's first pivot is at most σ_max, every other at least
+    σ_min — the distance of its column from the span of those before — so σ_min > rank_tol σ_max decides
+    as :func:`partition` does whatever its pivots); the dependent columns by the module's threshold
+    pivoting on the stack (stacked QR of the first m candidates, :func:`_references` of its Q).  A point
+    is left to :func:`partition` where a test is within :data:`DECISION_MARGIN` of its threshold, a
+    candidate is refused (the single path redoes its QR), or the rank may be deficient.
+    ``independent``: the user's independent coordinates (indices), whose complement is taken where Φ_d is
+    certainly regular.
+    """
+    G = np.asarray(phi_q, dtype=float)
+    B, m, n = G.shape
+    dependent = np.full((B, m), -1)
+    if m > n:
+        return StackPartition(np.zeros(B, bool), dependent, np.zeros(B), np.full(B, np.inf))
+    finite = np.all(np.isfinite(G), axis=(1, 2))
+    G = np.where(finite[:, None, None], G, 0.0)
+    lo, hi = sigma_bounds(G)
+    margin = 1 + DECISION_MARGIN
+    decided = finite & (lo > margin * rank_tol * hi)
+    if independent is not None:
+        taken = set(independent)
+        dep = [i for i in range(n) if i not in taken]
+        if len(dep) == m and len(taken) == n - m:
+            lo_d, hi_d = sigma_bounds(G[:, :, dep])
+            decided &= lo_d > margin * rank_tol * hi_d
+            dependent[decided] = dep
+        else:
+            decided[:] = False
+        return StackPartition(decided, dependent, lo, hi)
+    big = np.abs(G).max(axis=2, keepdims=True)
+    A = G / np.where(big > 0, big, 1.0)
+    lo_a, hi_a = sigma_bounds(A)
+    decided &= lo_a > margin * rank_tol * hi_a
+    norms = np.sqrt(np.sum(A * A, axis=1))  # (B, n)
+    d0 = norms.max(axis=1, keepdims=True)  # pivoted QR's first pivot: the longest column
+    tiny = 1e3 * np.finfo(float).eps * d0  # the rounding of either QR, absolute
+    floor = rank_tol * d0
+    candidates = norms > floor
+    decided &= ~np.any(_near(norms, floor, tiny), axis=1) & (np.sum(candidates, axis=1) >= m)
+    idx = np.flatnonzero(decided)
+    if idx.size:
+        first = np.argsort(~candidates[idx], axis=1, kind="stable")[:, :m]  # the first m, in declared order
+        keys, group = np.unique(first, axis=0, return_inverse=True)
+        for g, cols in enumerate(keys):
+            members = idx[group.reshape(-1) == g]
+            Am = A[members]
+            Q, Rm = np.linalg.qr(Am[:, :, cols])
+            res = np.abs(np.diagonal(Rm, axis1=1, axis2=2))
+            ref = PIVOT_THRESHOLD * _references(Q, Am)
+            fl, tn = floor[members], tiny[members]
+            ok = np.all((res > fl) & (res >= ref), axis=1) & ~np.any(_near(res, ref, tn) | _near(res, fl, tn), axis=1)
+            decided[members[~ok]] = False
+            dependent[members[ok]] = cols  # declared order is ascending
+    return StackPartition(decided, dependent, lo, hi)
+
+
+def rank_may_change_stack(lo: np.ndarray, hi: np.ndarray, delta: np.ndarray, rank_tol: float) -> np.ndarray:
+    """:func:`rank_may_change` of a stack of full-rank Φ_q from bounds on their extreme singular values
+    (:func:`sigma_bounds`: ``lo`` ≤ σ_min, ``hi`` ≥ σ_max) and ``delta`` (B: ``safety`` times the Frobenius norm of the changes): 0.0 where certainly no
+    pivot of Φ_qᵀ's pivoted QR comes within delta of ``rank_tol`` times the first (the pivots lie in
+    [σ_min, σ_max]), NaN where only the pivots can tell (the caller asks :func:`rank_may_change`)."""
+    gap = lo - rank_tol * hi  # the nearest any pivot can be to the threshold
+    out = np.full(lo.shape[0], np.nan)
+    out[delta == 0] = 0.0
+    out[(delta > 0) & (delta < (1 - DECISION_MARGIN) * gap)] = 0.0
+    return out

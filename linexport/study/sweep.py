@@ -30,16 +30,20 @@ from ..export.atomic import write_atomically
 from ..errors import LinexportError, LinexportWarning, MethodError, ModelError, Note
 from ..model import Mechanism
 from ..progress import progress_bar, terminal
-from ..stability import stability_verdict
+from ..stability import KINDS, stability_kinds
+from .batched import batchable, solve_chunk
+from .continuation import jumped, predict
 from .grid import Grid
 from .sensitivity import sensitivity
-from .tracking import match
+from .tracking import match_stack
 
 __all__ = ["EXECUTORS", "Sweep", "sweep"]
 
 EXECUTORS = ("serial", "processes", "dask")
-#: Points per chunk (the unit of work sent to a process or Dask worker) unless the caller says otherwise.
+#: Points per chunk (the unit of work sent to a process or Dask worker) unless the caller says otherwise…
 CHUNK = 64
+#: … and where the chunk is solved as arrays (:mod:`.batched`: its blocks grow to this size).
+CHUNK_BATCHED = 1024
 
 
 @dataclass(frozen=True)
@@ -160,173 +164,26 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
     return out
 
 
-#: A continued equilibrium that lands farther than this many times the last step from its secant predictor
-#: (whose error is second order in the step) has probably jumped to another branch, or passed a fold: the
-#: row's ``continuation`` says "jumped".
-JUMP_FACTOR = 2.0
-
-
-def _predict(history: list, row: np.ndarray, default) -> tuple[np.ndarray, float]:
-    """The next equilibrium guess from the last ones (parameter row, q): the secant predictor where the
-    last two steps are collinear (with the step it predicts, which judges jumps), else the last q."""
-    if not history:
-        return default, math.inf
-    guess, step_size = history[-1][1], math.inf
-    if len(history) >= 2 and np.any(history[-1][0] != history[-2][0]):
-        (p1, q1), (p0, q0) = history[-1], history[-2]
-        step, last = row - p1, p1 - p0
-        ratio = float(step @ last / (last @ last)) if last @ last > 0 else 0.0
-        collinear = abs(float(step @ last)) >= (1 - 1e-9) * np.linalg.norm(step) * np.linalg.norm(last)
-        if collinear and 0 < ratio <= 2:
-            guess = q1 + ratio * (q1 - q0)
-            step_size = ratio * float(np.linalg.norm(q1 - q0, np.inf))
-    return guess, step_size
-
-
-def _jumped(q: np.ndarray, guess: np.ndarray, step_size: float) -> bool:
-    moved = float(np.linalg.norm(q - guess, np.inf))
-    return moved > JUMP_FACTOR * step_size + 1e-6 * max(float(np.linalg.norm(guess, np.inf)), 1.0)
-
-
-def _batchable(mech: Mechanism, s: _Settings) -> bool:
-    """Whether a chunk's points are solved together (:func:`_batched_chunk`): MCS, the whole spectrum, no
-    sensitivities, a model that :func:`linexport.linearize_batch` and :func:`linexport.static_equilibria`
-    vectorise (at most DENSE_MAX coordinates, with constraints)."""
-    from ..matrices import use_dense
-
-    opts = dict(s.options)
-    return (s.method == "mcs" and s.eigs == "all" and not s.sensitivities and use_dense(mech.n) and mech.m > 0
-            and opts.get("basis", "partition") == "partition" and "solver" not in opts)
-
-
 def _chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings) -> list[dict]:
     """A chunk of consecutive points, each continued from the last (secant predictor), on one BLAS thread;
-    solved together where the model allows (:func:`_batched_chunk`)."""
-    if _batchable(mech, s):
+    solved as arrays where the model allows (:func:`.batched.solve_chunk`)."""
+    if batchable(mech, s):
         with one_blas_thread():
-            return _batched_chunk(mech, chunk, names, start_guess, s)
+            return solve_chunk(mech, chunk, names, start_guess, s)
     results, history = [], []
     with one_blas_thread():
         for row in chunk:
             values = dict(zip(names, row))
-            guess, step_size = _predict(history, row, start_guess)
+            guess, step_size = predict(history, row, start_guess)
             how = "continued" if history else "start"
             res = _point(mech, values, guess, s)
             if res["q"] is not None:
-                if _jumped(res["q"], guess, step_size):
+                if jumped(res["q"], guess, step_size):
                     how = "jumped"
                 history.append((row, res["q"]))
             res["continuation"] = how
             results.append(res)
     return results
-
-
-def _batched_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings) -> list[dict]:
-    """A chunk solved in blocks of :data:`~linexport.terms.BATCH_WIDTH` points: the first two points one by
-    one (as :func:`_chunk`), then each block's equilibria together from the secant predictor of the last
-    two solved points (:func:`linexport.static_equilibria`; where the rows are not collinear, from the
-    last point), and all linearizations together (:func:`linexport.linearize_batch`).  A point the batch
-    leaves goes the single-point way inside those calls; a point whose equilibrium fails is solved again
-    alone from its predictor, and reports its own error."""
-    from ..equilibrium import static_equilibria
-    from ..linearize import linearize_batch
-    from ..terms import BATCH_WIDTH
-
-    B = len(chunk)
-    ops, how, t_eq = [None] * B, ["continued"] * B, [0.0] * B
-    errors: list = [None] * B
-    mechs: list = [None] * B
-    for j, row in enumerate(chunk):
-        try:
-            mechs[j] = mech.with_parameters(**dict(zip(names, row)))
-        except LinexportError as exc:  # a parameter value out of range: that point's row says so
-            errors[j] = f"{type(exc).__name__}: {exc}"
-    valid = [j for j in range(B) if mechs[j] is not None]
-    history: list = []
-    with warnings.catch_warnings():  # a point's warnings travel in its rows' notes, not on stderr
-        warnings.simplefilter("ignore", LinexportWarning)
-        i = 0  # position in ``valid``
-        while i < len(valid):
-            width = 1 if len(history) < 2 else BATCH_WIDTH
-            block = valid[i:i + width]
-            guesses = [(_predict(history, chunk[j], start_guess) if len(history) < 2
-                        else _extrapolate(history, chunk[j]))[0] for j in block]
-            t0 = time.perf_counter()
-            alone = False
-            try:
-                solved = list(static_equilibria([mechs[j] for j in block], guesses))
-            except LinexportError:  # one of them failed: each is solved alone below, from its own predictor
-                solved, alone = [None] * len(block), True
-            share = (time.perf_counter() - t0) / len(block)
-            i += len(block)
-            for pos, (j, op) in enumerate(zip(block, solved)):
-                t_eq[j] = share
-                guess, step = _predict(history, chunk[j], start_guess)  # the one-by-one predictor
-                if op is None or (len(block) > 1 and _jumped(np.asarray(op.q), guess, step)):
-                    # the block's far predictor may have found another solution, or none: this point from its
-                    # own predictor, as one by one, and the rest of the block anew from it
-                    t0 = time.perf_counter()
-                    try:
-                        op = static_equilibrium(mechs[j], guess)
-                    except LinexportError as exc:
-                        op, errors[j] = None, f"{type(exc).__name__}: {exc}"
-                    t_eq[j] += time.perf_counter() - t0
-                    # the rest of the block anew from this point (a failed block: each one by one)
-                    restart = not alone and pos + 1 < len(block)
-                else:
-                    restart = False
-                if op is not None:
-                    ops[j] = op
-                    how[j] = "start" if not history else ("jumped" if _jumped(np.asarray(op.q), guess, step)
-                                                          else "continued")
-                    history.append((chunk[j], np.asarray(op.q)))
-                if restart:
-                    i = valid.index(j) + 1
-                    break
-        good = [j for j in range(B) if ops[j] is not None]
-        t0 = time.perf_counter()
-        try:
-            lins = dict(zip(good, linearize_batch([mechs[j] for j in good], [ops[j] for j in good], s.method,
-                                                  eigs=s.eigs, vectors=True, bounds=s.bounds, **dict(s.options))))
-        except LinexportError:  # one of them failed: each alone (and reports its error)
-            lins = {}
-            for j in good:
-                try:
-                    lins[j] = linearize_batch([mechs[j]], [ops[j]], s.method, eigs=s.eigs, vectors=True,
-                                              bounds=s.bounds, **dict(s.options))[0]
-                except LinexportError as exc:
-                    errors[j] = f"{type(exc).__name__}: {exc}"
-        t_lin = (time.perf_counter() - t0) / max(len(good), 1)
-    results = []
-    for j in range(B):
-        out: dict = {"values": dict(zip(names, chunk[j])), "error": errors[j], "q": None, "continuation": how[j]}
-        lin = lins.get(j)
-        if lin is not None and errors[j] is None:
-            op = ops[j]
-            spec = lin.spectrum
-            R = to_dense(lin.R)
-            s_phys = np.asarray(spec.physical)
-            bounds = np.full(s_phys.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
-            out.update(q=np.asarray(op.q), eigenvalues=s_phys, bounds=bounds, states=tuple(lin.states),
-                       shapes=R @ spec.right[: R.shape[1]] if spec.right is not None else None, t_eq=t_eq[j],
-                       t_lin=t_lin, notes=",".join(sorted({n.kind for n in lin.notes})) or None,
-                       coords={c: float(op.q[mechs[j].index(c)]) for c in s.coordinates})
-        results.append(out)
-    return results
-
-
-def _extrapolate(history: list, row: np.ndarray) -> tuple[np.ndarray, float]:
-    """A guess for a point further along the line of the last two solved ones (the secant, any distance
-    ahead, with the step it predicts), or the last q where ``row`` is off that line."""
-    (p1, q1), (p0, q0) = history[-1], history[-2]
-    step, last = row - p1, p1 - p0
-    if not last @ last > 0:
-        return q1, math.inf
-    ratio = float(step @ last / (last @ last))
-    collinear = abs(float(step @ last)) >= (1 - 1e-9) * np.linalg.norm(step) * np.linalg.norm(last)
-    if not (collinear and ratio > 0):
-        return q1, math.inf
-    return q1 + ratio * (q1 - q0), ratio * float(np.linalg.norm(q1 - q0, np.inf))
 
 
 # worker side: each process builds a model once and reuses its compiled functions; the lock keeps one
@@ -378,7 +235,7 @@ def _recipe(mech: Mechanism, model) -> tuple[str, tuple]:
 
 def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess=None, coordinates=(),
           executor: str = "serial", workers: int | None = None, scheduler: str | None = None,
-          chunk: int = CHUNK, model=None, bounds: bool = True, sensitivities: bool = False,
+          chunk: int | None = None, model=None, bounds: bool = True, sensitivities: bool = False,
           progress: bool | None = None, **options) -> Sweep:
     """Sweep a mechanism's parameters over a grid: continued equilibria, linearizations, tracked modes.
 
@@ -406,8 +263,9 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
     executor : {"serial", "processes", "dask"}
         Where the chunks run: this process, ``workers`` local processes, or a Dask cluster — ``scheduler``
         (an address), else a ``LocalCluster`` of ``workers`` single-threaded workers.
-    chunk : int
-        Points per chunk (the same whatever the executor, so that the results are too).
+    chunk : int, optional
+        Points per chunk (the same whatever the executor, so that the results are too); default
+        :data:`CHUNK`, or :data:`CHUNK_BATCHED` where the chunks are solved as arrays (:mod:`.batched`).
     model : str or (str, mapping), optional
         For processes and Dask: the model's name or ``module:function`` target the workers rebuild it from,
         optionally with the values to build it with (default: the mechanism's name and structural options,
@@ -432,26 +290,28 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
         mech.index(c)
     if not (eigs == "all" or (isinstance(eigs, (int, np.integer)) and not isinstance(eigs, bool) and eigs >= 1)):
         raise MethodError(f"sweep: eigs must be 'all' or a positive number of modes, received {eigs!r}")
-    if not isinstance(chunk, int) or chunk < 1:
+    if chunk is not None and (not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1):
         raise MethodError(f"sweep: chunk must be a positive integer, received {chunk!r}")
     settings = _Settings(method, eigs, tuple(sorted(options.items())), tuple(coordinates), bool(bounds),
                          tuple(grid.names) if sensitivities else ())
+    if chunk is None:
+        chunk = CHUNK_BATCHED if batchable(mech, settings) else CHUNK
     start = time.perf_counter()
     starts = list(range(0, len(grid), chunk))
     # the coarse pass: each chunk's first equilibrium, continued along the chunk starts
     default, seeds, history, start_jumped = mech.guess(guess), [], [], []
     with one_blas_thread():
         for i in starts:
-            trial, step_size = _predict(history, grid.values[i], default)
-            jumped = False
+            trial, step_size = predict(history, grid.values[i], default)
+            leapt = False
             try:
                 op = static_equilibrium(mech.with_parameters(**grid.point(i)), trial)
-                jumped = bool(history) and _jumped(np.asarray(op.q), trial, step_size)
+                leapt = bool(history) and jumped(np.asarray(op.q), trial, step_size)
                 history.append((grid.values[i], np.asarray(op.q)))
             except LinexportError:
                 pass  # that chunk starts from the last good one; its first point reports its own error
             seeds.append(history[-1][1] if history else default)
-            start_jumped.append(jumped)
+            start_jumped.append(leapt)
     pieces = [(grid.values[i:i + chunk], seed) for i, seed in zip(starts, seeds)]
     bar = progress_bar(len(grid), f"sweep {mech.name}", terminal() if progress is None else bool(progress))
     results: list[list[dict]] = [None] * len(pieces)
@@ -468,8 +328,8 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
         else:
             results = _run_dask(args, workers, scheduler, bar)
     bar.close()
-    for piece, jumped in zip(results, start_jumped):  # a chunk's start judged by the coarse pass
-        if jumped and piece and piece[0]["continuation"] == "start":
+    for piece, leapt in zip(results, start_jumped):  # a chunk's start judged by the coarse pass
+        if leapt and piece and piece[0]["continuation"] == "start":
             piece[0]["continuation"] = "jumped"
     flat = [r for piece in results for r in piece]
     table = _table(pd, flat, grid, method)
@@ -541,40 +401,91 @@ def _run_dask(args, workers, scheduler, bar):
             cluster.close()
 
 
-def _table(pd, flat: list[dict], grid: Grid, method: str):
-    """Rows point × mode with tracked identities (see :func:`.tracking.match`)."""
-    rows = []
-    columns = ["point", *grid.names, "continuation", "mode", "eigenvalue", "real", "imag", "frequency_hz",
-               "damping_ratio", "bound", "stability", "method", "notes", "seconds_equilibrium", "seconds_linearize",
-               "error"]
-    prev = None  # (eigenvalues, shapes, ids) of the last point with modes
-    next_id = 0
+def _mode_ids(flat: list[dict]) -> dict[int, np.ndarray]:
+    """Each solved point's mode identities, continued from the last point with modes of the same count
+    (:func:`.tracking.match_stack` on all such pairs at once), new ones elsewhere."""
+    pairs, prev = [], None
     for i, res in enumerate(flat):
-        base = {"point": i, **res["values"], "continuation": res.get("continuation")}
         if res["error"] is not None:
-            rows.append({**base, "mode": None, "error": res["error"]})
             continue
-        s, b, shapes = res["eigenvalues"], res["bounds"], res["shapes"]
-        if prev is not None and prev[0].size == s.size and shapes is not None and prev[1] is not None:
-            perm = match(prev[0], prev[1], s, shapes)
-            ids = np.empty(s.size, dtype=int)
-            ids[perm] = prev[2]
+        if prev is not None and flat[prev]["eigenvalues"].size == res["eigenvalues"].size \
+                and res["shapes"] is not None and flat[prev]["shapes"] is not None \
+                and flat[prev]["shapes"].shape == res["shapes"].shape:
+            pairs.append((prev, i))
+        prev = i
+    perms: dict[int, np.ndarray] = {}
+    groups: dict[tuple, list] = {}
+    for a, b in pairs:
+        groups.setdefault(flat[b]["shapes"].shape, []).append((a, b))
+    for members in groups.values():
+        found = match_stack(np.array([flat[a]["eigenvalues"] for a, _ in members]),
+                            np.array([flat[a]["shapes"] for a, _ in members]),
+                            np.array([flat[b]["eigenvalues"] for _, b in members]),
+                            np.array([flat[b]["shapes"] for _, b in members]))
+        perms.update({b: p for (_, b), p in zip(members, found)})
+    ids, next_id, last = {}, 0, None
+    for i, res in enumerate(flat):
+        if res["error"] is not None:
+            continue
+        size = res["eigenvalues"].size
+        if i in perms:
+            ids[i] = np.empty(size, dtype=int)
+            ids[i][perms[i]] = ids[last]
         else:
-            ids = np.arange(next_id, next_id + s.size)
-            next_id += s.size
-        prev = (s, shapes, ids)
-        kinds = stability_verdict(s, b).kinds if s.size else ()
-        for k in np.argsort(ids):
-            z = complex(s[k])
-            mod = abs(z)
-            rows.append({**base, **res["coords"], "mode": int(ids[k]), "eigenvalue": z, "real": z.real, "imag": z.imag,
-                         "frequency_hz": mod / (2 * math.pi), "damping_ratio": -z.real / mod if mod > 0 else math.nan,
-                         "bound": float(b[k]), "stability": kinds[k], "method": method, "notes": res["notes"],
-                         "seconds_equilibrium": res["t_eq"], "seconds_linearize": res["t_lin"], "error": None,
-                         **{f"d{name}_{part}": float(getattr(d[k], part)) for name, d in res.get("d", {}).items()
-                            for part in ("real", "imag")}})
-    table = pd.DataFrame(rows)
-    for c in columns:  # every column, even when every point failed
-        if c not in table:
-            table[c] = None
-    return table
+            ids[i] = np.arange(next_id, next_id + size)
+            next_id += size
+        last = i
+    return ids
+
+
+def _table(pd, flat: list[dict], grid: Grid, method: str):
+    """Rows point × mode with tracked identities (see :func:`.tracking.match`), built column by column."""
+    names = ["point", *grid.names, "continuation", "mode", "eigenvalue", "real", "imag", "frequency_hz",
+             "damping_ratio", "bound", "stability", "method", "notes", "seconds_equilibrium", "seconds_linearize",
+             "error"]
+    if not flat:
+        return pd.DataFrame({c: [] for c in names})
+    ids = _mode_ids(flat)
+    solved = [res["error"] is None for res in flat]
+    coords = list(dict.fromkeys(c for res, ok in zip(flat, solved) if ok for c in res["coords"]))
+    dnames = list(dict.fromkeys(name for res, ok in zip(flat, solved) if ok for name in res.get("d", {})))
+    orders = [np.argsort(ids[i]) if ok else None for i, ok in enumerate(solved)]
+    counts = np.array([o.size if o is not None else 1 for o in orders])
+    point = np.repeat(np.arange(len(flat)), counts)
+    S = np.concatenate([np.asarray(res["eigenvalues"], dtype=complex)[o] if o is not None else np.full(1, np.nan + 0j)
+                        for res, o in zip(flat, orders)])
+    Bd = np.concatenate([np.asarray(res["bounds"], dtype=float)[o] if o is not None else np.full(1, np.nan)
+                         for res, o in zip(flat, orders)])
+    mode = np.concatenate([ids[i][o] if o is not None else np.full(1, -1) for i, o in enumerate(orders)])
+    failed = mode < 0
+    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    mod = np.abs(S)
+    kinds = stability_kinds(S, Bd, scale=np.repeat(np.maximum.reduceat(np.where(failed, 0.0, mod), starts), counts))
+
+    def per_point(values, dtype=object):
+        return np.repeat(np.array(values, dtype=dtype), counts)
+
+    values = np.array([[res["values"][name] for name in grid.names] for res in flat], dtype=float).reshape(len(flat), -1)
+    table = {"point": point}
+    for j, name in enumerate(grid.names):
+        table[name] = values[point, j]
+    table["continuation"] = per_point([res.get("continuation") for res in flat])
+    for c in coords:
+        table[c] = per_point([res["coords"].get(c, np.nan) if ok else np.nan for res, ok in zip(flat, solved)], float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        table.update({
+            "mode": np.where(failed, np.nan, mode) if np.any(failed) else mode,
+            "eigenvalue": S, "real": S.real, "imag": S.imag,
+            "frequency_hz": mod / (2 * math.pi), "damping_ratio": np.where(mod > 0, -S.real / mod, np.nan),
+            "bound": Bd, "stability": np.where(failed, None, np.array(KINDS, dtype=object)[kinds]),
+            "method": np.where(failed, None, method),
+            "notes": per_point([res.get("notes") if ok else None for res, ok in zip(flat, solved)]),
+            "seconds_equilibrium": per_point([res["t_eq"] if ok else np.nan for res, ok in zip(flat, solved)], float),
+            "seconds_linearize": per_point([res["t_lin"] if ok else np.nan for res, ok in zip(flat, solved)], float),
+            "error": per_point([res["error"] for res in flat])})
+    for name in dnames:
+        d = [np.asarray(res["d"][name])[o] if o is not None and name in res.get("d", {}) else np.full(1, np.nan + 0j)
+             for res, o in zip(flat, orders)]
+        d = np.concatenate(d)
+        table[f"d{name}_real"], table[f"d{name}_imag"] = d.real, d.imag
+    return pd.DataFrame(table)

@@ -1,0 +1,225 @@
+"""A sweep's chunk solved as arrays: equilibria by a vectorised Newton, MCS linearizations stacked.
+
+Where a sweep asks for MCS, the whole spectrum and no sensitivities on a model with constraints below
+:data:`~linexport.matrices.DENSE_MAX` coordinates (:func:`batchable`), :func:`solve_chunk` solves a chunk's
+points in blocks: the first two one by one (as a one-by-one sweep), then each block's equilibria together
+(:func:`linexport.equilibrium.equilibria_arrays`) from the secant through the last two solved points, and
+all linearizations together (:func:`linexport.linearize.batch.mcs_arrays`).  A block's solutions are checked
+against the one-by-one predictor of each (:func:`.continuation.predict_stack`): from the first point
+that the vectorised Newton did not settle, or that lies farther from its own predictor than a continued
+point may (:func:`.continuation.jumped_stack`), the point is solved alone from that predictor and the block
+begins again after it — so the branch followed is the one-by-one sweep's.  Blocks grow from
+:data:`BLOCK_MIN` to :data:`BLOCK_MAX` points while they pass, and shrink where they do not.  A point the
+arrays leave (a singular configuration, a structure that may change within its bound, an ill-conditioned
+eigenvector matrix: :mod:`linexport.linearize.batch` says which) goes the single-point way, with its notes.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from ..equilibrium import equilibria_arrays, static_equilibrium
+from ..errors import LinexportError, LinexportWarning
+from ..linearize import get_method, linearize
+from ..linearize.batch import error_directions, mcs_arrays, stack_directions
+from ..matrices import to_dense, use_dense
+from ..model import Mechanism
+from .continuation import extrapolate, jumped, jumped_stack, predict, predict_stack
+
+__all__ = ["BLOCK_MIN", "BLOCK_MAX", "batchable", "solve_chunk"]
+
+#: A block of equilibria solved together starts at this many points…
+BLOCK_MIN = 32
+#: … and doubles while its points pass, up to this many.
+BLOCK_MAX = 1024
+#: The equilibrium settings of a sweep's points (:func:`linexport.static_equilibrium`'s defaults).
+TOL, MAX_ITER, RANK_TOL = 1e-11, 100, 1e-8
+#: An eigenvalue whose bound exceeds this fraction of its size gets the "accuracy" note (as linearize's).
+BOUND_WARN = 1e-4
+
+
+def batchable(mech: Mechanism, s) -> bool:
+    """Whether a chunk's points are solved as arrays: MCS, the whole spectrum, no sensitivities, a model
+    with constraints and at most DENSE_MAX coordinates, the default partition basis and solver."""
+    opts = dict(s.options)
+    return (s.method == "mcs" and s.eigs == "all" and not s.sensitivities and use_dense(mech.n) and mech.m > 0
+            and opts.get("basis", "partition") == "partition" and "solver" not in opts)
+
+
+def _parameter_rows(mech: Mechanism, names, chunk: np.ndarray) -> tuple[np.ndarray, list]:
+    """The parameter vectors of the chunk's points (B × p) and each point's error (a value out of range)."""
+    P = np.repeat(np.asarray(mech.parameter_values, dtype=float)[None], len(chunk), axis=0)
+    errors: list = [None] * len(chunk)
+    index = {p.name: i for i, p in enumerate(mech.parameters)}
+    for col, name in enumerate(names):
+        par = mech.parameters[index[name]]
+        for j, value in enumerate(chunk[:, col]):
+            try:
+                P[j, index[name]] = par.check(value)
+            except LinexportError as exc:
+                errors[j] = errors[j] or f"{type(exc).__name__}: {exc}"
+    return P, errors
+
+
+def solve_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s) -> list[dict]:
+    """The chunk's points (rows of parameter values ``chunk``), each a sweep record (the module's
+    description), continued from ``start_guess``."""
+    B, n = len(chunk), mech.n
+    P, errors = _parameter_rows(mech, names, chunk)
+    Q = np.full((B, n), np.nan)
+    source: dict = {}  # point -> its OperatingPoint (solved alone) or (EquilibriumStack, row) (in a block)
+    how, t_eq = ["continued"] * B, np.zeros(B)
+    uu = np.zeros(mech.n_inputs)
+    valid = [j for j in range(B) if errors[j] is None]
+    history: list = []  # (parameter row, q) of the solved points, in order
+    with warnings.catch_warnings():  # a point's warnings travel in its rows' notes, not on stderr
+        warnings.simplefilter("ignore", LinexportWarning)
+        width, i = BLOCK_MIN, 0
+        while i < len(valid):
+            if len(history) < 2:  # one by one until the secant has two points
+                j = valid[i]
+                _alone(mech, P, chunk, j, history, start_guess, Q, source, how, t_eq, errors)
+                i += 1
+                continue
+            block = np.array(valid[i:i + width])
+            t0 = time.perf_counter()
+            st = equilibria_arrays(mech, P[block], extrapolate(history, chunk[block]), uu, 0.0, TOL, MAX_ITER,
+                                   RANK_TOL)
+            settled = np.zeros(block.size, bool)
+            settled[st.index] = True
+            Qb = np.full((block.size, n), np.nan)
+            Qb[st.index] = st.q
+            # the one-by-one predictor of each point from the two before it (the history's, then the block's)
+            Ps = np.concatenate([np.array([history[-2][0], history[-1][0]]), chunk[block]])
+            Qs = np.concatenate([np.array([history[-2][1], history[-1][1]]), Qb])
+            guess, size = predict_stack(Ps, Qs)
+            bad = ~settled
+            bad[settled] = jumped_stack(Qb[settled], guess[settled], size[settled])
+            # predictions past the first bad point used its (unknown) solution: the block stops there
+            stop = int(np.argmax(bad)) if np.any(bad) else block.size
+            share = (time.perf_counter() - t0) / block.size
+            pos = np.full(block.size, -1)
+            pos[st.index] = np.arange(st.index.size)
+            for t in range(stop):
+                j, r = int(block[t]), int(pos[t])
+                Q[j], source[j], t_eq[j] = st.q[r], (st, r), share
+                history.append((chunk[j], st.q[r]))
+            i += stop
+            if stop < block.size:  # that point alone, from its own predictor; the next block after it
+                _alone(mech, P, chunk, int(block[stop]), history, start_guess, Q, source, how, t_eq, errors)
+                i += 1
+                width = max(BLOCK_MIN, width // 2)
+            else:
+                width = min(BLOCK_MAX, 2 * width)
+        return _linearized(mech, chunk, names, P, Q, source, how, t_eq, errors, s)
+
+
+def _alone(mech, P, chunk, j, history, start_guess, Q, source, how, t_eq, errors) -> None:
+    """Point j solved the single-point way from its one-by-one predictor (as :func:`.sweep._chunk`)."""
+    guess, step = predict(history, chunk[j], start_guess)
+    t0 = time.perf_counter()
+    try:
+        op = static_equilibrium(_mechanism(mech, P[j]), guess)
+    except LinexportError as exc:
+        errors[j] = f"{type(exc).__name__}: {exc}"
+        t_eq[j] = time.perf_counter() - t0
+        return
+    t_eq[j] = time.perf_counter() - t0
+    q = np.asarray(op.q)
+    how[j] = "start" if not history else ("jumped" if jumped(q, guess, step) else "continued")
+    history.append((chunk[j], q))
+    Q[j], source[j] = q, op
+
+
+def _mechanism(mech: Mechanism, p: np.ndarray) -> Mechanism:
+    return mech.with_parameters(**{par.name: float(v) for par, v in zip(mech.parameters, p)})
+
+
+def _errors(source: dict, good: list, n: int, m: int):
+    """The multipliers (G × m) and possible errors (:func:`~linexport.linearize.batch.error_directions`:
+    flags G, stack G × J × n) of the points ``good``; a block's from its stacks at once."""
+    LAM, first = np.zeros((len(good), m)), np.zeros(len(good), bool)
+    blocks: dict[int, list] = {}  # id of an EquilibriumStack -> [stack, rows here, rows there]
+    alone: dict[int, np.ndarray] = {}
+    for row, j in enumerate(good):
+        src = source[j]
+        if isinstance(src, tuple):
+            entry = blocks.setdefault(id(src[0]), [src[0], [], []])
+            entry[1].append(row)
+            entry[2].append(src[1])
+        else:
+            LAM[row] = src.lam
+            first[row], alone[row] = error_directions(src.correction, src.uncertainty, n)
+    J = max([st.uncertainty.shape[1] + 1 for st, _, _ in blocks.values()] + [d.shape[0] for d in alone.values()])
+    D = np.zeros((len(good), J, n))
+    for st, rows, r in blocks.values():
+        LAM[rows] = st.lam[r]
+        corr, U = st.correction[r], st.uncertainty[r]  # U: each point's directions, then zero rows
+        lead = np.any(corr != 0, axis=1)
+        first[rows] = lead
+        both = np.concatenate([corr[:, None], U], axis=1)
+        both[~lead] = np.concatenate([U[~lead], np.zeros((int(np.sum(~lead)), 1, n))], axis=1)
+        D[rows, :both.shape[1]] = both
+    for row, d in alone.items():
+        D[row, :d.shape[0]] = d
+    used = int(np.max(np.sum(np.any(D != 0, axis=2), axis=1), initial=0))
+    return LAM, first, D[:, :used]
+
+
+def _linearized(mech, chunk, names, P, Q, source, how, t_eq, errors, s) -> list[dict]:
+    """The records of the chunk's solved points, linearized together where :func:`mcs_arrays` takes them."""
+    B, n, m = len(chunk), mech.n, mech.m
+    meth = get_method(s.method)
+    opts = meth.options(**dict(s.options))
+    out = [{"values": dict(zip(names, row)), "error": errors[j], "q": None, "continuation": how[j]}
+           for j, row in enumerate(chunk)]
+    good = [j for j in range(B) if errors[j] is None]
+    if not good:
+        return out
+    g = np.array(good)
+    LAM, first, D = _errors(source, good, n, m)
+    args = (Q[g], np.zeros((g.size, n)), np.zeros((g.size, mech.n_inputs)), P[g], np.zeros((g.size, 1)), LAM)
+    t0 = time.perf_counter()
+    st = mcs_arrays(opts, mech, args, first, D, s.bounds)
+    t_lin = (time.perf_counter() - t0) / max(st.index.size, 1)
+    k = st.R.shape[2]
+    shapes = st.R @ st.V[:, :k]  # the mode shapes in q
+    if st.bounds is not None:
+        worst = np.max(st.bounds / np.maximum(np.abs(st.s), 1e-300), axis=1, initial=0.0)
+    states: dict = {}
+    for r, row in enumerate(st.index):
+        j = good[row]
+        key = tuple(st.independent[r])
+        if key not in states:
+            states[key] = tuple(mech.coordinates[c] for c in key)
+        bounds = np.full(st.s.shape[1], np.nan) if st.bounds is None else st.bounds[r]
+        note = "accuracy" if st.bounds is not None and worst[r] > BOUND_WARN else None
+        out[j].update(q=Q[j], eigenvalues=st.s[r], bounds=bounds, states=states[key], shapes=shapes[r],
+                      t_eq=t_eq[j], t_lin=t_lin, notes=note,
+                      coords={c: float(Q[j, mech.index(c)]) for c in s.coordinates})
+    done = set(int(good[row]) for row in st.index)
+    for j in good:  # the rest the single-point way, with its notes
+        if j in done:
+            continue
+        mk = _mechanism(mech, P[j])
+        src = source[j]
+        op = src[0].point(mk, src[1]) if isinstance(src, tuple) else src
+        t0 = time.perf_counter()
+        try:
+            lin = linearize(mk, op, s.method, eigs=s.eigs, vectors=True, bounds=s.bounds, **dict(s.options))
+        except LinexportError as exc:
+            out[j]["error"] = f"{type(exc).__name__}: {exc}"
+            continue
+        spec = lin.spectrum
+        R = to_dense(lin.R)
+        s_phys = np.asarray(spec.physical)
+        bounds = np.full(s_phys.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
+        out[j].update(q=Q[j], eigenvalues=s_phys, bounds=bounds, states=tuple(lin.states),
+                      shapes=R @ spec.right[: R.shape[1]] if spec.right is not None else None, t_eq=t_eq[j],
+                      t_lin=time.perf_counter() - t0, notes=",".join(sorted({x.kind for x in lin.notes})) or None,
+                      coords={c: float(Q[j, mech.index(c)]) for c in s.coordinates})
+    return out
+
