@@ -37,7 +37,7 @@ import scipy.sparse as sp
 
 from .errors import AccuracyWarning, ConvergenceError, OperatingPointError, SingularConfigurationError, note
 from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, one_blas_thread,
-                       pivoted_qr, solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
+                       pivoted_qr, sigma_bounds, solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
 from .terms import (constraint_rates, first_order_terms, first_order_terms_batch,
                     penalty_first_order_terms)
 from .model import Mechanism
@@ -883,6 +883,22 @@ class EquilibriumStack:
             uncertainty=_frozen_rows(U[np.any(U != 0, axis=1)], n))
 
 
+#: Where the equilibrated Newton matrices are this well conditioned (σ_max / σ_min, from the eigenvalues of
+#: JᵀJ), their singular triplets come from that symmetric eigenproblem (60 % of an SVD's time; the
+#: squared condition number, 1e8, leaves σ_min 8 correct digits), else from the SVD.
+GRAM_CONDITION_MAX = 1e4
+
+
+def _right_singular(Js: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The singular values (descending) and right singular vectors (rows) of each matrix of a stack."""
+    lam, V = np.linalg.eigh(Js.transpose(0, 2, 1) @ Js)
+    sv, Vt = np.sqrt(np.maximum(lam[:, ::-1], 0.0)), V[:, :, ::-1].transpose(0, 2, 1)
+    hard = np.flatnonzero(~(lam[:, 0] > lam[:, -1] / GRAM_CONDITION_MAX ** 2))
+    if hard.size:
+        _, sv[hard], Vt[hard] = np.linalg.svd(Js[hard])
+    return sv, Vt
+
+
 def _equilibria_batch(mechs, Q0, uu, t, tol, max_iter, rank_tol) -> dict:
     """The points the vectorised Newton settles (by index); the others are left out."""
     P = np.array([mk.parameter_values for mk in mechs]).reshape(len(mechs), -1)
@@ -904,6 +920,7 @@ def equilibria_arrays(mech: Mechanism, P, Q0, uu, t: float, tol: float, max_iter
                             np.zeros((0, n)), np.zeros((0, 0, n)), np.zeros(0), np.zeros(0), uu, float(t), 0.0,
                             options)
     Z, U, Tt = np.zeros((B, n)), np.broadcast_to(uu, (B, uu.size)), np.full((B, 1), t)
+
     def terms(Q, L):
         return first_order_terms_batch(mech, Q, Z, U, P, Tt, L)
 
@@ -911,8 +928,8 @@ def equilibria_arrays(mech: Mechanism, P, Q0, uu, t: float, tol: float, max_iter
     alive = np.all(np.isfinite(T0["f"]), axis=1) & np.all(np.isfinite(T0["Phi"]), axis=1) \
         & np.all(np.isfinite(T0["f_q"]), axis=(1, 2)) & np.all(np.isfinite(T0["Phi_q"]), axis=(1, 2))
     G0 = np.where(alive[:, None, None], T0["Phi_q"], 0.0)
-    sv0 = np.linalg.svd(G0, compute_uv=False)
-    alive &= sv0[:, -1] > REDUNDANT_TOL * sv0[:, 0]  # every constraint independent (no redundant rows)
+    lo, hi = sigma_bounds(G0)
+    alive &= lo > REDUNDANT_TOL * hi  # every constraint certainly independent (no redundant rows)
     if not np.any(alive):
         return none
 
@@ -934,7 +951,7 @@ def equilibria_arrays(mech: Mechanism, P, Q0, uu, t: float, tol: float, max_iter
     scale = np.concatenate([filled(fscale), filled(cscale)], axis=1)
     X = np.concatenate([Q0, L0], axis=1)
 
-    def residual(X):
+    def residual(X):  # and the terms it came from
         T = terms(X[:, :n], X[:, n:])
         G = T["Phi_q"]
         res = np.concatenate([T["f"] - np.einsum("bmn,bm->bn", G, X[:, n:]), T["Phi"]], axis=1)
@@ -942,9 +959,9 @@ def equilibria_arrays(mech: Mechanism, P, Q0, uu, t: float, tol: float, max_iter
         J[:, :n, :n] = T["f_q"] - T["H"]
         J[:, :n, n:] = -G.transpose(0, 2, 1)
         J[:, n:, :n] = G
-        return res, J
+        return res, J, T
 
-    res, J = residual(X)
+    res, J, T = residual(X)
     iterations = np.zeros(B, int)
     converged = alive & np.all(np.abs(res) <= tol * scale, axis=1)
     for _ in range(min(BATCH_NEWTON_STEPS, max_iter)):
@@ -959,7 +976,7 @@ def equilibria_arrays(mech: Mechanism, P, Q0, uu, t: float, tol: float, max_iter
             break
         X[a] += step
         iterations[a] += 1
-        res, J = residual(X)
+        res, J, T = residual(X)
         ok = np.all(np.isfinite(res), axis=1)
         alive &= ok | ~active
         converged = alive & np.all(np.abs(res) <= tol * scale, axis=1)
@@ -973,14 +990,14 @@ def equilibria_arrays(mech: Mechanism, P, Q0, uu, t: float, tol: float, max_iter
         return none
     Xp = X.copy()
     Xp[good] = polished
-    res_p, J_p = residual(Xp)
+    res_p, J_p, T_p = residual(Xp)
     better = np.all(np.isfinite(res_p), axis=1) & (np.max(np.abs(res_p) / scale, axis=1)
                                                     <= np.max(np.abs(res) / scale, axis=1))
     use = np.zeros(B, bool)
     use[good] = better[good]
     X[use], res[use], J[use] = Xp[use], res_p[use], J_p[use]
     Q = X[:, :n]
-    T = terms(Q, np.zeros((B, m)))
+    T = {key: np.where(use.reshape(-1, *([1] * (T[key].ndim - 1))), T_p[key], T[key]) for key in ("f", "Phi", "Phi_q")}
     lam = np.zeros((B, m))
     lam[good] = min_norm(T["Phi_q"][good], T["f"][good])
     unbalanced = np.max(np.abs(T["f"] - np.einsum("bmn,bm->bn", T["Phi_q"], lam)), axis=1)
@@ -988,17 +1005,17 @@ def equilibria_arrays(mech: Mechanism, P, Q0, uu, t: float, tol: float, max_iter
     # the correction and the least determined displacements, from the equilibrated Newton matrix
     r, c = equilibrate(J[good])  # each matrix's, the stack at once
     Js = r[:, :, None] * J[good] * c[:, None, :]
-    _, sv, Vt = np.linalg.svd(Js)
+    sv, Vt = _right_singular(Js)
     regular = (sv[:, -1] > 0) & (sv[:, -1] > np.finfo(float).eps * sv[:, 0])  # cond ≤ 1/eps, as LU is kept
     correction = np.linalg.solve(np.where(regular[:, None, None], J[good], np.eye(n + m)),
                                  -res[good][..., None])[..., 0][:, :n]
     floor = UNCERTAINTY_ULPS * np.finfo(float).eps * np.einsum("bij,bj->bi", np.abs(J[good]), np.abs(X[good]))
     width = np.linalg.norm(r * (np.abs(res[good]) + floor), axis=1)
-    gsv = np.linalg.svd(T["Phi_q"][good], compute_uv=False)
-    ranks = np.sum(gsv > rank_tol * gsv[:, :1], axis=1)  # constraint_rank's decision, from the same SVD
-    # a singular Newton matrix, or a singular configuration (its multipliers are the minimum-norm ones of
-    # gelsd's rank decision): the single-point way's to make
-    kept = regular & (ranks == m)
+    lo, hi = sigma_bounds(T["Phi_q"][good])
+    full = lo > (1 + 1e-6) * rank_tol * hi  # constraint_rank's decision (σ_min > rank_tol σ_max), certain
+    # a singular Newton matrix, or a possibly singular configuration (its multipliers are the minimum-norm
+    # ones of gelsd's rank decision): the single-point way's to make
+    kept = regular & full
     seconds = (time.perf_counter() - start) / max(int(np.sum(kept)), 1)  # each point's share
     keep = np.flatnonzero(kept)
     idx = good[keep]

@@ -25,7 +25,7 @@ from threadpoolctl import ThreadpoolController
 from .errors import ConvergenceError, FallbackWarning
 
 __all__ = ["DENSE_MAX", "THREAD_MIN", "use_dense", "to_matrix", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
-           "first_order_pencil", "block", "pivoted_qr", "qr_square", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
+           "first_order_pencil", "block", "pivoted_qr", "qr_square", "sigma_bounds", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
            "Factorization", "factorize", "sparse_pivots", "SparsePivotError"]
 
 #: Largest matrix dimension solved with dense LAPACK rather than SuperLU.
@@ -96,6 +96,15 @@ def qr_square(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if info < 0:
         raise ValueError(f"LAPACK dorgqr: argument {-info} was illegal")
     return q, np.abs(np.diag(qr))
+
+
+def sigma_bounds(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds [lo, hi] on the extreme singular values σ_min, σ_max of each matrix of a stack G (B × m × n,
+    m ≤ n), from the eigenvalues of the Gram matrices G Gᵀ (a third of an SVD's time): their rounding,
+    forming and solving, is below 4(n + m) eps λ_max."""
+    lam = np.linalg.eigvalsh(G @ G.transpose(0, 2, 1))
+    err = 4 * (G.shape[1] + G.shape[2]) * np.finfo(float).eps * np.maximum(lam[:, -1], 0.0)
+    return np.sqrt(np.maximum(lam[:, 0] - err, 0.0)), np.sqrt(np.maximum(lam[:, -1], 0.0) + err)
 
 
 def to_matrix(A, dense: bool):

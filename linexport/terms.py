@@ -42,6 +42,8 @@ __all__ = [
     "first_order_directions_batch",
     "BATCH_WIDTH",
     "BATCH_WIDTH_LARGE",
+    "eigen_gradients_batch",
+    "phi_q_directions_batch",
     "mass_acceleration_jacobian",
     "output_terms",
     "penalty_first_order_terms",
@@ -751,31 +753,63 @@ def eigen_gradients(mech: Mechanism, q, qd, u, t, lam, pairs: dict, weights=None
     (Eq. 18).  Returns (E × n) complex: row e dotted with a displacement dq is the form's first-order
     change along it."""
     E = next(uu.shape[1] for plist in pairs.values() for uu, _ in plist)
-    P = 2 * E
+    fun = _gradient_function(mech, penalty, 2 * E)
+    mats = _gradient_weights(fun, {name: [(np.asarray(uu)[None], np.asarray(vv)[None]) for uu, vv in plist]
+                                   for name, plist in pairs.items()}, E)
+    g = np.zeros((3, mech.m)) if weights is None else np.asarray(weights, dtype=float).reshape(3, mech.m)
+    (grad,) = fun.dense(q, qd, u, mech.parameter_values, t, lam, *g, *(w[0] for w in mats))
+    return grad[0::2] + 1j * grad[1::2]
+
+
+def _gradient_function(mech: Mechanism, penalty: bool, P: int) -> Evaluator:
+    """The cached Evaluator of :func:`_build_eigen_gradient` with each weight's structural entries
+    (``patterns``: rows, columns of the first of its P blocks, column-major)."""
     key = ("eigen_gradient", penalty, P)
     functions = mech.graph.functions
     if key not in functions:
         fun = Evaluator(_build_eigen_gradient(penalty, P)(mech.graph))
         fun.patterns = []
-        for j in range(4):  # each matrix's structural entries (the first of the P blocks), column-major
+        for j in range(4):
             spj = fun.fun.sparsity_in(9 + j)
             width = spj.size2() // P
             rows, cols = _pattern(spj)
             first = cols < width
             fun.patterns.append((rows[first], cols[first]))
         functions[key] = fun
-    fun = functions[key]
-    m = mech.m
+    return functions[key]
+
+
+def _gradient_weights(fun: Evaluator, pairs: dict, E: int) -> list[np.ndarray]:
+    """The weight inputs (B × P·nnz each) of :func:`_gradient_function` for stacked ``pairs`` (u: B × rows × E,
+    v: B × n × E): Σ u vᵀ at the structural entries, the P blocks eigenvalue e's real part, then imaginary."""
+    B = next(uu.shape[0] for plist in pairs.values() for uu, _ in plist)
     mats = []
     for name, (rows, cols) in zip(("K", "C", "M", "Phi_q"), fun.patterns):
-        Z = np.zeros((rows.size, E), complex)  # Σ u vᵀ at the structural entries only
+        Z = np.zeros((B, rows.size, E), complex)
         for uu, vv in pairs.get(name, ()):
-            Z += np.asarray(uu, complex)[rows] * np.asarray(vv, complex)[cols]
-        # the P blocks in turn: eigenvalue e's real part, then its imaginary part
-        mats.append(np.stack([Z.real, Z.imag], axis=2).reshape(rows.size, P).T.reshape(-1))
-    g = np.zeros((3, m)) if weights is None else np.asarray(weights, dtype=float).reshape(3, m)
-    (grad,) = fun.dense(q, qd, u, mech.parameter_values, t, lam, *g, *mats)
-    return grad[0::2] + 1j * grad[1::2]
+            Z += np.asarray(uu, complex)[:, rows] * np.asarray(vv, complex)[:, cols]
+        mats.append(np.stack([Z.real, Z.imag], axis=3).reshape(B, rows.size, 2 * E).transpose(0, 2, 1).reshape(B, -1))
+    return mats
+
+
+def eigen_gradients_batch(mech: Mechanism, Q, QD, U, P, T, LAM, pairs: dict) -> np.ndarray:
+    """:func:`eigen_gradients` (without the penalty) at B points at once, by one mapped reverse-mode function
+    per :func:`_chunks` call: ``pairs`` as there with a leading point axis (u: B × rows × E, v: B × n × E);
+    returns B × E × n complex."""
+    E = next(uu.shape[2] for plist in pairs.values() for uu, _ in plist)
+    fun = _gradient_function(mech, False, 2 * E)
+    args = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, U, P, T, LAM)]
+    B, n = args[0].shape[0], mech.n
+    args.append(np.zeros((B, 3 * mech.m)))
+    mats = _gradient_weights(fun, pairs, E)
+    out = np.zeros((B, 2 * E, n))
+    for a, b, w in _chunks(B):
+        mapped = _mapped(mech, ("eigen_gradient", False, 2 * E), fun.fun, w)
+        xs = [_padded(x.reshape(B, -1), a, b, w) for x in args[:6]]
+        g = _padded(args[6], a, b, w).reshape(w, 3, mech.m).transpose(1, 0, 2)
+        (grad,) = mapped.dense(*xs, *(g[i] for i in range(3)), *(_padded(x, a, b, w) for x in mats))
+        out[a:b] = grad.reshape(2 * E, w, n).transpose(1, 0, 2)[:b - a]
+    return out[:, 0::2] + 1j * out[:, 1::2]
 
 
 def _build_phi_q_forward(graph) -> ca.Function:
@@ -800,4 +834,26 @@ def phi_q_directions(mech: Mechanism, q, t, directions) -> np.ndarray:
         seed[:chunk.shape[0]] = chunk
         (res,) = fun.dense(q, mech.parameter_values, t, seed)
         out[start:start + chunk.shape[0]] = res.reshape(m, DIRECTIONS_PER_CALL, n).transpose(1, 0, 2)[:chunk.shape[0]]
+    return out
+
+
+def phi_q_directions_batch(mech: Mechanism, Q, P, T, D) -> np.ndarray:
+    """:func:`phi_q_directions` at B points at once (Q: B × n, P parameter values, T times, D: B × J × n), by
+    one mapped forward-mode function per :func:`_chunks` call: B × J × m × n."""
+    fun = _cached(mech, ("phi_q_forward",), _build_phi_q_forward)
+    args = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, P, T)]
+    B, J, n = D.shape
+    m = mech.m
+    out = np.zeros((B, J, m, n))
+    for a, b, w in _chunks(B):
+        mapped = _mapped(mech, ("phi_q_forward",), fun.fun, w)
+        xs = [_padded(x.reshape(B, -1), a, b, w) for x in args]
+        Dp = _padded(D, a, b, w)
+        for start in range(0, J, DIRECTIONS_PER_CALL):
+            chunk = Dp[:, start:start + DIRECTIONS_PER_CALL]
+            seed = np.zeros((w, DIRECTIONS_PER_CALL, n))
+            seed[:, :chunk.shape[1]] = chunk
+            (res,) = mapped.dense(*xs, seed)
+            out[a:b, start:start + chunk.shape[1]] = \
+                res.reshape(m, w, DIRECTIONS_PER_CALL, n).transpose(1, 2, 0, 3)[:b - a, :chunk.shape[1]]
     return out

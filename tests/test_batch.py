@@ -51,6 +51,24 @@ def test_batch_matches_the_closed_form_and_the_single_point_path(N, c):
         np.testing.assert_allclose(b.K, single.K, rtol=1e-12, atol=1e-12 * np.abs(single.K).max())
 
 
+@pytest.mark.parametrize("N", [1, 5])
+def test_the_batch_propagation_by_reverse_mode_equals_the_forward_mode_one(N, monkeypatch):
+    """The bound's propagated part by the eigenvalues' reverse-mode gradients (MCS.eigenvalue_gradient's
+    weights, stacked) and by every term's forward-mode change: the same first-order change, two exact
+    derivatives, so equal to rounding (1e-9 of the bound)."""
+    from linexport.linearize import batch as batch_module
+
+    mechs, ops = branch(fourbar.build(N=N, c=1.0), STIFFNESS[:8])
+    J = batch_module._directions(ops, mechs[0].n)[1].shape[1]  # displacements per point
+    assert batch_module._reverse_mode(mechs[0], 2, J)  # the default here: 4 real parts, more displacements
+    reverse = lx.linearize_batch(mechs, ops)
+    monkeypatch.setattr(batch_module, "_reverse_mode", lambda mech, eigenvalues, directions: False)
+    forward = lx.linearize_batch(mechs, ops)
+    for a, b in zip(reverse, forward):
+        assert a.times["batched"] == b.times["batched"] == 1.0
+        np.testing.assert_allclose(a.eigenvalue_bounds, b.eigenvalue_bounds, rtol=1e-9)
+
+
 def test_batch_vectors_and_results_are_complete_linearizations():
     mechs, ops = branch(fourbar.build(N=2, c=0.5), STIFFNESS[:5])
     lin = lx.linearize_batch(mechs, ops, vectors=True)[2]

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from linexport.linearize.partition import (PIVOT_THRESHOLD, partition, partition_stack,
-                                           rank_may_change, rank_may_change_stack, sigma_bounds)
+                                           rank_may_change, rank_may_change_stack)
+from linexport.matrices import sigma_bounds
 
 
 def single(G):

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
 
+import casadi as ca
 import numpy as np
 
 from ..eigen import BOUND_ULPS, EIGH_SPREAD_MAX, SYMMETRY_TOL, Spectrum, sort_order
@@ -46,10 +47,11 @@ from ..equilibrium import OperatingPoint
 from ..errors import AccuracyWarning, LinexportError, MethodError, note
 from ..matrices import use_dense
 from ..model import Mechanism
-from ..terms import first_order_directions_batch, first_order_terms_batch
+from ..terms import (eigen_gradients_batch, first_order_directions_batch, first_order_terms_batch,
+                     phi_q_directions_batch)
 from .bounds import PROPAGATION_SAFETY
 from .method import MethodTerms, get_method
-from .partition import partition, partition_stack, rank_may_change, rank_may_change_stack, sigma_bounds
+from .partition import partition, partition_stack, rank_may_change, rank_may_change_stack
 from .result import Linearization
 
 __all__ = ["linearize_batch", "mcs_arrays", "MCSStack", "error_directions", "stack_directions",
@@ -221,10 +223,12 @@ def mcs_arrays(opts, mech: Mechanism, args, first: np.ndarray, D: np.ndarray, bo
     if user is not None and len(user) != len(opts.independent):  # an unknown name: the single-point way
         dep, decided = np.full((B, m), -1), np.zeros(B, bool)     # says so
         undecided = np.zeros(0, int)
+        sigma = (np.zeros(B), np.full(B, np.inf))
     else:
         parts = partition_stack(G, user, opts.rank_tol)
         dep, decided = parts.dependent.copy(), parts.decided.copy()
         undecided = np.flatnonzero(~decided)
+        sigma = (parts.sigma_min, parts.sigma_max)
     for i in undecided:  # each point's structure as the single path chooses it, where the stack is unsure
         try:
             part = partition(G[i], mech.coordinates, opts.independent, opts.on_singular, opts.rank_tol)
@@ -242,6 +246,7 @@ def mcs_arrays(opts, mech: Mechanism, args, first: np.ndarray, D: np.ndarray, bo
                         np.zeros((0, 2 * k, 2 * k), complex), None, np.zeros(0, str), np.zeros(0), {})
     T = {key: x[idx] for key, x in T.items()}
     args = tuple(a[idx] for a in args)
+    sigma = (sigma[0][idx], sigma[1][idx])
     first, D, dep = first[idx], D[idx], dep[idx]
     Bk = idx.size
     rows = np.arange(Bk)[:, None]
@@ -283,7 +288,7 @@ def mcs_arrays(opts, mech: Mechanism, args, first: np.ndarray, D: np.ndarray, bo
         mags = (absRt @ np.abs(Mq) @ absR, absRt @ np.abs(Cq) @ absR,
                 absRt @ (np.abs(T["H"]) + np.abs(T["f_q"])) @ absR)
         errs = _solver_bounds(K, C, M, mags, s, V, W)
-        prop, structure = _propagated(mech, args, first, D, opts, T, G, Gd, R, dep, s, V, W, M)
+        prop, structure = _propagated(mech, args, first, D, opts, T, G, sigma, Gd, R, dep, s, V, W, M)
         keep &= structure
         errs = errs + PROPAGATION_SAFETY * prop
     t_bounds = time.perf_counter() - t2
@@ -379,49 +384,82 @@ def _solver_bounds(K, C, M, mags, s, V, W) -> np.ndarray:
         return np.where(denom > 0, (residual + rounding) / denom, np.inf)
 
 
-def _propagated(mech, args, first, D, opts, T, G, Gd, R, dep, s, V, W, M):
+def _reverse_mode(mech: Mechanism, eigenvalues: int, directions: int) -> bool:
+    """Whether the bounds' changes come by reverse mode: as the single-point path decides
+    (:func:`~.bounds._derivative_changes`), fewer real parts than displacements on an SX graph."""
+    return 2 * eigenvalues < directions and isinstance(mech.graph.q, ca.SX)
+
+
+def _propagated(mech, args, first, D, opts, T, G, sigma, Gd, R, dep, s, V, W, M):
     """The first-order change of each point's eigenvalues under its possible error (:mod:`.bounds`), and
-    which points kept their structure within it (the others go the single-point way)."""
+    which points kept their structure within it (the others go the single-point way).
+
+    As the single-point path (:func:`~.bounds._derivative_changes`): where the eigenvalues' real parts are
+    fewer than the displacements, on an SX graph, by reverse mode (the gradient of each eigenvalue's
+    numerator, :meth:`.mcs.MCS.eigenvalue_gradient`'s weights, stacked), the structure tests on δΦ_q
+    alone; else by the forward-mode changes of every term (along the unit vectors where the displacements
+    outnumber the coordinates: the map is linear)."""
     B, n, k = R.shape
     count = np.sum(np.any(D != 0, axis=2), axis=1)
     J = D.shape[1]
     structure = np.ones(B, bool)
     if J == 0:
         return np.zeros(s.shape), structure
-    if J > n:  # more directions than coordinates: along the n unit vectors, combined (the map is linear)
+    reverse = _reverse_mode(mech, s.shape[1], J)
+    if reverse:
+        dG = phi_q_directions_batch(mech, args[0], args[3], args[4], D)
+    elif J > n:
         unit = first_order_directions_batch(mech, *args, np.broadcast_to(np.eye(n), (B, n, n)))
-        dT = {name: (D @ x.reshape(B, n, -1)).reshape(B, J, *x.shape[2:]) for name, x in unit.items()}
+        dT = {name: np.einsum("bjn,bnx->bjx", D, x.reshape(B, n, -1)).reshape(B, J, *x.shape[2:])
+              for name, x in unit.items()}
+        dG = dT["Phi_q"]
     else:
         dT = first_order_directions_batch(mech, *args, D)
-    dG = dT["Phi_q"]  # (B, J, m, n)
+        dG = dT["Phi_q"]  # (B, J, m, n)
     # the rank decision, as the single-point path judges it (MCS.term_derivatives): certain from the
     # singular values where they tell, else by its own pivoted QR
     delta = PROPAGATION_SAFETY * np.sqrt(np.sum(np.square(dG), axis=(1, 2, 3)))
-    may = rank_may_change_stack(*sigma_bounds(G), delta, opts.rank_tol)
+    may = rank_may_change_stack(*sigma, delta, opts.rank_tol)  # (G's singular value bounds)
     for i in np.flatnonzero(np.isnan(may)):
         may[i] = rank_may_change(G[i], dG[i, :count[i]], opts.rank_tol, PROPAGATION_SAFETY)
     structure &= may == 0.0
     inv = np.linalg.inv(Gd)
-    rows = np.arange(B)[:, None]
-    dR = np.zeros((B, J, n, k))
-    dR[rows, :, dep] = -np.einsum("bmr,bjrn,bnk->bmjk", inv, dG, R, optimize=True)
     # the partition's test as the single-point path makes it: ‖Φ_d⁻¹‖_F ‖δΦ_q‖_F bounds ‖Φ_d⁻¹δΦ_d‖_F
     move = np.linalg.norm(inv, axis=(1, 2)) * np.sqrt(np.sum(np.square(dG), axis=(1, 2, 3)))
     structure &= PROPAGATION_SAFETY * move < 0.5
     X = {"M": T["M"], "C": -T["f_qd"], "K": T["H"] - T["f_q"]}
-    dX = {"M": dT["M"], "C": -dT["f_qd"], "K": dT["H"] - dT["f_q"]}
     v1, v2 = V[:, :k], V[:, k:]
     w2 = np.conj(W[:, k:])
-    Rw = R @ w2
+    rows = np.arange(B)[:, None]
+    if reverse:  # N = −(aᵀδK b₁ + aᵀδC b₂ + aᵀδM c) + Σ ξᵀ δΦ_r (·): MCS.eigenvalue_gradient's pairs
+        a, b1, b2 = R @ w2, R @ v1, R @ v2
+        c = b2 * s[:, None, :]
+        Kf, Cf, Mf = X["K"], X["C"], X["M"]
 
-    def change(name, v):  # wᵀ δ(RᵀXR) v per direction: (δR w)ᵀ X R v + (R w)ᵀ δX R v + (R w)ᵀ X δR v
-        Xn, dXn = X[name], dX[name]
-        Rv = R @ v
-        return (np.einsum("bjnk,bka,bna->bja", dR, w2, Xn @ Rv, optimize=True)
-                + np.einsum("bna,bjnm,bma->bja", Rw, dXn, Rv, optimize=True)
-                + np.einsum("bna,bjnk,bka->bja", Xn.transpose(0, 2, 1) @ Rw, dR, v, optimize=True))
+        def xi(y):  # Φ_d⁻ᵀ y_d (every row retained)
+            return np.einsum("brm,bre->bme", inv, y[rows, dep])
 
-    ds = -(change("K", v1) + change("C", v2) + s[:, None, :] * change("M", v2))  # (B, J, 2k)
+        Kt, Ct, Mt = Kf.transpose(0, 2, 1), Cf.transpose(0, 2, 1), Mf.transpose(0, 2, 1)
+        pairs = {"K": [(-a, b1)], "C": [(-a, b2)], "M": [(-a, c)],
+                 "Phi_q": [(xi(Kf @ b1 + Cf @ b2 + Mf @ c), a), (xi(Kt @ a), b1), (xi(Ct @ a), b2),
+                           (xi(Mt @ a), c)]}
+        grad = eigen_gradients_batch(mech, *args, pairs)  # (B, 2k, n)
+        ds = np.einsum("ben,bjn->bje", grad, D)
+    else:
+        dX = {"M": dT["M"], "C": -dT["f_qd"], "K": dT["H"] - dT["f_q"]}
+        dR = np.zeros((B, J, n, k))
+        dR[rows, :, dep] = -np.einsum("bmr,bjrk->bmjk", inv, np.einsum("bjrn,bnk->bjrk", dG, R))
+
+        def reduced(name):  # δ(RᵀXR) per direction, real (B × J × k × k): δRᵀ X R + Rᵀ δX R + Rᵀ X δR
+            Xn, dXn = X[name], dX[name]
+            return (np.einsum("bjnk,bnl->bjkl", dR, Xn @ R)
+                    + np.einsum("bnk,bjnl->bjkl", R, np.einsum("bjnm,bml->bjnl", dXn, R))
+                    + np.einsum("bnk,bjnl->bjkl", Xn.transpose(0, 2, 1) @ R, dR))
+
+        def form(dA, v):  # wᵀ δA v per direction and eigenvalue (B × J × 2k)
+            return np.einsum("bka,bjka->bja", w2, np.einsum("bjkl,bla->bjka", dA, v))
+
+        ds = -(form(reduced("K"), v1) + form(reduced("C"), v2) + s[:, None, :] * form(reduced("M"), v2))
     EV = np.concatenate([v1, M @ v2], axis=1)
     denom = np.abs(np.sum(np.conj(W) * EV, axis=1))[:, None, :]
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -32,11 +32,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import MethodError, SingularConfigurationError
-from ..matrices import (SparsePivotError, factorize, one_blas_thread, pivoted_qr, qr_square, sparse_pivots, to_csc,
+from ..matrices import (SparsePivotError, factorize, one_blas_thread, pivoted_qr, qr_square, sigma_bounds,
+                        sparse_pivots, to_csc,
                         to_dense, use_dense)
 
 __all__ = ["rank_may_change", "rank_may_change_stack", "Partition", "StackPartition", "independent_rows", "partition",
-           "partition_stack", "sigma_bounds"]
+           "partition_stack"]
 
 
 @dataclass(frozen=True)
@@ -278,15 +279,6 @@ def partition(
 DECISION_MARGIN = 1e-8
 
 
-def sigma_bounds(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds [lo, hi] on the extreme singular values σ_min, σ_max of each matrix of a stack G (B × m × n,
-    m ≤ n), from the eigenvalues of the Gram matrices G Gᵀ (a third of an SVD's time): their rounding,
-    forming and solving, is below 4(n + m) eps λ_max."""
-    lam = np.linalg.eigvalsh(G @ G.transpose(0, 2, 1))
-    err = 4 * (G.shape[1] + G.shape[2]) * np.finfo(float).eps * np.maximum(lam[:, -1], 0.0)
-    return np.sqrt(np.maximum(lam[:, 0] - err, 0.0)), np.sqrt(np.maximum(lam[:, -1], 0.0) + err)
-
-
 def _near(x, threshold, floor) -> np.ndarray:
     """Whether x is within :data:`DECISION_MARGIN` (relative) or ``floor`` (absolute) of ``threshold``."""
     return np.abs(x - threshold) <= DECISION_MARGIN * np.maximum(np.abs(x), np.abs(threshold)) + floor
@@ -367,7 +359,8 @@ def partition_stack(phi_q: np.ndarray, independent: tuple[int, ...] | None, rank
 
 def rank_may_change_stack(lo: np.ndarray, hi: np.ndarray, delta: np.ndarray, rank_tol: float) -> np.ndarray:
     """:func:`rank_may_change` of a stack of full-rank Φ_q from bounds on their extreme singular values
-    (:func:`sigma_bounds`: ``lo`` ≤ σ_min, ``hi`` ≥ σ_max) and ``delta`` (B: ``safety`` times the Frobenius norm of the changes): 0.0 where certainly no
+    (:func:`~linexport.matrices.sigma_bounds`: ``lo`` ≤ σ_min, ``hi`` ≥ σ_max) and ``delta`` (B: ``safety``
+    times the Frobenius norm of the changes): 0.0 where certainly no
     pivot of Φ_qᵀ's pivoted QR comes within delta of ``rank_tol`` times the first (the pivots lie in
     [σ_min, σ_max]), NaN where only the pivots can tell (the caller asks :func:`rank_may_change`)."""
     gap = lo - rank_tol * hi  # the nearest any pivot can be to the threshold
