@@ -498,6 +498,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="only the sweep throughput: 10,000-point four-bar sweeps (N = 1 with error bounds, N = 5 "
                          "without; 3,000 points of N = 5 with them) and a 200-point pendulum sweep, serially, in "
                          "2 processes and on a local Dask cluster (several minutes)")
+    bp.add_argument("--map", action="store_true",
+                    help="only the stability map: 1,000 x 1,000 (k, c) points of the four-bar N = 1 with error "
+                         "bounds on a local Dask cluster of 2 workers (about 2 minutes; --plot DIR writes it)")
     return ap
 
 
@@ -572,6 +575,14 @@ def _run(args) -> int:
         elif args.command == "bench":
             from .bench import bench, format_bench
 
+            if args.map:
+                from .study.throughput import format_map, measure_map
+
+                if args.plot:
+                    check_writable("--plot", args.plot, True)
+                res = measure_map(plot=args.plot, progress=terminal() and not args.json)
+                print(json.dumps(res, indent=1)) if args.json else print(format_map(res))
+                return 0
             if args.sweeps:
                 from .study.throughput import format_throughput, measure
 

@@ -24,10 +24,11 @@ import numpy as np
 from ..equilibrium import equilibria_arrays, static_equilibrium
 from ..errors import LinexportError, LinexportWarning
 from ..linearize import get_method, linearize
-from ..linearize.batch import error_directions, mcs_arrays, stack_directions
+from ..linearize.batch import error_directions, mcs_arrays
 from ..matrices import to_dense, use_dense
 from ..model import Mechanism
 from .continuation import extrapolate, jumped, jumped_stack, predict, predict_stack
+from .records import Records, objects
 
 __all__ = ["BLOCK_MIN", "BLOCK_MAX", "batchable", "solve_chunk"]
 
@@ -64,8 +65,8 @@ def _parameter_rows(mech: Mechanism, names, chunk: np.ndarray) -> tuple[np.ndarr
     return P, errors
 
 
-def solve_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s) -> list[dict]:
-    """The chunk's points (rows of parameter values ``chunk``), each a sweep record (the module's
+def solve_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s) -> Records:
+    """The chunk's points (rows of parameter values ``chunk``) as :class:`~.records.Records` (the module's
     description), continued from ``start_guess``."""
     B, n = len(chunk), mech.n
     P, errors = _parameter_rows(mech, names, chunk)
@@ -169,38 +170,33 @@ def _errors(source: dict, good: list, n: int, m: int):
     return LAM, first, D[:, :used]
 
 
-def _linearized(mech, chunk, names, P, Q, source, how, t_eq, errors, s) -> list[dict]:
-    """The records of the chunk's solved points, linearized together where :func:`mcs_arrays` takes them."""
+def _linearized(mech, chunk, names, P, Q, source, how, t_eq, errors, s) -> Records:
+    """The chunk's records, its solved points linearized together where :func:`mcs_arrays` takes them."""
     B, n, m = len(chunk), mech.n, mech.m
     meth = get_method(s.method)
     opts = meth.options(**dict(s.options))
-    out = [{"values": dict(zip(names, row)), "error": errors[j], "q": None, "continuation": how[j]}
-           for j, row in enumerate(chunk)]
+    eigs, bnds, shapes, states, notes = [None] * B, [None] * B, [None] * B, [None] * B, [None] * B
+    t_lin = np.full(B, np.nan)
     good = [j for j in range(B) if errors[j] is None]
-    if not good:
-        return out
-    g = np.array(good)
-    LAM, first, D = _errors(source, good, n, m)
-    args = (Q[g], np.zeros((g.size, n)), np.zeros((g.size, mech.n_inputs)), P[g], np.zeros((g.size, 1)), LAM)
-    t0 = time.perf_counter()
-    st = mcs_arrays(opts, mech, args, first, D, s.bounds)
-    t_lin = (time.perf_counter() - t0) / max(st.index.size, 1)
-    k = st.R.shape[2]
-    shapes = st.R @ st.V[:, :k]  # the mode shapes in q
-    if st.bounds is not None:
-        worst = np.max(st.bounds / np.maximum(np.abs(st.s), 1e-300), axis=1, initial=0.0)
-    states: dict = {}
-    for r, row in enumerate(st.index):
-        j = good[row]
-        key = tuple(st.independent[r])
-        if key not in states:
-            states[key] = tuple(mech.coordinates[c] for c in key)
-        bounds = np.full(st.s.shape[1], np.nan) if st.bounds is None else st.bounds[r]
-        note = "accuracy" if st.bounds is not None and worst[r] > BOUND_WARN else None
-        out[j].update(q=Q[j], eigenvalues=st.s[r], bounds=bounds, states=states[key], shapes=shapes[r],
-                      t_eq=t_eq[j], t_lin=t_lin, notes=note,
-                      coords={c: float(Q[j, mech.index(c)]) for c in s.coordinates})
-    done = set(int(good[row]) for row in st.index)
+    done: set = set()
+    if good:
+        g = np.array(good)
+        LAM, first, D = _errors(source, good, n, m)
+        args = (Q[g], np.zeros((g.size, n)), np.zeros((g.size, mech.n_inputs)), P[g], np.zeros((g.size, 1)), LAM)
+        t0 = time.perf_counter()
+        st = mcs_arrays(opts, mech, args, first, D, s.bounds)
+        share = (time.perf_counter() - t0) / max(st.index.size, 1)
+        k = st.R.shape[2]
+        modes = (st.R @ st.V[:, :k]).transpose(0, 2, 1)  # each eigenvalue's mode shape in q, as rows
+        bounds = np.full(st.s.shape, np.nan) if st.bounds is None else st.bounds
+        worst = np.max(bounds / np.maximum(np.abs(st.s), 1e-300), axis=1, initial=0.0)
+        keys, which = np.unique(st.independent, axis=0, return_inverse=True)
+        names_of = [tuple(mech.coordinates[c] for c in key) for key in keys]
+        for r, j in enumerate(g[st.index]):
+            eigs[j], bnds[j], shapes[j] = st.s[r], bounds[r], modes[r]
+            states[j], t_lin[j] = names_of[which.reshape(-1)[r]], share
+            notes[j] = "accuracy" if worst[r] > BOUND_WARN else None  # (NaN bounds: never)
+        done = set(g[st.index].tolist())
     for j in good:  # the rest the single-point way, with its notes
         if j in done:
             continue
@@ -211,15 +207,27 @@ def _linearized(mech, chunk, names, P, Q, source, how, t_eq, errors, s) -> list[
         try:
             lin = linearize(mk, op, s.method, eigs=s.eigs, vectors=True, bounds=s.bounds, **dict(s.options))
         except LinexportError as exc:
-            out[j]["error"] = f"{type(exc).__name__}: {exc}"
+            errors[j] = f"{type(exc).__name__}: {exc}"
             continue
         spec = lin.spectrum
         R = to_dense(lin.R)
-        s_phys = np.asarray(spec.physical)
-        bounds = np.full(s_phys.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
-        out[j].update(q=Q[j], eigenvalues=s_phys, bounds=bounds, states=tuple(lin.states),
-                      shapes=R @ spec.right[: R.shape[1]] if spec.right is not None else None, t_eq=t_eq[j],
-                      t_lin=time.perf_counter() - t0, notes=",".join(sorted({x.kind for x in lin.notes})) or None,
-                      coords={c: float(Q[j, mech.index(c)]) for c in s.coordinates})
-    return out
+        eigs[j] = np.asarray(spec.physical)
+        bnds[j] = np.full(eigs[j].size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
+        shapes[j] = (R @ spec.right[: R.shape[1]]).T if spec.right is not None else np.full((eigs[j].size, n), np.nan)
+        states[j], t_lin[j] = tuple(lin.states), time.perf_counter() - t0
+        notes[j] = ",".join(sorted({x.kind for x in lin.notes})) or None
+    ok = np.array([e is None for e in errors], bool)
+    cols = [mech.index(c) for c in s.coordinates]
+    counts = np.array([eigs[j].size if ok[j] else 0 for j in range(B)], int)
+    solved = np.flatnonzero(ok)
 
+    def cat(parts, empty):
+        return np.concatenate([parts[j] for j in solved]) if solved.size else empty
+
+    return Records(values=np.asarray(chunk, float).reshape(B, -1), error=objects(errors), continuation=objects(how),
+                   t_eq=np.where(ok, t_eq, np.nan), t_lin=np.where(ok, t_lin, np.nan),
+                   notes=objects(notes[j] if ok[j] else None for j in range(B)),
+                   states=objects(states[j] if ok[j] else None for j in range(B)),
+                   coords=np.where(ok[:, None], Q[:, cols], np.nan), counts=counts,
+                   eigenvalues=cat(eigs, np.zeros(0, complex)), bounds=cat(bnds, np.zeros(0)),
+                   shapes=cat(shapes, np.zeros((0, n), complex)))

@@ -70,8 +70,7 @@ def plot_stability_map(sweep, x: str, y: str, *, ax=None):
     worst = table.groupby("point").agg({x: "first", y: "first", "real": "max"})
     xs, ys = np.unique(worst[x]), np.unique(worst[y])
     Z = np.full((ys.size, xs.size), np.nan)
-    for _, row in worst.iterrows():
-        Z[np.searchsorted(ys, row[y]), np.searchsorted(xs, row[x])] = row["real"]
+    Z[np.searchsorted(ys, worst[y].to_numpy()), np.searchsorted(xs, worst[x].to_numpy())] = worst["real"].to_numpy()
     fig, ax = plt.subplots(figsize=(6, 5)) if ax is None else (ax.figure, ax)
     lim = np.nanmax(np.abs(Z)) or 1.0
     mesh = ax.pcolormesh(xs, ys, Z, cmap="RdBu_r", vmin=-lim, vmax=lim, shading="auto")

@@ -34,6 +34,7 @@ from ..stability import KINDS, stability_kinds
 from .batched import batchable, solve_chunk
 from .continuation import jumped, predict
 from .grid import Grid
+from .records import Records
 from .sensitivity import sensitivity
 from .tracking import match_stack
 
@@ -164,7 +165,7 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
     return out
 
 
-def _chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings) -> list[dict]:
+def _chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings) -> Records:
     """A chunk of consecutive points, each continued from the last (secant predictor), on one BLAS thread;
     solved as arrays where the model allows (:func:`.batched.solve_chunk`)."""
     if batchable(mech, s):
@@ -183,7 +184,7 @@ def _chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s: _Settings)
                 history.append((row, res["q"]))
             res["continuation"] = how
             results.append(res)
-    return results
+    return Records.from_points(results, mech.n, s.coordinates, s.sensitivities)
 
 
 # worker side: each process builds a model once and reuses its compiled functions; the lock keeps one
@@ -314,7 +315,7 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
             start_jumped.append(leapt)
     pieces = [(grid.values[i:i + chunk], seed) for i, seed in zip(starts, seeds)]
     bar = progress_bar(len(grid), f"sweep {mech.name}", terminal() if progress is None else bool(progress))
-    results: list[list[dict]] = [None] * len(pieces)
+    results: list = [None] * len(pieces)
     if executor == "serial":
         for j, (rows, seed) in enumerate(pieces):
             results[j] = _chunk(mech, rows, grid.names, seed, settings)
@@ -328,30 +329,29 @@ def sweep(mech: Mechanism, grid: Grid, method: str = "mcs", *, eigs="all", guess
         else:
             results = _run_dask(args, workers, scheduler, bar)
     bar.close()
-    for piece, leapt in zip(results, start_jumped):  # a chunk's start judged by the coarse pass
-        if leapt and piece and piece[0]["continuation"] == "start":
-            piece[0]["continuation"] = "jumped"
-    flat = [r for piece in results for r in piece]
-    table = _table(pd, flat, grid, method)
+    results = [piece.with_continuation(0, "jumped") if leapt and len(piece) and piece.continuation[0] == "start"
+               else piece for piece, leapt in zip(results, start_jumped)]  # a chunk's start judged by the coarse pass
+    records = Records.concat(results)
+    table = _table(pd, records, grid, method, settings.coordinates)
     return Sweep(table=table, grid=grid, executor=executor, chunks=len(pieces), seconds=time.perf_counter() - start,
-                 notes=_state_notes(flat, method))
+                 notes=_state_notes(records, method))
 
 
 #: At most this many runs of points with the same states are named in the note that they change.
 STATE_RUNS_SHOWN = 4
 
 
-def _state_notes(flat: list[dict], method: str) -> tuple[Note, ...]:
+def _state_notes(records: Records, method: str) -> tuple[Note, ...]:
     """A note if the linearizations' states differ between points (MCS chose its independent coordinates
     anew), naming the runs of consecutive points (in visiting order) that share them."""
     runs = []  # [states, first point, last point]
-    for i, res in enumerate(flat):
-        if res["error"] is not None:
+    for i, states in enumerate(records.states):
+        if states is None:
             continue
-        if runs and runs[-1][0] == res["states"]:
+        if runs and runs[-1][0] == states:
             runs[-1][2] = i
         else:
-            runs.append([res["states"], i, i])
+            runs.append([states, i, i])
     if len({states for states, _, _ in runs}) < 2:
         return ()
     shown = "; ".join(f"{', '.join(states)} at point{f's {a}-{b}' if b > a else f' {a}'}"
@@ -401,91 +401,92 @@ def _run_dask(args, workers, scheduler, bar):
             cluster.close()
 
 
-def _mode_ids(flat: list[dict]) -> dict[int, np.ndarray]:
-    """Each solved point's mode identities, continued from the last point with modes of the same count
-    (:func:`.tracking.match_stack` on all such pairs at once), new ones elsewhere."""
-    pairs, prev = [], None
-    for i, res in enumerate(flat):
-        if res["error"] is not None:
-            continue
-        if prev is not None and flat[prev]["eigenvalues"].size == res["eigenvalues"].size \
-                and res["shapes"] is not None and flat[prev]["shapes"] is not None \
-                and flat[prev]["shapes"].shape == res["shapes"].shape:
-            pairs.append((prev, i))
-        prev = i
-    perms: dict[int, np.ndarray] = {}
-    groups: dict[tuple, list] = {}
-    for a, b in pairs:
-        groups.setdefault(flat[b]["shapes"].shape, []).append((a, b))
-    for members in groups.values():
-        found = match_stack(np.array([flat[a]["eigenvalues"] for a, _ in members]),
-                            np.array([flat[a]["shapes"] for a, _ in members]),
-                            np.array([flat[b]["eigenvalues"] for _, b in members]),
-                            np.array([flat[b]["shapes"] for _, b in members]))
-        perms.update({b: p for (_, b), p in zip(members, found)})
-    ids, next_id, last = {}, 0, None
-    for i, res in enumerate(flat):
-        if res["error"] is not None:
-            continue
-        size = res["eigenvalues"].size
-        if i in perms:
-            ids[i] = np.empty(size, dtype=int)
-            ids[i][perms[i]] = ids[last]
-        else:
-            ids[i] = np.arange(next_id, next_id + size)
-            next_id += size
-        last = i
+def _mode_ids(rec: Records) -> np.ndarray:
+    """Each eigenvalue's mode identity (E,), continued from the last solved point with as many modes (both
+    with shapes: :func:`.tracking.match_stack` on all such pairs at once), new ones elsewhere.
+
+    Along a chain of tracked points the placement of the chain's first identities is the composition of the
+    matchings, σ_i = perm_i ∘ σ_(i−1), computed for all points at once by a segmented prefix scan (log₂ of
+    the chain length steps of composing every point's permutation with the one 2^s points back)."""
+    solved = np.flatnonzero(rec.counts > 0)
+    off, counts, shaped = rec.offsets, rec.counts, rec.has_shapes
+    ids = np.zeros(len(rec.eigenvalues), int)
+    if not solved.size:
+        return ids
+    prev, cur = solved[:-1], solved[1:]
+    tracked = np.concatenate([[False], (counts[prev] == counts[cur]) & shaped[prev] & shaped[cur]])
+    # chains: a solved point not tracked from its predecessor starts one (new identities)
+    starts = np.flatnonzero(~tracked)
+    chain = np.cumsum(~tracked) - 1  # each solved point's chain
+    first_id = np.concatenate([[0], np.cumsum(counts[solved[starts]])[:-1]])
+    for K in np.unique(counts[solved]):
+        sel = np.flatnonzero(counts[solved] == K)  # the solved points with K modes (chains never mix K)
+        pts = solved[sel]
+        sigma = np.tile(np.arange(K), (sel.size, 1))  # placement of the chain's first identities
+        t = tracked[sel]
+        if np.any(t):
+            a = solved[sel[t] - 1]  # the predecessors (solved, with K modes)
+            ia, ib = off[a][:, None] + np.arange(K), off[pts[t]][:, None] + np.arange(K)
+            sigma[t] = match_stack(rec.eigenvalues[ia], rec.shapes[ia].transpose(0, 2, 1), rec.eigenvalues[ib],
+                                   rec.shapes[ib].transpose(0, 2, 1))
+            # segmented scan: σ_i ← σ_i ∘ σ_(i−step) while i − step is in i's chain (positions within sel)
+            c = chain[sel]
+            step = 1
+            while step < sel.size:
+                back = np.arange(sel.size) - step
+                use = (back >= 0) & (c == c[np.maximum(back, 0)])
+                if not np.any(use):
+                    break
+                sigma[use] = np.take_along_axis(sigma[use], sigma[back[use]], axis=1)
+                step *= 2
+        # ids of point i: its chain's first identities placed by σ_i
+        base = first_id[chain[sel]][:, None] + np.arange(K)
+        rows = off[pts][:, None] + sigma
+        ids[rows.reshape(-1)] = base.reshape(-1)
     return ids
 
 
-def _table(pd, flat: list[dict], grid: Grid, method: str):
-    """Rows point × mode with tracked identities (see :func:`.tracking.match`), built column by column."""
+def _table(pd, rec: Records, grid: Grid, method: str, coordinates: tuple[str, ...]):
+    """Rows point × mode with tracked identities (see :func:`.tracking.match`), built column by column: a
+    solved point's modes in the order of their identities, a failed point one row without a mode."""
     names = ["point", *grid.names, "continuation", "mode", "eigenvalue", "real", "imag", "frequency_hz",
              "damping_ratio", "bound", "stability", "method", "notes", "seconds_equilibrium", "seconds_linearize",
              "error"]
-    if not flat:
+    B = len(rec)
+    if not B:
         return pd.DataFrame({c: [] for c in names})
-    ids = _mode_ids(flat)
-    solved = [res["error"] is None for res in flat]
-    coords = list(dict.fromkeys(c for res, ok in zip(flat, solved) if ok for c in res["coords"]))
-    dnames = list(dict.fromkeys(name for res, ok in zip(flat, solved) if ok for name in res.get("d", {})))
-    orders = [np.argsort(ids[i]) if ok else None for i, ok in enumerate(solved)]
-    counts = np.array([o.size if o is not None else 1 for o in orders])
-    point = np.repeat(np.arange(len(flat)), counts)
-    S = np.concatenate([np.asarray(res["eigenvalues"], dtype=complex)[o] if o is not None else np.full(1, np.nan + 0j)
-                        for res, o in zip(flat, orders)])
-    Bd = np.concatenate([np.asarray(res["bounds"], dtype=float)[o] if o is not None else np.full(1, np.nan)
-                         for res, o in zip(flat, orders)])
-    mode = np.concatenate([ids[i][o] if o is not None else np.full(1, -1) for i, o in enumerate(orders)])
-    failed = mode < 0
-    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    ids = _mode_ids(rec)
+    counts = rec.counts
+    rows = np.maximum(counts, 1)  # a failed point: one row
+    point = np.repeat(np.arange(B), rows)
+    failed = counts[point] == 0
+    take = np.full(point.size, -1)  # each row's eigenvalue: its point's in the order of their identities
+    take[~failed] = np.lexsort((ids, np.repeat(np.arange(B), counts)))
+
+    def rows_of(x, missing):  # x at each row's eigenvalue (-1: the sentinel appended)
+        return np.append(x, missing)[take]
+
+    S, Bd, mode = rows_of(rec.eigenvalues, np.nan + 0j), rows_of(rec.bounds, np.nan), rows_of(ids, -1)
     mod = np.abs(S)
-    kinds = stability_kinds(S, Bd, scale=np.repeat(np.maximum.reduceat(np.where(failed, 0.0, mod), starts), counts))
-
-    def per_point(values, dtype=object):
-        return np.repeat(np.array(values, dtype=dtype), counts)
-
-    values = np.array([[res["values"][name] for name in grid.names] for res in flat], dtype=float).reshape(len(flat), -1)
+    starts = np.concatenate([[0], np.cumsum(rows)[:-1]])
+    scale = np.repeat(np.maximum.reduceat(np.where(failed, 0.0, mod), starts), rows)  # each point's max |s|
+    kinds = stability_kinds(S, Bd, scale=scale)
     table = {"point": point}
     for j, name in enumerate(grid.names):
-        table[name] = values[point, j]
-    table["continuation"] = per_point([res.get("continuation") for res in flat])
-    for c in coords:
-        table[c] = per_point([res["coords"].get(c, np.nan) if ok else np.nan for res, ok in zip(flat, solved)], float)
+        table[name] = rec.values[point, j]
+    table["continuation"] = rec.continuation[point]
+    for j, c in enumerate(coordinates):
+        table[c] = rec.coords[point, j]
     with np.errstate(invalid="ignore", divide="ignore"):
         table.update({
             "mode": np.where(failed, np.nan, mode) if np.any(failed) else mode,
             "eigenvalue": S, "real": S.real, "imag": S.imag,
             "frequency_hz": mod / (2 * math.pi), "damping_ratio": np.where(mod > 0, -S.real / mod, np.nan),
             "bound": Bd, "stability": np.where(failed, None, np.array(KINDS, dtype=object)[kinds]),
-            "method": np.where(failed, None, method),
-            "notes": per_point([res.get("notes") if ok else None for res, ok in zip(flat, solved)]),
-            "seconds_equilibrium": per_point([res["t_eq"] if ok else np.nan for res, ok in zip(flat, solved)], float),
-            "seconds_linearize": per_point([res["t_lin"] if ok else np.nan for res, ok in zip(flat, solved)], float),
-            "error": per_point([res["error"] for res in flat])})
-    for name in dnames:
-        d = [np.asarray(res["d"][name])[o] if o is not None and name in res.get("d", {}) else np.full(1, np.nan + 0j)
-             for res, o in zip(flat, orders)]
-        d = np.concatenate(d)
-        table[f"d{name}_real"], table[f"d{name}_imag"] = d.real, d.imag
+            "method": np.where(failed, None, method), "notes": rec.notes[point],
+            "seconds_equilibrium": rec.t_eq[point], "seconds_linearize": rec.t_lin[point],
+            "error": rec.error[point]})
+    for name, d in rec.d.items():
+        dv = rows_of(d, np.nan + 0j)
+        table[f"d{name}_real"], table[f"d{name}_imag"] = dv.real, dv.imag
     return pd.DataFrame(table)

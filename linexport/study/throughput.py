@@ -21,7 +21,7 @@ from ..version import __version__
 from .grid import grid
 from .sweep import sweep
 
-__all__ = ["measure", "format_throughput"]
+__all__ = ["measure", "format_throughput", "measure_map", "format_map"]
 
 CASES = {
     "fourbar1_bounds": dict(model="fourbar", build={"N": 1}, params={"c": 1.0}, axis=("k", 15.0, 60.0), eigs="all",
@@ -82,3 +82,49 @@ def format_throughput(res: dict) -> str:
                      f"{r['points_per_second']:.0f} | {r['inside_ms_per_point']:.2f} | {r['overhead_ms_per_point']:.2f} | "
                      f"{r['failed']} | {same} |")
     return "\n".join(lines)
+
+
+#: The stability map of ``linexport bench --map``: the four-bar N = 1 over stiffness × damping.
+MAP_AXES = (("k", 15.0, 60.0), ("c", 0.0, 2.0))
+
+
+def measure_map(per_axis: int = 1000, workers: int = 2, plot: str | None = None, progress: bool = False) -> dict:
+    """The (k, c) stability map of the four-bar N = 1 (MCS, every eigenvalue, error bounds, continuation and
+    mode tracking): ``per_axis``² points on a Dask ``LocalCluster`` of ``workers`` single-threaded workers,
+    timed from the call to the table; with ``plot`` a directory, its map (:func:`.plots.plot_stability_map`)
+    written there as ``stability_map_fourbar.png``."""
+    from .. import models
+
+    mech = models.build("fourbar", N=1)
+    (kx, k0, k1), (cx, c0, c1) = MAP_AXES
+    g = grid(**{kx: np.linspace(k0, k1, per_axis), cx: np.linspace(c0, c1, per_axis)})
+    t0 = time.perf_counter()
+    res = sweep(mech, g, "mcs", eigs="all", bounds=True, executor="dask", workers=workers,
+                model=("fourbar", {"N": 1}), progress=progress)
+    wall = time.perf_counter() - t0
+    t = res.table
+    kinds = t.groupby("point")["stability"].agg(lambda v: max(v, key=["stable", "marginally stable",
+                                                                        "unstable"].index))
+    out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}",
+           "linexport": __version__, "date": time.strftime("%Y-%m-%d"), "points": len(g), "workers": workers,
+           "seconds": wall, "points_per_second": len(g) / wall, "chunks": res.chunks,
+           "failed": int(t["point"][t["error"].notna()].nunique()),
+           "verdicts": {k: int(v) for k, v in kinds.value_counts().items()}}
+    if plot is not None:
+        from .plots import plot_stability_map
+
+        fig = plot_stability_map(res, kx, cx)
+        fig.axes[0].set_title(f"four-bar N = 1: {len(g):,} points, MCS with error bounds, {wall:.0f} s on Dask "
+                              f"({workers} workers)", fontsize=9)
+        path = os.path.join(plot, "stability_map_fourbar.png")
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        out["plot"] = path
+    return out
+
+
+def format_map(res: dict) -> str:
+    """The stability map's measurement as one line of text."""
+    verdicts = ", ".join(f"{v:,} {k}" for k, v in res["verdicts"].items())
+    return (f"stability map ({res['machine']}, linexport {res['linexport']}, {res['date']}): {res['points']:,} "
+            f"points on Dask ({res['workers']} workers) in {res['seconds']:.1f} s = {res['points_per_second']:,.0f} "
+            f"points/s; {res['failed']} failed; verdicts: {verdicts}")
