@@ -141,7 +141,38 @@ def _linexport_rows(N: int, repeats: int) -> list[dict]:
         rows.append({"N": N, "case": name, "kind": "linexport", "solver": lin.spectrum.solver, "ms": ms,
                      "ms_1thread": ms1, "ms_bounded": ms_bounded, "error": _error(lin.eigenvalues(), exact), "bound": bound,
                      "paper_ms": FOURBAR_SIZES[N][METHODS.index(meth)] if name in ("MCS", "RCS", "UCS") else None})
+    rows.append(_batched_row(N, max(1, min(repeats, 5))))
     return rows
+
+
+#: The batched row of ``linexport bench``: this many stiffnesses from the paper's k = 25 up to 60.
+BATCH_POINTS = 1000
+
+
+def _batched_row(N: int, repeats: int) -> dict:
+    """MCS by :func:`linexport.linearize_batch` over :data:`BATCH_POINTS` stiffnesses (equilibria excluded, as
+    in the paper's Table 1): the time per point without and with error bounds (median of ``repeats``
+    alternating runs), the error and bound at the paper's k = 25 (the first point)."""
+    from .linearize import linearize_batch
+    from .models import fourbar
+    from .models.fourbar_closed_form import fourbar as closed_form
+
+    base = fourbar.build(N=N)
+    mechs = [base.with_parameters(k=float(k)) for k in np.linspace(25.0, 60.0, BATCH_POINTS)]
+    ops, guess = [], None
+    for m in mechs:  # the branch, continued
+        ops.append(static_equilibrium(m, guess))
+        guess = ops[-1].q
+    bare, bounded = _paired_medians(lambda: linearize_batch(mechs, ops, bounds=False),
+                                    lambda: linearize_batch(mechs, ops), repeats)
+    lins = linearize_batch(mechs, ops)
+    first = lins[0]
+    return {"N": N, "case": f"MCS batched (per point of {BATCH_POINTS:,})", "kind": "linexport",
+            "solver": first.spectrum.solver, "ms": 1e3 * bare / BATCH_POINTS, "ms_1thread": None,
+            "ms_bounded": 1e3 * bounded / BATCH_POINTS,
+            "error": _error(first.eigenvalues(), closed_form(N)[1]),
+            "bound": float(np.max(first.eigenvalue_bounds / np.abs(first.eigenvalues()))),
+            "batched": sum(lin.times.get("batched", 0.0) for lin in lins), "paper_ms": FOURBAR_SIZES[N][0]}
 
 
 def _peer_rows(N: int, repeats: int, peers: tuple[str, ...]) -> list[dict]:

@@ -44,6 +44,7 @@ __all__ = [
     "BATCH_WIDTH_LARGE",
     "eigen_gradients_batch",
     "phi_q_directions_batch",
+    "phi_q_direction_norms_batch",
     "mass_acceleration_jacobian",
     "output_terms",
     "penalty_first_order_terms",
@@ -837,14 +838,13 @@ def phi_q_directions(mech: Mechanism, q, t, directions) -> np.ndarray:
     return out
 
 
-def phi_q_directions_batch(mech: Mechanism, Q, P, T, D) -> np.ndarray:
-    """:func:`phi_q_directions` at B points at once (Q: B × n, P parameter values, T times, D: B × J × n), by
-    one mapped forward-mode function per :func:`_chunks` call: B × J × m × n."""
+def _phi_q_direction_blocks(mech: Mechanism, Q, P, T, D):
+    """The mapped forward-mode evaluations of :func:`phi_q_directions_batch`: (a, b, start, block) with block
+    (b − a) × J' × m × n, the directions start … start + J' of points a … b − 1."""
     fun = _cached(mech, ("phi_q_forward",), _build_phi_q_forward)
     args = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, P, T)]
     B, J, n = D.shape
     m = mech.m
-    out = np.zeros((B, J, m, n))
     for a, b, w in _chunks(B):
         mapped = _mapped(mech, ("phi_q_forward",), fun.fun, w)
         xs = [_padded(x.reshape(B, -1), a, b, w) for x in args]
@@ -854,6 +854,24 @@ def phi_q_directions_batch(mech: Mechanism, Q, P, T, D) -> np.ndarray:
             seed = np.zeros((w, DIRECTIONS_PER_CALL, n))
             seed[:, :chunk.shape[1]] = chunk
             (res,) = mapped.dense(*xs, seed)
-            out[a:b, start:start + chunk.shape[1]] = \
-                res.reshape(m, w, DIRECTIONS_PER_CALL, n).transpose(1, 2, 0, 3)[:b - a, :chunk.shape[1]]
+            yield a, b, start, res.reshape(m, w, DIRECTIONS_PER_CALL, n).transpose(1, 2, 0, 3)[:b - a, :chunk.shape[1]]
+
+
+def phi_q_directions_batch(mech: Mechanism, Q, P, T, D) -> np.ndarray:
+    """:func:`phi_q_directions` at B points at once (Q: B × n, P parameter values, T times, D: B × J × n), by
+    one mapped forward-mode function per :func:`_chunks` call: B × J × m × n."""
+    B, J, n = D.shape
+    out = np.zeros((B, J, mech.m, n))
+    for a, b, start, block in _phi_q_direction_blocks(mech, Q, P, T, D):
+        out[a:b, start:start + block.shape[1]] = block
+    return out
+
+
+def phi_q_direction_norms_batch(mech: Mechanism, Q, P, T, D) -> np.ndarray:
+    """The squared Frobenius norms of :func:`phi_q_directions_batch`'s changes (B × J), without keeping them:
+    what the structure tests of the batched bounds read."""
+    B, J, _ = D.shape
+    out = np.zeros((B, J))
+    for a, b, start, block in _phi_q_direction_blocks(mech, Q, P, T, D):
+        out[a:b, start:start + block.shape[1]] = np.sum(block * block, axis=(2, 3))
     return out

@@ -48,7 +48,7 @@ from ..errors import AccuracyWarning, LinexportError, MethodError, note
 from ..matrices import use_dense
 from ..model import Mechanism
 from ..terms import (eigen_gradients_batch, first_order_directions_batch, first_order_terms_batch,
-                     phi_q_directions_batch)
+                     phi_q_direction_norms_batch, phi_q_directions)
 from .bounds import PROPAGATION_SAFETY
 from .method import MethodTerms, get_method
 from .partition import partition, partition_stack, rank_may_change, rank_may_change_stack
@@ -406,8 +406,8 @@ def _propagated(mech, args, first, D, opts, T, G, sigma, Gd, R, dep, s, V, W, M)
     if J == 0:
         return np.zeros(s.shape), structure
     reverse = _reverse_mode(mech, s.shape[1], J)
-    if reverse:
-        dG = phi_q_directions_batch(mech, args[0], args[3], args[4], D)
+    if reverse:  # only the size of δΦ_q enters (the structure tests)
+        norms = phi_q_direction_norms_batch(mech, args[0], args[3], args[4], D)
     elif J > n:
         unit = first_order_directions_batch(mech, *args, np.broadcast_to(np.eye(n), (B, n, n)))
         dT = {name: np.einsum("bjn,bnx->bjx", D, x.reshape(B, n, -1)).reshape(B, J, *x.shape[2:])
@@ -416,16 +416,21 @@ def _propagated(mech, args, first, D, opts, T, G, sigma, Gd, R, dep, s, V, W, M)
     else:
         dT = first_order_directions_batch(mech, *args, D)
         dG = dT["Phi_q"]  # (B, J, m, n)
+    if not reverse:
+        norms = np.sum(np.square(dG), axis=(2, 3))
+    size = np.sqrt(np.sum(norms, axis=1))  # ‖δΦ_q‖_F over the directions, in quadrature
     # the rank decision, as the single-point path judges it (MCS.term_derivatives): certain from the
     # singular values where they tell, else by its own pivoted QR
-    delta = PROPAGATION_SAFETY * np.sqrt(np.sum(np.square(dG), axis=(1, 2, 3)))
-    may = rank_may_change_stack(*sigma, delta, opts.rank_tol)  # (G's singular value bounds)
+    may = rank_may_change_stack(*sigma, PROPAGATION_SAFETY * size, opts.rank_tol)  # (G's singular value bounds)
     for i in np.flatnonzero(np.isnan(may)):
-        may[i] = rank_may_change(G[i], dG[i, :count[i]], opts.rank_tol, PROPAGATION_SAFETY)
+        dGi = dG[i, :count[i]] if not reverse else \
+            phi_q_directions(mech.with_parameters(**dict(zip([p.name for p in mech.parameters], args[3][i]))),
+                             args[0][i], float(args[4][i, 0]), D[i, :count[i]])
+        may[i] = rank_may_change(G[i], dGi, opts.rank_tol, PROPAGATION_SAFETY)
     structure &= may == 0.0
     inv = np.linalg.inv(Gd)
     # the partition's test as the single-point path makes it: ‖Φ_d⁻¹‖_F ‖δΦ_q‖_F bounds ‖Φ_d⁻¹δΦ_d‖_F
-    move = np.linalg.norm(inv, axis=(1, 2)) * np.sqrt(np.sum(np.square(dG), axis=(1, 2, 3)))
+    move = np.linalg.norm(inv, axis=(1, 2)) * size
     structure &= PROPAGATION_SAFETY * move < 0.5
     X = {"M": T["M"], "C": -T["f_qd"], "K": T["H"] - T["f_q"]}
     v1, v2 = V[:, :k], V[:, k:]
@@ -435,16 +440,16 @@ def _propagated(mech, args, first, D, opts, T, G, sigma, Gd, R, dep, s, V, W, M)
         a, b1, b2 = R @ w2, R @ v1, R @ v2
         c = b2 * s[:, None, :]
         Kf, Cf, Mf = X["K"], X["C"], X["M"]
-
-        def xi(y):  # Φ_d⁻ᵀ y_d (every row retained)
-            return np.einsum("brm,bre->bme", inv, y[rows, dep])
-
+        invT = inv.transpose(0, 2, 1)
         Kt, Ct, Mt = Kf.transpose(0, 2, 1), Cf.transpose(0, 2, 1), Mf.transpose(0, 2, 1)
+        Y = np.concatenate([Kf @ b1 + Cf @ b2 + Mf @ c, Kt @ a, Ct @ a, Mt @ a], axis=2)[rows, dep]
+        Xi = invT @ Y.real + 1j * (invT @ Y.imag)  # Φ_d⁻ᵀ y_d for the four y at once (every row retained)
+        E = a.shape[2]
+        xi = [Xi[:, :, i * E:(i + 1) * E] for i in range(4)]
         pairs = {"K": [(-a, b1)], "C": [(-a, b2)], "M": [(-a, c)],
-                 "Phi_q": [(xi(Kf @ b1 + Cf @ b2 + Mf @ c), a), (xi(Kt @ a), b1), (xi(Ct @ a), b2),
-                           (xi(Mt @ a), c)]}
+                 "Phi_q": [(xi[0], a), (xi[1], b1), (xi[2], b2), (xi[3], c)]}
         grad = eigen_gradients_batch(mech, *args, pairs)  # (B, 2k, n)
-        ds = np.einsum("ben,bjn->bje", grad, D)
+        ds = D @ grad.transpose(0, 2, 1)  # (B, J, 2k): each direction's change of each numerator
     else:
         dX = {"M": dT["M"], "C": -dT["f_qd"], "K": dT["H"] - dT["f_q"]}
         dR = np.zeros((B, J, n, k))
