@@ -35,6 +35,11 @@ CASES = {
 }
 
 
+#: Each case first sweeps this many points serially, untimed in the rates (``warmup_s``): the compiled
+#: functions' first use in the process; the parallel executors' workers pay theirs inside their time.
+WARMUP_POINTS = 50
+
+
 def measure(points: dict | None = None, executors=("serial", "processes", "dask"), workers: int = 2,
             progress: bool = False) -> dict:
     """Run the sweeps and return their timings (a JSON-ready dict).  ``points``: case -> number of points
@@ -48,6 +53,11 @@ def measure(points: dict | None = None, executors=("serial", "processes", "dask"
         mech = models.build(spec["model"], **spec["build"]).with_parameters(**spec["params"])
         name, lo, hi = spec["axis"]
         g = grid(**{name: np.linspace(lo, hi, count)})
+        # the compiled functions' first use (CasADi maps, the reverse-mode gradient) in this process, apart
+        warm = time.perf_counter()
+        sweep(mech, grid(**{name: np.linspace(lo, hi, WARMUP_POINTS)}), "mcs", eigs=spec["eigs"],
+              bounds=spec["bounds"])
+        warm = time.perf_counter() - warm
         reference = None
         for executor in executors:
             t0 = time.perf_counter()
@@ -61,7 +71,8 @@ def measure(points: dict | None = None, executors=("serial", "processes", "dask"
                 reference = t["eigenvalue"].to_numpy()
             else:
                 same = bool(np.array_equal(reference, t["eigenvalue"].to_numpy()))
-            rows.append({"case": case, "bounds": spec["bounds"], "points": count, "executor": executor, "workers": 1 if executor == "serial" else workers,
+            rows.append({"case": case, "bounds": spec["bounds"], "points": count, "executor": executor,
+                         "workers": 1 if executor == "serial" else workers, "warmup_s": warm,
                          "seconds": wall, "points_per_second": count / wall,
                          "inside_ms_per_point": 1e3 * inside / count,
                          "overhead_ms_per_point": 1e3 * (wall - inside / (1 if executor == "serial" else workers)) / count,
@@ -72,15 +83,16 @@ def measure(points: dict | None = None, executors=("serial", "processes", "dask"
 
 def format_throughput(res: dict) -> str:
     """The measurements as a markdown table."""
-    lines = [f"sweep throughput ({res['machine']}, linexport {res['linexport']}, {res['date']})", "",
+    lines = [f"sweep throughput ({res['machine']}, linexport {res['linexport']}, {res['date']}; each case after a "
+             f"{WARMUP_POINTS}-point warm-up sweep, whose seconds are the last column)", "",
              "| sweep | bounds | points | executor | wall s | points/s | in equilibrium + linearize, ms/point | "
-             "other, ms/point | failed | same as serial |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "other, ms/point | failed | same as serial | warm-up s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["rows"]:
         same = "—" if r["identical_to_serial"] is None else ("bitwise" if r["identical_to_serial"] else "NO")
         lines.append(f"| {r['case']} | {'yes' if r['bounds'] else 'no'} | {r['points']} | {r['executor']} ({r['workers']}) | {r['seconds']:.1f} | "
                      f"{r['points_per_second']:.0f} | {r['inside_ms_per_point']:.2f} | {r['overhead_ms_per_point']:.2f} | "
-                     f"{r['failed']} | {same} |")
+                     f"{r['failed']} | {same} | {r.get('warmup_s', float('nan')):.2f} |")
     return "\n".join(lines)
 
 
