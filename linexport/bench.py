@@ -277,8 +277,21 @@ def scaling_case(model: str, size: int) -> dict:
                                 "modes": [[float(abs(x)), float(b)] for x, b in zip(s, lin.eigenvalue_bounds)
                                           if x.imag >= 0],
                                 "times": dict(lin.times)}
-    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["peak_rss_mb"] = _peak_rss_mb()
     return out
+
+
+def _peak_rss_mb() -> float:
+    """This process's peak resident memory: Linux's VmHWM (getrusage's ru_maxrss survives the exec of a
+    fresh process and reports its parent's peak where that was larger), else ru_maxrss."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def _slope(ns, ts) -> float | None:

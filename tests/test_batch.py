@@ -162,3 +162,22 @@ def test_a_batched_sweep_keeps_a_point_whose_parameter_is_invalid_or_whose_equil
     assert res.failures["error"].iloc[0].startswith("ParameterError")
     ok = res.table[res.table["error"].isna()]
     assert sorted(ok["point"].unique()) == [0, 1, 3, 4]
+
+
+def test_the_upright_four_bar_map_follows_its_closed_form():
+    """The stability map of `linexport bench --map` (the README's figure), on a coarse grid: the four-bar
+    N = 1 upright (the model's default guess), independently in φ: mass 5 m l²/3, stiffness k l²/2 − 2 m g l,
+    damping c l²/2 (m = l = 1), so s = (−c/2 ± √(c²/4 − 5/3 (k/2 − 2g))) / (5/3); every eigenvalue within
+    its bound of that, and the verdict unstable exactly below k = 4 g."""
+    g = 9.81
+    res = lx.sweep(fourbar.build(N=1), lx.grid(k=np.linspace(15.0, 60.0, 46), c=[0.0, 0.5, 2.0]), "mcs")
+    t = res.table
+    assert t["error"].isna().all() and (t["continuation"] != "jumped").all()
+    for (k, c), rows in t.groupby(["k", "c"]):
+        M, K, C = 5.0 / 3.0, k / 2 - 2 * g, c / 2
+        root = np.sqrt(complex(C * C / 4 - M * K))
+        exact = np.array([(-C / 2 + root) / M, (-C / 2 - root) / M])
+        s = rows["eigenvalue"].to_numpy()
+        err = np.min(np.abs(s[:, None] - exact[None, :]), axis=1)
+        assert np.all(err <= rows["bound"].to_numpy())
+        assert (rows["stability"] == "unstable").any() == (k < 4 * g)
