@@ -800,9 +800,10 @@ def static_equilibria(mechs, guesses=None, *, u=None, t: float = 0.0, tol: float
     stopping test, polishing step, minimum-norm multipliers, force balance check, correction and least
     determined displacements (the Ruiz equilibration and SVD stacked).  A point goes the single-point way
     — damped Newton, its own checks and error messages — where its Newton does not converge in those steps,
-    a constraint is redundant at its guess, its Newton matrix is singular or has a condition number beyond
-    1/eps, its constraint rank falls below m at the solution (a singular configuration, whose minimum-norm
-    multipliers need the rank decision), or the model depends on time; also models beyond :data:`~linexport.matrices.DENSE_MAX`
+    a constraint may be redundant at its guess, its Newton matrix is singular or has a condition number beyond
+    1/eps, its constraint rank may fall below m at the solution (a singular configuration, whose minimum-norm
+    multipliers need the rank decision; both certified by :func:`~linexport.matrices.sigma_bounds`), or the
+    model depends on time; also models beyond :data:`~linexport.matrices.DENSE_MAX`
     coordinates.  The points agree with :func:`static_equilibrium`'s within its tolerance (not bitwise:
     undamped steps from the same guess).
 

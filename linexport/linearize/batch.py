@@ -4,9 +4,13 @@ r"""Batched linearization: many static operating points of one mechanism graph a
 parameter values may differ) and returns the same :class:`~linexport.Linearization` for each that
 :func:`linexport.linearize` gives, with its error bounds.  Where it can, it computes them together:
 
-* the terms of every point by one mapped CasADi call per :data:`~linexport.terms.BATCH_WIDTH` points
-  (:func:`~linexport.terms.first_order_terms_batch`), the bounds' directional derivatives likewise
-  (:func:`~linexport.terms.first_order_directions_batch`);
+* the terms of every point by one mapped CasADi call per :data:`~linexport.terms.BATCH_WIDTH` or
+  :data:`~linexport.terms.BATCH_WIDTH_LARGE` points (:func:`~linexport.terms.first_order_terms_batch`),
+  the bounds' derivatives likewise: where the single-point path uses reverse mode (fewer real parts than
+  displacements, :func:`_reverse_mode`), each eigenvalue's numerator gradient with
+  :meth:`.mcs.MCS.eigenvalue_gradient`'s weights (:func:`~linexport.terms.eigen_gradients_batch`) and the
+  sizes of δΦ_q (:func:`~linexport.terms.phi_q_direction_norms_batch`), else every term's forward-mode
+  change (:func:`~linexport.terms.first_order_directions_batch`);
 * MCS's velocity transformation R, the congruences RᵀXR and the eigenproblems as stacked NumPy arrays: an
   undamped point with symmetric M and K by two stacked symmetric eigen-solutions (M = U diag(m) Uᵀ,
   S = U diag(m)^(-1/2) Uᵀ, then SKS = Y diag(μ) Yᵀ, x = S y, s = ±i√μ: the pencil K x = μ M x of
@@ -18,8 +22,9 @@ parameter values may differ) and returns the same :class:`~linexport.Linearizati
   the exact first-order change along each displacement, :data:`~.bounds.PROPAGATION_SAFETY` times.
 
 Each point's structure — the constraint rank and MCS's independent coordinates — is decided as the
-single-point path decides it (:func:`~.partition.partition`, 0.1 ms a point), and the points that share
-one are computed together.  A point goes the single-point way (:func:`linexport.linearize`) where its
+single-point path decides it: for the stack at once where certain (:func:`~.partition.partition_stack`),
+else point by point (:func:`~.partition.partition`); the structure tests of the bounds likewise
+(:func:`~.partition.rank_may_change_stack`, else :func:`~.partition.rank_may_change`).  A point goes the single-point way (:func:`linexport.linearize`) where its
 configuration is singular or its coordinates were re-selected (that path's notes say so), where its
 structure may change within its own error (the single-point path's :class:`~.method.StructureChange`:
 the same tests), where its symmetric spectrum is wider than :data:`~linexport.eigen.EIGH_SPREAD_MAX`, or
@@ -28,8 +33,9 @@ points, ``eigs`` other than "all", a chosen ``solver`` and models beyond
 :data:`~linexport.matrices.DENSE_MAX` coordinates go the single-point way throughout.  Each result's
 ``times`` has ``"batched"`` 1.0 where it was computed in the batch (its ``terms``, ``eigen`` and ``bounds``
 are then its share of the batch's).  The results agree with single-point ones within their bounds, not
-bitwise (another eigen-solver on the same terms: measured on the four-bar, the eigenvalues differ by at
-most 2 % of their combined bounds, and the bounds by 0.6 %).
+bitwise (another eigen-solver on the same terms: measured over 200 stiffnesses of the four-bar N = 1 and
+5, the eigenvalues differ by at most 0.7 % of their combined bounds, and the bounds by 1.1 %).
+:func:`mcs_arrays` is the core on arrays, which a sweep's chunk calls directly (:mod:`linexport.study.batched`).
 """
 
 from __future__ import annotations

@@ -3,10 +3,12 @@ local processes or on a Dask cluster, collected in a tidy table.
 
 The grid is visited in continuation order (:mod:`.grid`) and cut into chunks of consecutive points.  The
 equilibria at the chunks' first points are found first, in order, each continued from the previous one (a
-coarse pass along the branch); each chunk then continues point by point from its first, with a secant
-predictor.  The work of a chunk is the same whatever runs it, on one BLAS thread, so the results are the
-same — bitwise for MCS and RCS — serially, in processes or on Dask.  Mode identities are assigned after all
-points are in (:mod:`.tracking`).  A point that fails keeps its row, with the error.
+coarse pass along the branch); each chunk then continues from its first, with a secant predictor
+(:mod:`.continuation`): point by point, or in blocks solved as arrays where the model allows
+(:mod:`.batched`).  The work of a chunk is the same whatever runs it, on one BLAS thread, so the results
+are the same — bitwise for MCS and RCS — serially, in processes or on Dask; a chunk's results travel as
+columns (:mod:`.records`).  Mode identities are assigned after all points are in (:mod:`.tracking`).  A
+point that fails keeps its row, with the error.
 """
 
 from __future__ import annotations
