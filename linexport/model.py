@@ -225,6 +225,15 @@ class Mechanism:
         new.flags.writeable = False
         return dataclasses.replace(self, parameter_values=new)
 
+    def with_parameter_values(self, values: Sequence[float]) -> "Mechanism":
+        """Return a copy with every parameter's value, in declared order (a row of a batch); the graph is
+        shared."""
+        values = np.asarray(values, dtype=float).reshape(-1)
+        if values.size != len(self.parameters):
+            raise ParameterError(f"model {self.name!r}: expected {len(self.parameters)} parameter values, "
+                                 f"received {values.size}")
+        return self.with_parameters(**{p.name: float(v) for p, v in zip(self.parameters, values)})
+
     def guess(self, q: Sequence[float] | Mapping[str, float] | None = None) -> np.ndarray:
         """An initial guess as an array: the default, a full vector, or overrides by name."""
         if q is None:

@@ -181,3 +181,15 @@ def test_the_upright_four_bar_map_follows_its_closed_form():
         err = np.min(np.abs(s[:, None] - exact[None, :]), axis=1)
         assert np.all(err <= rows["bound"].to_numpy())
         assert (rows["stability"] == "unstable").any() == (k < 4 * g)
+
+
+def test_a_mechanism_takes_a_row_of_parameter_values():
+    mech = fourbar.build(N=1)
+    row = np.array(mech.parameter_values, dtype=float)
+    k = [p.name for p in mech.parameters].index("k")
+    row[k] = 40.0
+    assert mech.with_parameter_values(row).parameter_dict["k"] == 40.0
+    with pytest.raises(lx.ParameterError, match=f"expected {row.size} parameter values, received 1"):
+        mech.with_parameter_values([1.0])
+    with pytest.raises(lx.ParameterError, match="'k'"):  # each value checked as with_parameters checks it
+        mech.with_parameter_values(np.where(np.arange(row.size) == k, -1.0, row))

@@ -430,8 +430,7 @@ def _propagated(mech, args, first, D, opts, T, G, sigma, Gd, R, dep, s, V, W, M)
     may = rank_may_change_stack(*sigma, PROPAGATION_SAFETY * size, opts.rank_tol)  # (G's singular value bounds)
     for i in np.flatnonzero(np.isnan(may)):
         dGi = dG[i, :count[i]] if not reverse else \
-            phi_q_directions(mech.with_parameters(**dict(zip([p.name for p in mech.parameters], args[3][i]))),
-                             args[0][i], float(args[4][i, 0]), D[i, :count[i]])
+            phi_q_directions(mech.with_parameter_values(args[3][i]), args[0][i], float(args[4][i, 0]), D[i, :count[i]])
         may[i] = rank_may_change(G[i], dGi, opts.rank_tol, PROPAGATION_SAFETY)
     structure &= may == 0.0
     inv = np.linalg.inv(Gd)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -65,37 +66,74 @@ def _parameter_rows(mech: Mechanism, names, chunk: np.ndarray) -> tuple[np.ndarr
     return P, errors
 
 
+@dataclass
+class _Chunk:
+    """A chunk's points while its equilibria are solved: what each has so far."""
+
+    mech: Mechanism
+    chunk: np.ndarray  # the points' swept values (B × len(names))
+    P: np.ndarray  # their parameter vectors
+    errors: list  # None, or why the point failed
+    start_guess: np.ndarray
+    Q: np.ndarray = field(init=False)  # the equilibria (NaN until solved)
+    source: dict = field(default_factory=dict)  # point -> OperatingPoint (alone) or (EquilibriumStack, row)
+    history: list = field(default_factory=list)  # (swept values, q) of the solved points, in order
+    how: list = field(init=False)  # continuation
+    t_eq: np.ndarray = field(init=False)
+
+    def __post_init__(self):
+        B = len(self.chunk)
+        self.Q = np.full((B, self.mech.n), np.nan)
+        self.how, self.t_eq = ["continued"] * B, np.zeros(B)
+
+    def alone(self, j: int) -> None:
+        """Point j solved the single-point way from its one-by-one predictor (as :func:`.sweep._chunk`)."""
+        guess, step = predict(self.history, self.chunk[j], self.start_guess)
+        t0 = time.perf_counter()
+        try:
+            op = static_equilibrium(self.mech.with_parameter_values(self.P[j]), guess)
+        except LinexportError as exc:
+            self.errors[j] = f"{type(exc).__name__}: {exc}"
+            return
+        finally:
+            self.t_eq[j] = time.perf_counter() - t0
+        q = np.asarray(op.q)
+        self.how[j] = "start" if not self.history else ("jumped" if jumped(q, guess, step) else "continued")
+        self.history.append((self.chunk[j], q))
+        self.Q[j], self.source[j] = q, op
+
+    def settled(self, j: int, st, r: int, share: float) -> None:
+        """Point j settled by a block (row r of its EquilibriumStack st), ``share`` of the block's time."""
+        self.Q[j], self.source[j], self.t_eq[j] = st.q[r], (st, r), share
+        self.history.append((self.chunk[j], st.q[r]))
+
+
 def solve_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s) -> Records:
     """The chunk's points (rows of parameter values ``chunk``) as :class:`~.records.Records` (the module's
     description), continued from ``start_guess``."""
-    B, n = len(chunk), mech.n
     P, errors = _parameter_rows(mech, names, chunk)
-    Q = np.full((B, n), np.nan)
-    source: dict = {}  # point -> its OperatingPoint (solved alone) or (EquilibriumStack, row) (in a block)
-    how, t_eq = ["continued"] * B, np.zeros(B)
+    c = _Chunk(mech, chunk, P, errors, start_guess)
     uu = np.zeros(mech.n_inputs)
-    valid = [j for j in range(B) if errors[j] is None]
-    history: list = []  # (parameter row, q) of the solved points, in order
+    valid = [j for j in range(len(chunk)) if errors[j] is None]
     with warnings.catch_warnings():  # a point's warnings travel in its rows' notes, not on stderr
         warnings.simplefilter("ignore", LinexportWarning)
         width, i = BLOCK_MIN, 0
         while i < len(valid):
-            if len(history) < 2:  # one by one until the secant has two points
-                j = valid[i]
-                _alone(mech, P, chunk, j, history, start_guess, Q, source, how, t_eq, errors)
+            if len(c.history) < 2:  # one by one until the secant has two points
+                c.alone(valid[i])
                 i += 1
                 continue
             block = np.array(valid[i:i + width])
             t0 = time.perf_counter()
-            st = equilibria_arrays(mech, P[block], extrapolate(history, chunk[block]), uu, 0.0, TOL, MAX_ITER,
+            st = equilibria_arrays(mech, P[block], extrapolate(c.history, chunk[block]), uu, 0.0, TOL, MAX_ITER,
                                    RANK_TOL)
             settled = np.zeros(block.size, bool)
             settled[st.index] = True
-            Qb = np.full((block.size, n), np.nan)
+            Qb = np.full((block.size, mech.n), np.nan)
             Qb[st.index] = st.q
             # the one-by-one predictor of each point from the two before it (the history's, then the block's)
-            Ps = np.concatenate([np.array([history[-2][0], history[-1][0]]), chunk[block]])
-            Qs = np.concatenate([np.array([history[-2][1], history[-1][1]]), Qb])
+            Ps = np.concatenate([np.array([c.history[-2][0], c.history[-1][0]]), chunk[block]])
+            Qs = np.concatenate([np.array([c.history[-2][1], c.history[-1][1]]), Qb])
             guess, size = predict_stack(Ps, Qs)
             bad = ~settled
             bad[settled] = jumped_stack(Qb[settled], guess[settled], size[settled])
@@ -105,38 +143,15 @@ def solve_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s) -> Re
             pos = np.full(block.size, -1)
             pos[st.index] = np.arange(st.index.size)
             for t in range(stop):
-                j, r = int(block[t]), int(pos[t])
-                Q[j], source[j], t_eq[j] = st.q[r], (st, r), share
-                history.append((chunk[j], st.q[r]))
+                c.settled(int(block[t]), st, int(pos[t]), share)
             i += stop
             if stop < block.size:  # that point alone, from its own predictor; the next block after it
-                _alone(mech, P, chunk, int(block[stop]), history, start_guess, Q, source, how, t_eq, errors)
+                c.alone(int(block[stop]))
                 i += 1
                 width = max(BLOCK_MIN, width // 2)
             else:
                 width = min(BLOCK_MAX, 2 * width)
-        return _linearized(mech, chunk, names, P, Q, source, how, t_eq, errors, s)
-
-
-def _alone(mech, P, chunk, j, history, start_guess, Q, source, how, t_eq, errors) -> None:
-    """Point j solved the single-point way from its one-by-one predictor (as :func:`.sweep._chunk`)."""
-    guess, step = predict(history, chunk[j], start_guess)
-    t0 = time.perf_counter()
-    try:
-        op = static_equilibrium(_mechanism(mech, P[j]), guess)
-    except LinexportError as exc:
-        errors[j] = f"{type(exc).__name__}: {exc}"
-        t_eq[j] = time.perf_counter() - t0
-        return
-    t_eq[j] = time.perf_counter() - t0
-    q = np.asarray(op.q)
-    how[j] = "start" if not history else ("jumped" if jumped(q, guess, step) else "continued")
-    history.append((chunk[j], q))
-    Q[j], source[j] = q, op
-
-
-def _mechanism(mech: Mechanism, p: np.ndarray) -> Mechanism:
-    return mech.with_parameters(**{par.name: float(v) for par, v in zip(mech.parameters, p)})
+        return _linearized(c, s)
 
 
 def _errors(source: dict, good: list, n: int, m: int):
@@ -170,8 +185,9 @@ def _errors(source: dict, good: list, n: int, m: int):
     return LAM, first, D[:, :used]
 
 
-def _linearized(mech, chunk, names, P, Q, source, how, t_eq, errors, s) -> Records:
+def _linearized(c: _Chunk, s) -> Records:
     """The chunk's records, its solved points linearized together where :func:`mcs_arrays` takes them."""
+    mech, chunk, P, Q, source, how, t_eq, errors = c.mech, c.chunk, c.P, c.Q, c.source, c.how, c.t_eq, c.errors
     B, n, m = len(chunk), mech.n, mech.m
     meth = get_method(s.method)
     opts = meth.options(**dict(s.options))
@@ -200,7 +216,7 @@ def _linearized(mech, chunk, names, P, Q, source, how, t_eq, errors, s) -> Recor
     for j in good:  # the rest the single-point way, with its notes
         if j in done:
             continue
-        mk = _mechanism(mech, P[j])
+        mk = mech.with_parameter_values(P[j])
         src = source[j]
         op = src[0].point(mk, src[1]) if isinstance(src, tuple) else src
         t0 = time.perf_counter()
