@@ -854,7 +854,8 @@ def static_equilibria(mechs, guesses=None, *, u=None, t: float = 0.0, tol: float
 class EquilibriumStack:
     """The points a vectorised Newton settled (:func:`equilibria_arrays`), as stacks: ``index`` (K,) their
     positions in the batch, ``q`` (K, n), ``lam`` (K, m), ``iterations`` (K,), ``correction`` (K, n), and
-    ``uncertainty`` (K, U, n; all-zero rows beyond each point's directions), the ``force`` and ``constraint``
+    ``uncertainty`` (K, U, n; all-zero rows where a point has fewer directions, or where a direction lies
+    in λ alone), the ``force`` and ``constraint``
     residuals (K,), each point's share of the time (``seconds``), and the settings they were solved with."""
 
     index: np.ndarray

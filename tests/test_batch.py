@@ -193,3 +193,72 @@ def test_a_mechanism_takes_a_row_of_parameter_values():
         mech.with_parameter_values([1.0])
     with pytest.raises(lx.ParameterError, match="'k'"):  # each value checked as with_parameters checks it
         mech.with_parameter_values(np.where(np.arange(row.size) == k, -1.0, row))
+
+
+def _pendulum_with_tilted_gravity():
+    """A point mass on a unit circle, gravity b·9.81 along the angle a from straight down."""
+    import casadi as ca
+    from linexport.model import Parameter, mechanism
+
+    q, qd, p = ca.SX.sym("q", 2), ca.SX.sym("qd", 2), ca.SX.sym("p", 2)
+    a, b = p[0], p[1]
+    return mechanism("tilted", q=q, qd=qd, M=b * ca.SX.eye(2), f=b * 9.81 * ca.vertcat(ca.sin(a), -ca.cos(a)),
+                     phi=ca.vertcat(q[0] ** 2 + q[1] ** 2 - 1.0), coordinates=("x", "y"), q_guess=[0.0, -1.0], p=p,
+                     parameters=[Parameter("a", 0.0), Parameter("b", 1.0, positive=True, lower=0.0)])
+
+
+def test_a_batched_sweep_follows_the_one_by_one_branch_round_the_snake_turns():
+    """At a turn of the grid's snake the one-by-one predictor is the last q, not the secant; a block had
+    guessed such points from before the block and followed the inverted branch, unflagged (review).  The
+    mass hangs along the gravity: x = sin a, y = −cos a at every point, both ways."""
+    mech = _pendulum_with_tilted_gravity()
+    g = lx.grid(a=np.linspace(0.0, 2.43, 20), b=[1.0, 2.0])
+    for options in ({}, {"basis": "nullspace"}):  # batched, and one by one
+        t = lx.sweep(mech, g, coordinates=("x", "y"), chunk=1024, **options).table.drop_duplicates("point")
+        np.testing.assert_allclose(t["x"], np.sin(t["a"]), atol=1e-9)
+        np.testing.assert_allclose(t["y"], -np.cos(t["a"]), atol=1e-9)
+        assert (t["real"] <= 1e-9).all()  # the stable branch: no positive real part
+
+
+def test_a_sweep_with_moving_constraints_fails_its_points_as_the_single_path_does():
+    import casadi as ca
+    from linexport.model import Parameter, mechanism
+
+    q, qd, p, t = ca.SX.sym("q", 2), ca.SX.sym("qd", 2), ca.SX.sym("p", 1), ca.SX.sym("t")
+    k = p[0]
+    mech = mechanism("rheo", q=q, qd=qd, M=ca.SX.eye(2), f=ca.vertcat(-q[0], -k * q[1] + 0.5 * q[0]),
+                     phi=ca.vertcat(q[0] - 1.0 - (k - 2.0) ** 2 * t), t=t, coordinates=("x", "y"),
+                     q_guess=[1.0, 0.2], p=p, parameters=[Parameter("k", 2.0)])
+    table = lx.sweep(mech, lx.grid(k=np.linspace(2.1, 3.0, 40))).table
+    assert table["error"].str.contains("the constraints move").all()  # no eigenvalues at a moving point
+    assert table["imag"].isna().all() and table["eigenvalue"].isna().all()  # failed rows: NaN, not 0
+
+
+def test_a_batched_bound_keeps_a_direction_that_lies_in_the_multipliers_alone():
+    """A pinned coordinate x (Φ = x − 1) whose Newton matrix has a least determined direction in λ only:
+    its q-part is exactly zero, between nonzero ones; the batch had dropped the last direction."""
+    import casadi as ca
+    from linexport.model import Parameter, mechanism
+
+    q, qd, p = ca.SX.sym("q", 3), ca.SX.sym("qd", 3), ca.SX.sym("p", 1)
+    x, y, z, k = q[0], q[1], q[2], p[0]
+    mech = mechanism("pin", q=q, qd=qd, M=ca.SX.eye(3), f=ca.vertcat(0, x - k * y - 0.5 * y ** 2, -3.0 * z - 0.7 * z ** 2),
+                     phi=ca.vertcat(x - 1.0), coordinates=("x", "y", "z"), q_guess=[1.0, 0.3, 0.01], p=p,
+                     parameters=[Parameter("k", 2.0)])
+    mechs = [mech.with_parameters(k=v) for v in (2.0, 2.1, 2.2, 2.3)]
+    ops = lx.static_equilibria(mechs, [[1.0, 0.3, 0.01]] * 4)
+    for b, m, op in zip(lx.linearize_batch(mechs, ops), mechs, ops):
+        assert b.times["batched"] == 1.0
+        # the same directions propagated: the bounds differ by the solvers' residuals only
+        np.testing.assert_allclose(b.eigenvalue_bounds, lx.linearize(m, op).eigenvalue_bounds, rtol=0.5)
+    # and in a sweep's chunk, whose directions come from the equilibria's stacks
+    from linexport.equilibrium import equilibria_arrays
+    from linexport.study.batched import _errors
+
+    P = np.array([[2.0], [2.1], [2.2], [2.3]])
+    st = equilibria_arrays(mech, P, np.tile([1.0, 0.3, 0.01], (4, 1)), np.zeros(0), 0.0, 1e-11, 100, 1e-8)
+    _, first, D = _errors({j: (st, j) for j in range(4)}, list(range(4)), 3, 1)
+    for j in range(4):
+        single = np.asarray(st.point(mechs[j], j).uncertainty)
+        rows = D[j][np.any(D[j] != 0, axis=1)]
+        np.testing.assert_array_equal(rows[int(first[j]):], single)  # every direction, in order

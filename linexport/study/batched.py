@@ -20,6 +20,7 @@ import time
 import warnings
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from ..equilibrium import equilibria_arrays, static_equilibrium
@@ -45,10 +46,12 @@ BOUND_WARN = 1e-4
 
 def batchable(mech: Mechanism, s) -> bool:
     """Whether a chunk's points are solved as arrays: MCS, the whole spectrum, no sensitivities, a model
-    with constraints and at most DENSE_MAX coordinates, the default partition basis and solver."""
+    with constraints that do not depend on time and at most DENSE_MAX coordinates, the default partition
+    basis and solver."""
     opts = dict(s.options)
     return (s.method == "mcs" and s.eigs == "all" and not s.sensitivities and use_dense(mech.n) and mech.m > 0
-            and opts.get("basis", "partition") == "partition" and "solver" not in opts)
+            and opts.get("basis", "partition") == "partition" and "solver" not in opts
+            and not ca.depends_on(mech.graph.phi, mech.graph.t))  # moving constraints: the single path says so
 
 
 def _parameter_rows(mech: Mechanism, names, chunk: np.ndarray) -> tuple[np.ndarray, list]:
@@ -102,6 +105,14 @@ class _Chunk:
         self.history.append((self.chunk[j], q))
         self.Q[j], self.source[j] = q, op
 
+    def label_failures(self) -> None:
+        """A failed point's continuation as one by one: "start" before the chunk's first solved point."""
+        solved = np.flatnonzero(~np.isnan(self.Q[:, 0])) if self.mech.n else np.zeros(0, int)
+        first = int(solved[0]) if solved.size else len(self.chunk)
+        for j, e in enumerate(self.errors):
+            if e is not None:
+                self.how[j] = "start" if j < first else "continued"
+
     def settled(self, j: int, st, r: int, share: float) -> None:
         """Point j settled by a block (row r of its EquilibriumStack st), ``share`` of the block's time."""
         self.Q[j], self.source[j], self.t_eq[j] = st.q[r], (st, r), share
@@ -135,8 +146,11 @@ def solve_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s) -> Re
             Ps = np.concatenate([np.array([c.history[-2][0], c.history[-1][0]]), chunk[block]])
             Qs = np.concatenate([np.array([c.history[-2][1], c.history[-1][1]]), Qb])
             guess, size = predict_stack(Ps, Qs)
-            bad = ~settled
-            bad[settled] = jumped_stack(Qb[settled], guess[settled], size[settled])
+            # a point whose one-by-one predictor is not the secant (a turn of the grid's snake, a step off
+            # the line) was guessed from farther back than that predictor: alone, as one by one
+            bad = ~settled | ~np.isfinite(size)
+            check = ~bad
+            bad[check] = jumped_stack(Qb[check], guess[check], size[check])
             # predictions past the first bad point used its (unknown) solution: the block stops there
             stop = int(np.argmax(bad)) if np.any(bad) else block.size
             share = (time.perf_counter() - t0) / block.size
@@ -151,6 +165,7 @@ def solve_chunk(mech: Mechanism, chunk: np.ndarray, names, start_guess, s) -> Re
                 width = max(BLOCK_MIN, width // 2)
             else:
                 width = min(BLOCK_MAX, 2 * width)
+        c.label_failures()
         return _linearized(c, s)
 
 
@@ -173,12 +188,14 @@ def _errors(source: dict, good: list, n: int, m: int):
     D = np.zeros((len(good), J, n))
     for st, rows, r in blocks.values():
         LAM[rows] = st.lam[r]
-        corr, U = st.correction[r], st.uncertainty[r]  # U: each point's directions, then zero rows
-        lead = np.any(corr != 0, axis=1)
-        first[rows] = lead
+        corr, U = st.correction[r], st.uncertainty[r]
+        first[rows] = np.any(corr != 0, axis=1)
         both = np.concatenate([corr[:, None], U], axis=1)
-        both[~lead] = np.concatenate([U[~lead], np.zeros((int(np.sum(~lead)), 1, n))], axis=1)
-        D[rows, :both.shape[1]] = both
+        # each point's nonzero rows first, in order (the correction where nonzero; a direction can be zero in
+        # q where its singular vector lies in λ alone), as error_directions keeps them
+        nonzero = np.any(both != 0, axis=2)
+        order = np.argsort(~nonzero, axis=1, kind="stable")
+        D[rows, :both.shape[1]] = np.take_along_axis(both, order[:, :, None], axis=1)
     for row, d in alone.items():
         D[row, :d.shape[0]] = d
     used = int(np.max(np.sum(np.any(D != 0, axis=2), axis=1), initial=0))

@@ -117,7 +117,7 @@ class Records:
                         for p, o, c in zip(points, ok, counts) if o], (0,), complex) for name in dnames}
         names = list(points[0]["values"]) if points else []
         return cls(
-            values=np.array([[p["values"][k] for k in names] for p in points], float).reshape(len(points), -1),
+            values=np.array([[p["values"][k] for k in names] for p in points], float).reshape(len(points), len(names)),
             error=objects(p["error"] for p in points),
             continuation=objects(p.get("continuation") for p in points),
             t_eq=np.array([p["t_eq"] if o else np.nan for p, o in zip(points, ok)], float),

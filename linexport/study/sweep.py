@@ -468,7 +468,8 @@ def _table(pd, rec: Records, grid: Grid, method: str, coordinates: tuple[str, ..
     def rows_of(x, missing):  # x at each row's eigenvalue (-1: the sentinel appended)
         return np.append(x, missing)[take]
 
-    S, Bd, mode = rows_of(rec.eigenvalues, np.nan + 0j), rows_of(rec.bounds, np.nan), rows_of(ids, -1)
+    missing = complex(np.nan, np.nan)  # a failed point's row: NaN real and imaginary parts
+    S, Bd, mode = rows_of(rec.eigenvalues, missing), rows_of(rec.bounds, np.nan), rows_of(ids, -1)
     mod = np.abs(S)
     starts = np.concatenate([[0], np.cumsum(rows)[:-1]])
     scale = np.repeat(np.maximum.reduceat(np.where(failed, 0.0, mod), starts), rows)  # each point's max |s|
@@ -489,6 +490,6 @@ def _table(pd, rec: Records, grid: Grid, method: str, coordinates: tuple[str, ..
             "seconds_equilibrium": rec.t_eq[point], "seconds_linearize": rec.t_lin[point],
             "error": rec.error[point]})
     for name, d in rec.d.items():
-        dv = rows_of(d, np.nan + 0j)
+        dv = rows_of(d, missing)
         table[f"d{name}_real"], table[f"d{name}_imag"] = dv.real, dv.imag
     return pd.DataFrame(table)
