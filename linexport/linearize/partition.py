@@ -53,9 +53,9 @@ class Partition:
 #: A Φ_q whose involved columns hold at most this many entries is partitioned densely (pivoted QR).
 DENSE_ENTRIES = 4_000_000
 #: A coordinate is taken as dependent, in declared order, if its column's residual against those taken
-#: before it is at least this fraction of the pivot that QR with column pivoting has at that step (the
-#: threshold of threshold pivoting, as in sparse LU; on the gallery models the dependent block is then at
-#: most 3.3 times worse conditioned than pivoted QR's: the flyball governor).
+#: before it is at least this fraction of the largest residual any column has against them (the threshold
+#: of threshold pivoting, as in sparse LU; on the gallery models the dependent block is then at most 3.3
+#: times worse conditioned than pivoted QR's: the flyball governor).
 PIVOT_THRESHOLD = 0.1
 
 
