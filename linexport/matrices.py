@@ -100,10 +100,12 @@ def qr_square(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def sigma_bounds(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bounds [lo, hi] on the extreme singular values σ_min, σ_max of each matrix of a stack G (B × m × n,
-    m ≤ n), from the eigenvalues of the Gram matrices G Gᵀ (a third of an SVD's time): their rounding,
-    forming and solving, is below 4(n + m) eps λ_max."""
+    m ≤ n), from the eigenvalues of the Gram matrices G Gᵀ (a third of an SVD's time).  Their rounding:
+    forming G Gᵀ errs by at most n eps ‖G‖_F² in norm (each entry by n eps of |G||G|ᵀ's), and the symmetric
+    eigen-solution, backward stable, by a modest multiple of m eps ‖G Gᵀ‖ ≤ m eps ‖G‖_F²; each eigenvalue
+    is within 2 (n + m) eps ‖G‖_F² of the exact one."""
     lam = np.linalg.eigvalsh(G @ G.transpose(0, 2, 1))
-    err = 4 * (G.shape[1] + G.shape[2]) * np.finfo(float).eps * np.maximum(lam[:, -1], 0.0)
+    err = 2 * (G.shape[1] + G.shape[2]) * np.finfo(float).eps * np.sum(G * G, axis=(1, 2))
     return np.sqrt(np.maximum(lam[:, 0] - err, 0.0)), np.sqrt(np.maximum(lam[:, -1], 0.0) + err)
 
 

@@ -89,14 +89,13 @@ def stability_verdict(eigenvalues, bounds=None) -> Verdict:
     b = np.zeros(s.size) if bounds is None else np.asarray(bounds, dtype=float).reshape(-1)
     if b.shape != s.shape:
         raise MethodError(f"stability_verdict: expected one bound per eigenvalue ({s.size}), received {b.size}")
-    margin = np.maximum(np.where(np.isnan(b), 0.0, b), UNSTABLE_TOL * max(float(np.max(np.abs(s))), 1.0))
     kinds = tuple(KINDS[i] for i in stability_kinds(s, b))
     kind = max(kinds, key=KINDS.index)
     pick = max((i for i, k in enumerate(kinds) if k == kind), key=lambda i: s[i].real)
     z = complex(s[pick])
     if kind == "unstable":
         reason = f"eigenvalue {z.real:+.6g}{z.imag:+.6g}i has a positive real part"
-    elif kind == "marginally stable" and not np.isfinite(margin[pick]):
+    elif kind == "marginally stable" and np.isinf(b[pick]):  # its margin is its bound
         reason = f"eigenvalue {z.real:+.6g}{z.imag:+.6g}i has an infinite error bound: the sign of its real part is open"
     elif kind == "marginally stable":
         reason = "eigenvalues on the imaginary axis, within their error bounds: undamped"

@@ -43,7 +43,6 @@ __all__ = [
     "BATCH_WIDTH",
     "BATCH_WIDTH_LARGE",
     "eigen_gradients_batch",
-    "phi_q_directions_batch",
     "phi_q_direction_norms_batch",
     "mass_acceleration_jacobian",
     "output_terms",
@@ -839,7 +838,8 @@ def phi_q_directions(mech: Mechanism, q, t, directions) -> np.ndarray:
 
 
 def _phi_q_direction_blocks(mech: Mechanism, Q, P, T, D):
-    """The mapped forward-mode evaluations of :func:`phi_q_directions_batch`: (a, b, start, block) with block
+    """:func:`phi_q_directions` at B points (Q: B × n, P parameter values, T times, D: B × J × n) by one
+    mapped forward-mode function per :func:`_chunks` call, block by block: (a, b, start, block) with block
     (b − a) × J' × m × n, the directions start … start + J' of points a … b − 1."""
     fun = _cached(mech, ("phi_q_forward",), _build_phi_q_forward)
     args = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, P, T)]
@@ -857,19 +857,9 @@ def _phi_q_direction_blocks(mech: Mechanism, Q, P, T, D):
             yield a, b, start, res.reshape(m, w, DIRECTIONS_PER_CALL, n).transpose(1, 2, 0, 3)[:b - a, :chunk.shape[1]]
 
 
-def phi_q_directions_batch(mech: Mechanism, Q, P, T, D) -> np.ndarray:
-    """:func:`phi_q_directions` at B points at once (Q: B × n, P parameter values, T times, D: B × J × n), by
-    one mapped forward-mode function per :func:`_chunks` call: B × J × m × n."""
-    B, J, n = D.shape
-    out = np.zeros((B, J, mech.m, n))
-    for a, b, start, block in _phi_q_direction_blocks(mech, Q, P, T, D):
-        out[a:b, start:start + block.shape[1]] = block
-    return out
-
-
 def phi_q_direction_norms_batch(mech: Mechanism, Q, P, T, D) -> np.ndarray:
-    """The squared Frobenius norms of :func:`phi_q_directions_batch`'s changes (B × J), without keeping them:
-    what the structure tests of the batched bounds read."""
+    """The squared Frobenius norms (B × J) of :func:`phi_q_directions`' changes at B points at once, without
+    keeping the changes: what the structure tests of the batched bounds read."""
     B, J, _ = D.shape
     out = np.zeros((B, J))
     for a, b, start, block in _phi_q_direction_blocks(mech, Q, P, T, D):

@@ -22,7 +22,7 @@ from ..eigen import EIGH_SPREAD_MAX, eigenpairs, is_symmetric_undamped, symmetri
 from ..equilibrium import OperatingPoint, static_equilibrium
 from ..errors import AccuracyWarning, LinexportWarning, MethodError, note
 from ..model import Mechanism
-from .bounds import DIRECTIONAL_STEP, PROPAGATION_SAFETY, eigenvalue_bounds
+from .bounds import BOUND_WARN, DIRECTIONAL_STEP, PROPAGATION_SAFETY, accuracy_notes, eigenvalue_bounds
 from .mcs import MCS, MCSOptions
 from .method import Method, MethodOptions, MethodTerms, get_method, methods, register_method, unregister_method
 from .rcs import RCS, RCSOptions
@@ -38,8 +38,6 @@ __all__ = ["METHODS", "Linearization", "linearize_batch", "MCS", "MCSOptions", "
 METHODS = ("mcs", "rcs", "ucs")
 #: Below this separation ratio spurious and physical eigenvalues are not clearly told apart (a note and warning).
 SEPARATION_MIN = 10.0
-#: Above this relative error bound an eigenvalue is flagged (a note and an AccuracyWarning).
-BOUND_WARN = 1e-4
 _FORMULAS = ("auto", "general")
 _SOLVERS = ("auto", "qz", "shift-invert", "eigh")
 
@@ -174,10 +172,7 @@ def linearize(
         if not vectors:
             spec = dataclasses.replace(spec, right=None, left=None)
         times["bounds"] = time.perf_counter() - t2
-        worst = float(np.max(errs / np.maximum(np.abs(spec.physical), 1e-300))) if errs.size else 0.0
-        if worst > BOUND_WARN:
-            notes.append(note("accuracy", f"an eigenvalue's error bound is {worst:.1e} of its size (more than "
-                              f"{BOUND_WARN:g}): it may have few correct digits", AccuracyWarning))
+        notes.extend(accuracy_notes(errs, spec.physical))
     residuals = {**{f"operating_point_{k}": v for k, v in lop.residuals.items()}, **terms.residuals}
     return Linearization(
         method=meth.name, model=mech.name, parameters=MappingProxyType(mech.parameter_dict),

@@ -50,18 +50,17 @@ import numpy as np
 
 from ..eigen import BOUND_ULPS, EIGH_SPREAD_MAX, SYMMETRY_TOL, Spectrum, sort_order
 from ..equilibrium import OperatingPoint
-from ..errors import AccuracyWarning, LinexportError, MethodError, note
+from ..errors import LinexportError, MethodError
 from ..matrices import use_dense
 from ..model import Mechanism
 from ..terms import (eigen_gradients_batch, first_order_directions_batch, first_order_terms_batch,
                      phi_q_direction_norms_batch, phi_q_directions)
-from .bounds import PROPAGATION_SAFETY
+from .bounds import PROPAGATION_SAFETY, accuracy_notes
 from .method import MethodTerms, get_method
 from .partition import partition, partition_stack, rank_may_change, rank_may_change_stack
 from .result import Linearization
 
-__all__ = ["linearize_batch", "mcs_arrays", "MCSStack", "error_directions", "stack_directions",
-           "VECTOR_CONDITION_MAX"]
+__all__ = ["linearize_batch", "mcs_arrays", "MCSStack", "error_directions", "VECTOR_CONDITION_MAX"]
 
 #: A damped point whose right eigenvector matrix has a condition number above this (nearly defective
 #: eigenvalues) goes the single-point way (QZ with LAPACK's own left eigenvectors).
@@ -135,7 +134,7 @@ def error_directions(correction, uncertainty, n: int) -> tuple[bool, np.ndarray]
     return first, (np.vstack([np.asarray(correction)[None], U]) if first else U)
 
 
-def stack_directions(directions: list, n: int) -> np.ndarray:
+def _stack_directions(directions: list, n: int) -> np.ndarray:
     """Points' directions (:func:`error_directions`) as one stack (B × J × n, zero rows beyond each's own)."""
     D = np.zeros((len(directions), max((d.shape[0] for d in directions), default=0), n))
     for i, d in enumerate(directions):
@@ -146,7 +145,7 @@ def stack_directions(directions: list, n: int) -> np.ndarray:
 def _directions(ops, n: int):
     """Each point's possible error (:func:`error_directions`): the flags (B,) and the stack (B × J × n)."""
     pairs = [error_directions(op.correction, op.uncertainty, n) for op in ops]
-    return np.array([f for f, _ in pairs], bool), stack_directions([d for _, d in pairs], n)
+    return np.array([f for f, _ in pairs], bool), _stack_directions([d for _, d in pairs], n)
 
 
 @dataclass(frozen=True)
@@ -193,10 +192,7 @@ def _mcs(meth, opts, mechs, ops, bounds, vectors) -> dict[int, Linearization]:
         notes = list(op.notes)
         e = None if st.bounds is None else st.bounds[j]
         if e is not None:
-            worst = float(np.max(e / np.maximum(np.abs(si), 1e-300))) if e.size else 0.0
-            if worst > 1e-4:  # as linearize's BOUND_WARN
-                notes.append(note("accuracy", f"an eigenvalue's error bound is {worst:.1e} of its size (more than "
-                                  "0.0001): it may have few correct digits", AccuracyWarning))
+            notes.extend(accuracy_notes(e, si))
         names = tuple(mech.coordinates[c] for c in st.independent[j])
         terms = MethodTerms(M=st.M[j], C=st.C[j], K=st.K[j], F=st.F[j], R=st.R[j], Phi_q=st.Phi_q[j],
                             constraint_rows=tuple(range(m)), constraint_rank=m, states=names, operating_point=op,
@@ -215,8 +211,9 @@ def _mcs(meth, opts, mechs, ops, bounds, vectors) -> dict[int, Linearization]:
 def mcs_arrays(opts, mech: Mechanism, args, first: np.ndarray, D: np.ndarray, bounds: bool) -> MCSStack:
     """MCS linearizations of B static points on arrays (:func:`linearize_batch`'s core, which a sweep calls
     directly): ``args`` the stacked (q, q̇, u, p, t, λ) of :func:`~linexport.terms.first_order_terms_batch`,
-    ``first`` and ``D`` each point's possible error (:func:`error_directions`, :func:`stack_directions`).  The points left out of the
-    stack go the single-point way (the module's description says which)."""
+    ``first`` and ``D`` each point's possible error (:func:`error_directions`, stacked: B × J × n, each
+    point's rows first).  The points left out of the stack go the single-point way (the module's
+    description says which)."""
     t0 = time.perf_counter()
     n, m = mech.n, mech.m
     B = args[0].shape[0]

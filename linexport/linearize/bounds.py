@@ -37,11 +37,14 @@ import casadi as ca
 import numpy as np
 
 from ..eigen import error_bounds
-from ..errors import FallbackWarning, LinexportError, note
+from ..errors import AccuracyWarning, FallbackWarning, LinexportError, note
 from ..matrices import use_dense
 from .method import StructureChange
 
-__all__ = ["DIRECTIONAL_STEP", "PROPAGATION_SAFETY", "eigenvalue_bounds"]
+__all__ = ["BOUND_WARN", "DIRECTIONAL_STEP", "PROPAGATION_SAFETY", "accuracy_notes", "eigenvalue_bounds"]
+
+#: Above this relative error bound an eigenvalue is flagged (a note and an AccuracyWarning).
+BOUND_WARN = 1e-4
 
 #: The bounds take this multiple of the eigenvalues' first-order change under the operating point's possible
 #: error (near the four-bar's singular configuration the change is far from linear in the error: at a tilt of
@@ -161,3 +164,13 @@ def _reevaluated_change(meth, mech, terms, opts, spec, A, E, general, shift, Wc,
     V, s = spec.right, spec.physical
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.abs(np.sum(Wc * (dA @ V - (dE @ V) * s[None, :]), axis=0)) / denom / scale
+
+
+def accuracy_notes(bounds: np.ndarray, eigenvalues: np.ndarray) -> tuple:
+    """The "accuracy" note (and its AccuracyWarning) where an eigenvalue's bound exceeds :data:`BOUND_WARN` of
+    its size: it may have few correct digits."""
+    worst = float(np.max(bounds / np.maximum(np.abs(eigenvalues), 1e-300))) if bounds.size else 0.0
+    if not worst > BOUND_WARN:
+        return ()
+    return (note("accuracy", f"an eigenvalue's error bound is {worst:.1e} of its size (more than {BOUND_WARN:g}): "
+                 "it may have few correct digits", AccuracyWarning, stacklevel=4),)

@@ -336,7 +336,9 @@ def partition_stack(phi_q: np.ndarray, independent: tuple[int, ...] | None, rank
     decided &= lo_a > margin * rank_tol * hi_a
     norms = np.sqrt(np.sum(A * A, axis=1))  # (B, n)
     d0 = norms.max(axis=1, keepdims=True)  # pivoted QR's first pivot: the longest column
-    tiny = 1e3 * np.finfo(float).eps * d0  # the rounding of either QR, absolute
+    # the rounding of either QR, absolute: Householder QR's backward error is below m n eps ‖A‖_F, which moves
+    # a residual |R_kk| (a singular value of a trailing block) by no more
+    tiny = 4 * m * n * np.finfo(float).eps * np.sqrt(np.sum(A * A, axis=(1, 2)))[:, None]
     floor = rank_tol * d0
     candidates = norms > floor
     decided &= ~np.any(_near(norms, floor, tiny), axis=1) & (np.sum(candidates, axis=1) >= m)

@@ -27,6 +27,7 @@ from ..equilibrium import equilibria_arrays, static_equilibrium
 from ..errors import LinexportError, LinexportWarning
 from ..linearize import get_method, linearize
 from ..linearize.batch import error_directions, mcs_arrays
+from ..linearize.bounds import BOUND_WARN
 from ..matrices import to_dense, use_dense
 from ..model import Mechanism
 from .continuation import extrapolate, jumped, jumped_stack, predict, predict_stack
@@ -40,8 +41,6 @@ BLOCK_MIN = 32
 BLOCK_MAX = 1024
 #: The equilibrium settings of a sweep's points (:func:`linexport.static_equilibrium`'s defaults).
 TOL, MAX_ITER, RANK_TOL = 1e-11, 100, 1e-8
-#: An eigenvalue whose bound exceeds this fraction of its size gets the "accuracy" note (as linearize's).
-BOUND_WARN = 1e-4
 
 
 def batchable(mech: Mechanism, s) -> bool:

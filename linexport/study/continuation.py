@@ -28,16 +28,11 @@ def predict(history: list, row: np.ndarray, default) -> tuple[np.ndarray, float]
     last two steps are collinear (with the step it predicts, which judges jumps), else the last q."""
     if not history:
         return default, math.inf
-    guess, step_size = history[-1][1], math.inf
-    if len(history) >= 2 and np.any(history[-1][0] != history[-2][0]):
-        (p1, q1), (p0, q0) = history[-1], history[-2]
-        step, last = row - p1, p1 - p0
-        ratio = float(step @ last / (last @ last)) if last @ last > 0 else 0.0
-        collinear = abs(float(step @ last)) >= (1 - 1e-9) * np.linalg.norm(step) * np.linalg.norm(last)
-        if collinear and 0 < ratio <= MAX_RATIO:
-            guess = q1 + ratio * (q1 - q0)
-            step_size = ratio * float(np.linalg.norm(q1 - q0, np.inf))
-    return guess, step_size
+    if len(history) < 2:
+        return history[-1][1], math.inf
+    (p0, q0), (p1, q1) = history[-2], history[-1]  # :func:`predict_stack`'s rule, for the one point
+    guess, size = predict_stack(np.array([p0, p1, row]), np.array([q0, q1, q1]))
+    return guess[0], float(size[0])
 
 
 def predict_stack(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -58,8 +53,7 @@ def predict_stack(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 def jumped(q: np.ndarray, guess: np.ndarray, step_size: float) -> bool:
     """Whether q lies farther from its predictor ``guess`` than :data:`JUMP_FACTOR` predicted steps."""
-    moved = float(np.linalg.norm(q - guess, np.inf))
-    return moved > JUMP_FACTOR * step_size + 1e-6 * max(float(np.linalg.norm(guess, np.inf)), 1.0)
+    return bool(jumped_stack(np.asarray(q)[None], np.asarray(guess)[None], np.array([step_size]))[0])
 
 
 def jumped_stack(Q: np.ndarray, guess: np.ndarray, size: np.ndarray) -> np.ndarray:

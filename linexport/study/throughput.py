@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from ..stability import KINDS
 from ..version import __version__
 from .grid import grid
 from .sweep import sweep
@@ -115,8 +116,8 @@ def measure_map(per_axis: int = 1000, workers: int = 2, plot: str | None = None,
                 model=("fourbar", {"N": 1}), progress=progress)
     wall = time.perf_counter() - t0
     t = res.table
-    kinds = t.groupby("point")["stability"].agg(lambda v: max(v, key=["stable", "marginally stable",
-                                                                        "unstable"].index))
+    worst = t["stability"].map({k: i for i, k in enumerate(KINDS)}).groupby(t["point"]).max().dropna()
+    kinds = worst.astype(int).map(dict(enumerate(KINDS)))  # each point's verdict: its worst mode's kind
     out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}",
            "linexport": __version__, "date": time.strftime("%Y-%m-%d"), "points": len(g), "workers": workers,
            "seconds": wall, "points_per_second": len(g) / wall, "chunks": res.chunks,
