@@ -28,10 +28,10 @@ from ..errors import LinexportError, LinexportWarning
 from ..linearize import get_method, linearize
 from ..linearize.batch import error_directions, mcs_arrays
 from ..linearize.bounds import BOUND_WARN
-from ..matrices import to_dense, use_dense
+from ..matrices import use_dense
 from ..model import Mechanism
 from .continuation import extrapolate, jumped, jumped_stack, predict, predict_stack
-from .records import Records, objects
+from .records import Records, modes_of, objects
 
 __all__ = ["BLOCK_MIN", "BLOCK_MAX", "batchable", "solve_chunk"]
 
@@ -241,11 +241,8 @@ def _linearized(c: _Chunk, s) -> Records:
         except LinexportError as exc:
             errors[j] = f"{type(exc).__name__}: {exc}"
             continue
-        spec = lin.spectrum
-        R = to_dense(lin.R)
-        eigs[j] = np.asarray(spec.physical)
-        bnds[j] = np.full(eigs[j].size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
-        shapes[j] = (R @ spec.right[: R.shape[1]]).T if spec.right is not None else np.full((eigs[j].size, n), np.nan)
+        eigs[j], bnds[j], modes = modes_of(lin)
+        shapes[j] = modes.T if modes is not None else np.full((eigs[j].size, n), np.nan)
         states[j], t_lin[j] = tuple(lin.states), time.perf_counter() - t0
         notes[j] = ",".join(sorted({x.kind for x in lin.notes})) or None
     ok = np.array([e is None for e in errors], bool)

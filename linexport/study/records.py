@@ -14,7 +14,21 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["Records", "objects"]
+__all__ = ["Records", "objects", "modes_of"]
+
+
+def modes_of(lin) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """A linearization's physical eigenvalues, their error bounds (NaN where it has none) and their mode
+    shapes in q (n × count: R times the eigenvectors' displacement part; None without vectors)."""
+    from ..matrices import to_dense
+
+    spec = lin.spectrum
+    s = np.asarray(spec.physical)
+    bounds = np.full(s.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
+    if spec.right is None:
+        return s, bounds, None
+    R = to_dense(lin.R)
+    return s, bounds, R @ spec.right[: R.shape[1]]
 
 
 def objects(items) -> np.ndarray:

@@ -36,7 +36,7 @@ from ..stability import KINDS, stability_kinds
 from .batched import batchable, solve_chunk
 from .continuation import jumped, predict
 from .grid import Grid
-from .records import Records
+from .records import Records, modes_of
 from .sensitivity import sensitivity
 from .tracking import match_stack
 
@@ -147,10 +147,7 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
     except LinexportError as exc:
         out["error"] = f"{type(exc).__name__}: {exc}"
         return out
-    spec = lin.spectrum
-    R = to_dense(lin.R)
-    shapes = R @ spec.right[: R.shape[1]] if spec.right is not None else None
-    s_phys = np.asarray(lin.eigenvalues())
+    s_phys, bounds, shapes = modes_of(lin)
     if s.sensitivities:  # ds/dp of each eigenvalue: the constrained pencil's, matched to the nearest
         try:
             S = sensitivity(m, op, s.sensitivities)
@@ -160,7 +157,6 @@ def _point(mech: Mechanism, values: Mapping[str, float], guess, s: _Settings) ->
         _, near = linear_sum_assignment(np.abs(s_phys[:, None] - S.eigenvalues[None, :]))  # one to one
         out["d"] = {name: S.d_eigenvalues[near, j] for j, name in enumerate(S.parameters)}
         out["sensitivity_notes"] = [n.kind for n in S.notes]
-    bounds = np.full(s_phys.size, np.nan) if lin.eigenvalue_bounds is None else np.asarray(lin.eigenvalue_bounds)
     out.update(q=np.asarray(op.q), eigenvalues=s_phys, bounds=bounds, states=tuple(lin.states),
                shapes=shapes, t_eq=t1 - t0, t_lin=t2 - t1, notes=",".join(sorted({n.kind for n in lin.notes} | set(out.get("sensitivity_notes", ())))) or None,
                coords={c: float(op.q[m.index(c)]) for c in s.coordinates})
