@@ -68,7 +68,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import ConvergenceError, FallbackWarning, MethodError, note
-from .matrices import DENSE_MAX, equilibrate, one_blas_thread, to_csc, to_dense
+from .matrices import DENSE_MAX, equilibrate, one_blas_thread, sparse_lu, to_csc, to_dense
 
 __all__ = [
     "CHORDAL_INFINITE",
@@ -467,23 +467,34 @@ def _qz(A, E, right: bool, left: bool, k: int | None = None):
 def _factor(A, E, sigma: complex):
     shifted = sp.csc_array(A - sigma * E) if sigma != 0 else sp.csc_array(A)
     try:
-        return spla.splu(shifted), shifted
+        return sparse_lu(shifted), shifted
     except RuntimeError as exc:
         raise ConvergenceError(f"A - sigma E is singular at sigma = {sigma} ({exc}); "
                                "choose another shift (sigma=...)") from None
 
 
-def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False):
+def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False, factor=None, adjoint: bool = False):
     """nev eigenpairs of (A, E) nearest sigma by ARPACK on (A − σE)⁻¹E; non-finite ones dropped.
 
-    Returns (s, V, complete).  With ``partial``, an ARPACK that does not converge for all nev (a request
-    reaching into a cluster: UCS's 2m penalty eigenvalues at −ω, nearly defective at ξ = 1) gives the pairs
-    that did converge (``complete`` False: the caller checks that the physical ones are among them);
-    otherwise, and where none converged, a ConvergenceError."""
-    lu, shifted = _factor(A, E, sigma)
+    Returns (s, V, complete, factor).  With ``partial``, an ARPACK that does not converge for all nev (a
+    request reaching into a cluster: UCS's 2m penalty eigenvalues at −ω, nearly defective at ξ = 1) gives the
+    pairs that did converge (``complete`` False: the caller checks that the physical ones are among them);
+    otherwise, and where none converged, a ConvergenceError.
+
+    ``factor`` is the (SuperLU, shifted matrix) pair of A − σE from an earlier call (not factored again);
+    with ``adjoint`` the operator is (A − σE)⁻ᴴEᴴ, solved with that same LU (its transposed solve), whose
+    eigenvectors are the pencil's left eigenvectors w (wᴴA = s wᴴE) with eigenvalues 1/(s̄ − σ̄); the
+    returned s are the pencil's eigenvalues in both cases."""
+    lu, shifted = _factor(A, E, sigma) if factor is None else factor
     dtype = complex if np.iscomplexobj(shifted.data) else float
     N = A.shape[0]
-    op = spla.LinearOperator(A.shape, matvec=lambda x: lu.solve(np.asarray(E @ x, dtype=dtype)), dtype=dtype)
+    if adjoint:
+        EH = sp.csc_array(E.conj().T)
+        trans = "H" if dtype is complex else "T"
+        op = spla.LinearOperator(A.shape, matvec=lambda x: lu.solve(np.asarray(EH @ x, dtype=dtype), trans=trans),
+                                 dtype=dtype)
+    else:
+        op = spla.LinearOperator(A.shape, matvec=lambda x: lu.solve(np.asarray(E @ x, dtype=dtype)), dtype=dtype)
     v0 = np.ones(N, dtype=dtype) / np.sqrt(N)  # a fixed start: the same eigenpairs on every run
     ncv = min(N, max(2 * nev + 1, 30))
     complete = True
@@ -499,6 +510,8 @@ def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False):
                     break
                 raise ConvergenceError(f"ARPACK did not converge for {nev} eigenpairs near {sigma} ({exc})") from None
             ncv = min(N, 2 * ncv)
+    if adjoint:
+        nu = np.conj(nu)  # ν̄ = 1/(s − σ)
     keep = np.abs(nu) > 1e3 * np.finfo(float).eps * np.max(np.abs(nu))  # ν = 0: infinite eigenvalues
     s, V = sigma + 1.0 / nu[keep], V[:, keep]
     if np.iscomplexobj(sigma) and np.imag(sigma) != 0:  # a real pencil: complete the conjugates
@@ -508,20 +521,14 @@ def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False):
         if missing:
             s = np.concatenate([s, np.conj(s[missing])])
             V = np.concatenate([V, np.conj(V[:, missing])], axis=1)
-    return s, V, complete
-
-
-#: Up to this many physical eigenvalues, left eigenvectors come from inverse iteration (one sparse LU each;
-#: conjugates share one), beyond it from an Arnoldi solution of the transposed pencil (and by inverse
-#: iteration where its eigenvalues do not match: the pendulum's UCS pencil at n_p = 5000).
-LEFT_BY_INVERSE_MAX = 8
+    return s, V, complete, (lu, shifted)
 
 
 def _left_by_inverse_iteration(As, Es, s):
     """Left eigenvectors of (As, Es) for the eigenvalues s: two steps of inverse iteration on
     (A − s̃E)ᴴ, s̃ = s (1 + 1e-10) (wᴴA = s wᴴE ⟺ (A − sE)ᴴ w = 0); a real pencil's conjugate
-    eigenvalue takes the conjugate vector.  Robust where ARPACK on the transposed pencil found no shifts
-    (UCS of the four-bar at N = 1000: 30 s, then a failure)."""
+    eigenvalue takes the conjugate vector.  One sparse LU per eigenvalue (13 s each for the pendulum's UCS
+    pencil at n_p = 5000): only for the eigenvalues :func:`_left_from_factor` could not match."""
     N = As.shape[0]
     out = np.empty((N, s.size), dtype=complex)
     rng = np.random.default_rng(0)
@@ -533,7 +540,7 @@ def _left_by_inverse_iteration(As, Es, s):
         shift = v * (1 + 1e-10) + 1e-12 * (1 + 1j)
         H = sp.csc_array((As - shift * Es).conj().T)
         try:
-            lu = spla.splu(H)
+            lu = sparse_lu(H)
         except RuntimeError as exc:
             raise ConvergenceError(f"no left eigenvector for s = {v:.6g} ({exc})") from None
         w = rng.standard_normal(N) + 0j
@@ -544,24 +551,35 @@ def _left_by_inverse_iteration(As, Es, s):
     return out
 
 
-def _left_by_arnoldi(As, Es, s, nev, sigma):
-    """Left eigenvectors of (As, Es) for the eigenvalues s, from the transposed pencil.
+def _left_from_factor(As, Es, s, nev, sigma, factor):
+    """Left eigenvectors of (As, Es) for the eigenvalues s, from the right solution's own factorization.
 
-    The transposed pencil has the same eigenvalues, computed again: each s takes the nearest one, which must
-    be unambiguous (nearer than half the distance to the next), not equal to rounding (an ill-conditioned
-    eigenvalue of a fine mesh differs in its fourth digit between the two solutions).
+    ARPACK on (A − σE)⁻ᴴEᴴ with the LU of A − σE made for the right eigenvectors (its transposed solve, no
+    second factorization) finds the same eigenvalues again, each with its left eigenvector; each s takes the
+    nearest, which must be unambiguous (nearer than half the distance to the next: an ill-conditioned
+    eigenvalue of a fine mesh may differ in its fourth digit between the two solutions, and the bounds check
+    the vector in the pencil).  Eigenvalues without an unambiguous partner (all of them if ARPACK fails)
+    take inverse iteration (:func:`_left_by_inverse_iteration`), exact too but one LU each.
     """
-    sl, W, _ = _arnoldi(sp.csc_array(As.T), sp.csc_array(Es.T), nev, np.conj(sigma))
     out = np.empty((As.shape[0], s.size), dtype=complex)
+    try:
+        sl, W, _, _ = _arnoldi(As, Es, nev, sigma, factor=factor, adjoint=True)
+    except ConvergenceError:
+        sl = W = None
+    missing = []
     for j, v in enumerate(s):
-        # Aᵀ w̄ = s Eᵀ w̄: the transposed pencil has the same eigenvalues; its eigenvector is w̄
+        if sl is None or sl.size == 0:
+            missing.append(j)
+            continue
         dist = np.abs(sl - v)
         order = np.argsort(dist)
         i = int(order[0])
         if order.size > 1 and dist[i] > 0.5 * dist[order[1]]:
-            raise ConvergenceError(f"no left eigenvector found for s = {v:.6g}: the transposed pencil's nearest "
-                                   f"eigenvalues are {sl[order[0]]:.6g} and {sl[order[1]]:.6g}")
-        out[:, j] = np.conj(W[:, i])
+            missing.append(j)
+        else:
+            out[:, j] = W[:, i]
+    if missing:
+        out[:, missing] = _left_by_inverse_iteration(As, Es, s[missing])
     return out
 
 
@@ -710,7 +728,7 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
     # shift-invert: grow the number of eigenpairs until k physical modes (or all physical ones) are among them
     while nev < N - 2:
         try:
-            s, V, complete = _arnoldi(As, Es, nev, sigma, partial=whole)
+            s, V, complete, factor = _arnoldi(As, Es, nev, sigma, partial=whole)
             if not complete:  # only the pairs ARPACK converged: enough if every physical one is clearly among them
                 keep, _, _, measure = _classify(s, None, V, cls, c, partial=True)
                 found = keep.size if cls.kind != "velocity-constraint" else _clearly_physical(measure, cls.n_physical)
@@ -736,14 +754,7 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
                                              "physical one was among them"))
             if not left:
                 return spec if right else dataclasses.replace(spec, right=None)
-            W = None
-            if spec.physical.size > LEFT_BY_INVERSE_MAX:
-                try:
-                    W = _left_by_arnoldi(As, Es, spec.physical, nev, sigma)
-                except ConvergenceError:  # the transposed pencil's eigenvalues did not match (n_p = 5000)
-                    W = None
-            if W is None:
-                W = _left_by_inverse_iteration(As, Es, spec.physical)
+            W = _left_from_factor(As, Es, spec.physical, nev, sigma, factor)
             return dataclasses.replace(spec, left=r[:, None] * W, right=spec.right if right else None)
         if finite_cap is not None and nev >= finite_cap:
             if whole:

@@ -24,7 +24,7 @@ from threadpoolctl import ThreadpoolController
 
 from .errors import ConvergenceError, FallbackWarning
 
-__all__ = ["DENSE_MAX", "THREAD_MIN", "use_dense", "to_matrix", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
+__all__ = ["DENSE_MAX", "FILL_RETRY", "sparse_lu", "sparse_full_row_rank", "THREAD_MIN", "use_dense", "to_matrix", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
            "first_order_pencil", "block", "pivoted_qr", "qr_square", "sigma_bounds", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
            "Factorization", "factorize", "sparse_pivots", "SparsePivotError"]
 
@@ -281,6 +281,34 @@ def equilibrate(J, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
     return r, c
 
 
+#: A sparse LU with more than this many times A's non-zeros in L + U is made again in SuperLU's symmetric mode
+#: (:func:`sparse_lu`).
+FILL_RETRY = 20.0
+
+
+def sparse_lu(A) -> spla.SuperLU:
+    """SuperLU's LU of a sparse square A: COLAMD with partial pivoting, and where that fills more than
+    :data:`FILL_RETRY` times A's non-zeros, SuperLU's symmetric mode (minimum degree on Aᵀ + A, diagonal
+    pivots unless below 0.01 of their column), the smaller of the two kept.
+
+    Measured on the flexible pendulum at n_p = 5000 (30,012 rows, 190,060 non-zeros): COLAMD takes 0.01 s and
+    0.2–0.3 M entries on every Newton and pencil matrix but one, where partial pivoting's row exchanges
+    filled 50.3 M entries in 1.27 s (backward error 2e-13); the symmetric mode keeps 0.2 M on every one
+    (0.14–0.24 s, backward errors 4e-16–9e-15).  Both are threshold-pivoted LUs (backward stable up to the
+    growth factor, which the callers' residual and rcond tests watch), so the choice changes no result beyond
+    rounding.  Raises RuntimeError (SuperLU's) where A is exactly singular.
+    """
+    A = sp.csc_array(A)
+    lu = spla.splu(A)
+    if lu.L.nnz + lu.U.nnz <= FILL_RETRY * max(A.nnz, 1):
+        return lu
+    try:
+        sym = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01, options=dict(SymmetricMode=True))
+    except RuntimeError:
+        return lu
+    return sym if sym.L.nnz + sym.U.nnz < lu.L.nnz + lu.U.nnz else lu
+
+
 def solve(A, B) -> np.ndarray:
     """X = A⁻¹ B for a regular square A (dense LAPACK up to :data:`DENSE_MAX` rows, SuperLU above).
 
@@ -291,7 +319,7 @@ def solve(A, B) -> np.ndarray:
         if use_dense(A.shape[0]):
             with one_blas_thread(A.shape[0]):
                 return sla.solve(to_dense(A), B, check_finite=False)
-        X = spla.splu(sp.csc_array(A)).solve(np.asarray(B, dtype=float))
+        X = sparse_lu(A).solve(np.asarray(B, dtype=float))
     except (np.linalg.LinAlgError, RuntimeError, ValueError) as exc:
         raise ConvergenceError(f"a singular system of size {A.shape[0]} ({exc})") from None
     if not np.all(np.isfinite(X)):
@@ -324,7 +352,7 @@ class Factorization:
         if not use_dense(J.shape[0]):
             Js = sp.csc_array(sp.diags_array(r) @ to_csc(J) @ sp.diags_array(c))
             try:
-                lu = spla.splu(Js)
+                lu = sparse_lu(Js)
                 # LAPACK's rcond test, for SuperLU: Hager-Higham's 1-norm estimate of the inverse (its random
                 # start vectors drawn from a fixed seed, so that the decision is the same on every run)
                 inverse = spla.LinearOperator(Js.shape, matvec=lu.solve, rmatvec=lambda x: lu.solve(x, trans="T"),
@@ -443,6 +471,33 @@ def sparse_pivots(G, rank_tol: float) -> np.ndarray:
     if not np.all(np.isfinite(pivots)) or pivots.min() <= rank_tol * pivots.max():
         raise SparsePivotError(f"pivot {pivots.min():.3e} of {pivots.max():.3e}")
     return np.sort(np.flatnonzero(lu.perm_r < m))  # Pr A: row k of A moves to position perm_r[k]
+
+
+def sparse_full_row_rank(G, rank_tol: float) -> bool | None:
+    """Whether a sparse G (m × n, m ≤ n) has full row rank by the singular-value criterion σ_min >
+    ``rank_tol`` · σ_max, from the extreme eigenvalues of the Gram matrix GGᵀ (ARPACK: the largest directly,
+    the smallest in shift-invert mode, one sparse LU of GGᵀ) — O(nnz) where :func:`sparse_pivots` completes
+    Gᵀ by n − m dense columns (8.4 s for a 9750 × 18600 truss of beams).
+
+    The Gram eigenvalues carry an error of about 2(m + n)·eps·‖G‖_F² (as :func:`sigma_bounds`): where
+    σ_min² is within it of the decision, or ARPACK fails, None (the caller decides by sparse pivoting)."""
+    G = sp.csr_array(G)
+    m = G.shape[0]
+    if m == 0:
+        return True
+    gram = sp.csc_array(G @ G.T)
+    try:
+        top = float(spla.eigsh(gram, k=1, which="LA", return_eigenvectors=False, tol=1e-6)[0]) * (1 + 1e-5)
+        low = float(spla.eigsh(gram, k=1, sigma=0.0, which="LM", return_eigenvectors=False)[0])
+    except (RuntimeError, spla.ArpackError, spla.ArpackNoConvergence):
+        return None
+    rounding = 2 * (m + G.shape[1]) * np.finfo(float).eps * float(np.sum(G.data ** 2))
+    threshold = rank_tol ** 2 * top
+    if low - rounding > threshold:
+        return True
+    if low + rounding < threshold:
+        return False
+    return None
 
 
 def solve_or_lstsq(J, rhs: np.ndarray, rcond_min: float = 1e-12) -> np.ndarray:
