@@ -23,7 +23,9 @@ The graph is immutable once built.  Derived functions (Jacobians, Hessians of
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import math
 import re
 from dataclasses import dataclass, field
@@ -106,6 +108,23 @@ class _Graph:
         self.h = h
         self.h_fun = ca.Function("h", [q, qd, u, p, t, lam], [h], ["q", "qd", "u", "p", "t", "lam"], ["y"])
         self.lambda_outputs = frozenset(k for k, e in outputs.items() if lam.numel() and ca.depends_on(e, lam))
+        #: the element groups of an assembled model (:mod:`linexport.assembly`), whose derivatives are
+        #: assembled from the elements' own; None for a hand-written graph
+        self.assembly = None
+        self._rest = None
+
+    def at_rest(self) -> "_Graph":
+        """The variant of an assembled graph whose derived functions hold at q̇ = 0 only (the elements'
+        velocity terms left out, :meth:`linexport.assembly._Assembled.at_rest`), with its own cache of
+        derived functions; the graph itself if it is not assembled."""
+        if self.assembly is None:
+            return self
+        if self._rest is None:
+            rest = copy.copy(self)
+            rest.functions, rest.assembly = {}, self.assembly.at_rest()
+            rest._rest = rest
+            self._rest = rest
+        return self._rest
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,13 +218,24 @@ class Mechanism:
         except RuntimeError as exc:
             first = str(exc).strip().splitlines()[-1]
             raise ModelError(f"model {self.name!r}: outputs use undeclared symbols ({first})") from None
+        graph.assembly = g.assembly
         return dataclasses.replace(self, graph=graph)
+
+    @functools.cached_property
+    def _coordinate_index(self) -> dict[str, int]:
+        return {c: i for i, c in enumerate(self.coordinates)}
+
+    @property
+    def derivatives(self) -> str:
+        """How the derivative terms are made: ``"elements"`` (assembled from element functions by
+        scatter-add, :mod:`linexport.assembly`) or ``"graph"`` (CasADi AD of the global graph)."""
+        return "graph" if self.graph.assembly is None else "elements"
 
     def index(self, coordinate: str) -> int:
         """Position of a coordinate, or :class:`ModelError` naming the valid ones."""
         try:
-            return self.coordinates.index(coordinate)
-        except ValueError:
+            return self._coordinate_index[coordinate]
+        except (KeyError, TypeError):
             raise ModelError(
                 f"model {self.name!r} has no coordinate {coordinate!r}; "
                 f"expected one of {', '.join(self.coordinates)}"

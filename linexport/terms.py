@@ -52,6 +52,7 @@ __all__ = [
     "penalty_ode_function",
     "index1_ode_function",
     "projected_function",
+    "reverse_mode_cheap",
 ]
 
 
@@ -132,8 +133,20 @@ def _cached_on(graph, key: tuple, build, vectors: tuple[str, ...] = ()) -> Evalu
     return functions[key]
 
 
-def _cached(mech: Mechanism, key: tuple, build, vectors: tuple[str, ...] = ()) -> Evaluator:
-    return _cached_on(mech.graph, key, build, vectors)
+def _cached(mech: Mechanism, key: tuple, build, vectors: tuple[str, ...] = (), qd=None) -> Evaluator:
+    """The Evaluator of ``build`` on the mechanism's graph — on its at-rest variant where ``qd`` is given and
+    zero (:func:`_graph`)."""
+    return _cached_on(_graph(mech, qd), key, build, vectors)
+
+
+def _graph(mech: Mechanism, qd=None):
+    """The graph whose derived functions serve at velocity ``qd``: for an assembled model at rest (q̇ = 0
+    exactly), the variant whose element terms leave out what vanishes there — the quadratic-velocity forces
+    and their derivatives, 92 % of the flexible beam element's operations (:meth:`_Graph.at_rest`); else the
+    graph itself."""
+    if qd is None or mech.graph.assembly is None or np.any(np.asarray(qd) != 0):
+        return mech.graph
+    return mech.graph.at_rest()
 
 
 def _pattern(sp_: ca.Sparsity) -> tuple[np.ndarray, np.ndarray]:
@@ -203,6 +216,13 @@ def jacobian(expr, x, dense_factor: float = 8.0):
     return sum(parts[1:], parts[0])
 
 
+def reverse_mode_cheap(mech: Mechanism) -> bool:
+    """Whether a reverse-mode sweep costs about a forward one: on SX graphs and element-assembled models
+    (whose reverse mode runs through the small SX element functions); on a hand-written MX graph, AD through
+    its function calls takes dense seeds and costs far more."""
+    return isinstance(mech.graph.q, ca.SX) or mech.graph.assembly is not None
+
+
 def _symbols(graph):
     """The graph's own symbols (q, q̇, u, p, t) and a fresh multiplier symbol.
 
@@ -251,6 +271,8 @@ def _first_order_expressions(graph) -> tuple:
     """The symbols (q, q̇, u, p, t, λ) and the expressions M, f, f_q, f_q̇, f_u, Φ, Φ_q, H(λ) of
     :func:`first_order_terms` (also differentiated again by :func:`eigen_gradients`)."""
     q, qd, u, p, t, lam = _symbols(graph)
+    if graph.assembly is not None:  # assembled from the elements' own derivatives (linexport.assembly)
+        return (q, qd, u, p, t, lam), graph.assembly.first_order(q, qd, u, p, t, lam)
     M, f, phi = graph.M, graph.f, graph.phi
     phi_q = jacobian(phi, q)
     H = jacobian(ca.mtimes(phi_q.T, lam), q)
@@ -277,7 +299,7 @@ def first_order_terms(mech: Mechanism, q, qd, u, t, lam, *, dense: bool = False)
     With ``dense`` the matrices are dense arrays (the small-model path of
     :mod:`linexport.matrices`: no scipy.sparse object, 10x less overhead).
     """
-    fun = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
+    fun = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"), qd)
     args = (q, qd, u, mech.parameter_values, t, lam)
     return FirstOrderTerms(*(fun.dense_terms(*args) if dense else fun(*args)))
 
@@ -296,9 +318,9 @@ def first_order_terms_derivative(mech: Mechanism, q, qd, u, t, lam, dq, dp, dlam
     sensitivities through the equilibrium (:mod:`linexport.study.sensitivity`), where dq and dλ come from
     the implicit function theorem and dp is a unit parameter direction.
     """
-    ev = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"))
+    ev = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"), qd)
     key = ("first_order", "forward")
-    functions = mech.graph.functions
+    functions = _graph(mech, qd).functions
     if key not in functions:
         functions[key] = ev.fun.forward(1)
     fwd = functions[key]
@@ -329,15 +351,15 @@ def _build_penalty_first_order(graph) -> ca.Function:
 DIRECTIONS_PER_CALL = 8
 
 
-def _first_order_forward(mech: Mechanism, penalty: bool = False) -> tuple[Evaluator, Evaluator]:
+def _first_order_forward(mech: Mechanism, penalty: bool = False, qd=None) -> tuple[Evaluator, Evaluator]:
     """The (penalty) first-order function and its forward derivative along :data:`DIRECTIONS_PER_CALL`
     directions, one per graph (the directions go in fixed-width chunks); ``reads`` on the latter: which
     nominal outputs it reads (CasADi declares the others empty)."""
     key = ("penalty_first_order",) if penalty else ("first_order",)
     build = _build_penalty_first_order if penalty else _build_first_order
-    ev = _cached(mech, key, build, ("f", "Phi", "lam") if penalty else ("f", "Phi"))
+    ev = _cached(mech, key, build, ("f", "Phi", "lam") if penalty else ("f", "Phi"), qd)
     fkey = (*key, "forward", DIRECTIONS_PER_CALL)
-    functions = mech.graph.functions
+    functions = _graph(mech, qd).functions
     if fkey not in functions:
         fwd = Evaluator(ev.fun.forward(DIRECTIONS_PER_CALL))
         n_in = ev.fun.n_in()
@@ -363,7 +385,7 @@ def first_order_directions(mech: Mechanism, q, qd, u, t, lam, directions, *, pen
     if D.shape[0] > n:  # more directions than coordinates: the n unit ones, combined (the map is linear)
         unit = first_order_directions(mech, q, qd, u, t, lam, np.eye(n), penalty=penalty)
         return {name: (D @ x.reshape(n, -1)).reshape(D.shape[0], *x.shape[1:]) for name, x in unit.items()}
-    ev, fwd = _first_order_forward(mech, penalty)
+    ev, fwd = _first_order_forward(mech, penalty, qd)
     k = D.shape[0]
     args = [q, qd, u, mech.parameter_values, t, lam]
     if any(fwd.reads):
@@ -398,7 +420,7 @@ def penalty_first_order_terms(mech: Mechanism, q, qd, u, t, k, *, dense: bool = 
     rest) and the static UCS linearization (Eq. 18), which would otherwise
     need one call for Φ and a second for H(λ).  ``dense`` as for :func:`first_order_terms`.
     """
-    fun = _cached(mech, ("penalty_first_order",), _build_penalty_first_order, ("f", "Phi", "lam"))
+    fun = _cached(mech, ("penalty_first_order",), _build_penalty_first_order, ("f", "Phi", "lam"), qd)
     args = (q, qd, u, mech.parameter_values, t, k)
     *out, lam = fun.dense_terms(*args) if dense else fun(*args)
     return FirstOrderTerms(*out), lam
@@ -443,9 +465,12 @@ def _time_derivative(expr, q, qd, t, qdd=None, vel=None):
 
 def _build_constraint_rates(graph) -> ca.Function:
     q, qd, u, p, t, _ = _symbols(graph)
-    phi = graph.phi
-    phi_dot = _time_derivative(phi, q, qd, t)
-    gamma = -_time_derivative(phi_dot, q, qd, t)  # Φ_q q̈ = γ makes Φ̈ = 0
+    if graph.assembly is not None:  # each constraint element's own rates (linexport.assembly)
+        phi, phi_dot, gamma = graph.assembly.constraint_rates(q, qd, p, t)
+    else:
+        phi = graph.phi
+        phi_dot = _time_derivative(phi, q, qd, t)
+        gamma = -_time_derivative(phi_dot, q, qd, t)  # Φ_q q̈ = γ makes Φ̈ = 0
     return ca.Function("constraint_rates", [q, qd, p, t], [phi, phi_dot, gamma],
                        ["q", "qd", "p", "t"], ["Phi", "Phi_dot", "gamma"])
 
@@ -504,13 +529,20 @@ def _build_penalty_ode(graph) -> ca.Function:
     S = graph.sym
     qdd = S.sym("qdd", q.numel())
     Xi, Theta, Omega = S.sym("Xi", m), S.sym("Theta", m), S.sym("Omega", m)
-    phi_q = jacobian(graph.phi, q)
-    phi_dot = _time_derivative(graph.phi, q, qd, t)
-    phi_ddot = _time_derivative(phi_dot, q, qd, t, qdd=qdd, vel=qd)
-    lam = Xi * (phi_ddot + Theta * phi_dot + Omega * graph.phi)
-    H3 = ca.mtimes(graph.M, qdd) + ca.mtimes(phi_q.T, lam) - graph.f
-    H3_0 = ca.substitute(H3, qdd, S.zeros(q.numel()))
-    return ca.Function("penalty_ode_terms", [q, qd, u, p, t, Xi, Theta, Omega], [H3_0, jacobian(H3, qdd)],
+    if graph.assembly is not None:  # the same equations from the elements' own Φ_q and rates: Φ̈(q̈ = 0) = −γ
+        phi, phi_dot, gamma = graph.assembly.constraint_rates(q, qd, p, t)
+        phi_q = graph.assembly.constraint_jacobian(q, p, t)
+        lam0 = Xi * (-gamma + Theta * phi_dot + Omega * phi)
+        H3_0 = ca.mtimes(phi_q.T, lam0) - graph.f
+        M_p = graph.M + ca.mtimes(phi_q.T, ca.mtimes(ca.diag(Xi), phi_q))
+    else:
+        phi_q = jacobian(graph.phi, q)
+        phi_dot = _time_derivative(graph.phi, q, qd, t)
+        phi_ddot = _time_derivative(phi_dot, q, qd, t, qdd=qdd, vel=qd)
+        lam = Xi * (phi_ddot + Theta * phi_dot + Omega * graph.phi)
+        H3 = ca.mtimes(graph.M, qdd) + ca.mtimes(phi_q.T, lam) - graph.f
+        H3_0, M_p = ca.substitute(H3, qdd, S.zeros(q.numel())), jacobian(H3, qdd)
+    return ca.Function("penalty_ode_terms", [q, qd, u, p, t, Xi, Theta, Omega], [H3_0, M_p],
                        ["q", "qd", "u", "p", "t", "Xi", "Theta", "Omega"], ["H3_0", "M_p"], {"jac_penalty": 0})
 
 
@@ -538,9 +570,14 @@ def _build_index1_ode(graph) -> ca.Function:
     m = graph.phi.numel()
     S = graph.sym
     Theta, Omega = S.sym("Theta", m), S.sym("Omega", m)
-    phi_q = jacobian(graph.phi, q)
-    phi_dot = _time_derivative(graph.phi, q, qd, t)
-    gamma = _time_derivative(phi_dot, q, qd, t) + Theta * phi_dot + Omega * graph.phi  # Φ̈ = Φ_q q̈ + this
+    if graph.assembly is not None:  # the elements' own Φ_q and rates (their γ is −Φ̈(q̈ = 0))
+        phi, phi_dot, rates_gamma = graph.assembly.constraint_rates(q, qd, p, t)
+        phi_q = graph.assembly.constraint_jacobian(q, p, t)
+        gamma = -rates_gamma + Theta * phi_dot + Omega * phi
+    else:
+        phi_q = jacobian(graph.phi, q)
+        phi_dot = _time_derivative(graph.phi, q, qd, t)
+        gamma = _time_derivative(phi_dot, q, qd, t) + Theta * phi_dot + Omega * graph.phi  # Φ̈ = Φ_q q̈ + this
     return ca.Function("index1_ode_terms", [q, qd, u, p, t, Theta, Omega], [graph.f, graph.M, phi_q, gamma],
                        ["q", "qd", "u", "p", "t", "Theta", "Omega"], ["f", "M", "Phi_q", "gamma"],
                        {"jac_penalty": 0})
@@ -753,7 +790,7 @@ def eigen_gradients(mech: Mechanism, q, qd, u, t, lam, pairs: dict, weights=None
     (Eq. 18).  Returns (E × n) complex: row e dotted with a displacement dq is the form's first-order
     change along it."""
     E = next(uu.shape[1] for plist in pairs.values() for uu, _ in plist)
-    fun = _gradient_function(mech, penalty, 2 * E)
+    fun = _gradient_function(mech, penalty, 2 * E, qd)
     mats = _gradient_weights(fun, {name: [(np.asarray(uu)[None], np.asarray(vv)[None]) for uu, vv in plist]
                                    for name, plist in pairs.items()}, E)
     g = np.zeros((3, mech.m)) if weights is None else np.asarray(weights, dtype=float).reshape(3, mech.m)
@@ -761,13 +798,13 @@ def eigen_gradients(mech: Mechanism, q, qd, u, t, lam, pairs: dict, weights=None
     return grad[0::2] + 1j * grad[1::2]
 
 
-def _gradient_function(mech: Mechanism, penalty: bool, P: int) -> Evaluator:
+def _gradient_function(mech: Mechanism, penalty: bool, P: int, qd=None) -> Evaluator:
     """The cached Evaluator of :func:`_build_eigen_gradient` with each weight's structural entries
     (``patterns``: rows, columns of the first of its P blocks, column-major)."""
     key = ("eigen_gradient", penalty, P)
-    functions = mech.graph.functions
+    functions = _graph(mech, qd).functions
     if key not in functions:
-        fun = Evaluator(_build_eigen_gradient(penalty, P)(mech.graph))
+        fun = Evaluator(_build_eigen_gradient(penalty, P)(_graph(mech, qd)))
         fun.patterns = []
         for j in range(4):
             spj = fun.fun.sparsity_in(9 + j)
@@ -814,7 +851,7 @@ def eigen_gradients_batch(mech: Mechanism, Q, QD, U, P, T, LAM, pairs: dict) -> 
 
 def _build_phi_q_forward(graph) -> ca.Function:
     q, _, _, p, t, _ = _symbols(graph)
-    phi_q = jacobian(graph.phi, q)
+    phi_q = jacobian(graph.phi, q) if graph.assembly is None else graph.assembly.constraint_jacobian(q, p, t)
     dq = graph.sym.sym("dq", q.numel(), DIRECTIONS_PER_CALL)
     return ca.Function("phi_q_forward", [q, p, t, dq],
                        [ca.horzcat(*[ca.jtimes(phi_q, q, dq[:, j]) for j in range(DIRECTIONS_PER_CALL)])],

@@ -53,11 +53,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from .. import Parameter, mechanism
+from ..assembly import Assembly
 from ..errors import ParameterError
+from ..multibody.beam import ffr_element, node_position, shape
 
 NAME = "flexible_pendulum"
 DESCRIPTION = "flexible double pendulum, floating frame of reference beam elements (paper Section 4.2)"
-STRUCTURE = {"n_p": (int, 50, "beam elements per link, 1..20000 (n = 6 n_p + 12, m = 10)")}
+STRUCTURE = {"n_p": (int, 50, "beam elements per link, 1..100000 (n = 6 n_p + 12, m = 10)")}
 PARAMETERS = (
     Parameter("L", 4.0, "link length [m]", lower=0.0, positive=True),
     Parameter("rho", 1500.0, "density [kg/m^3]", lower=0.0, positive=True),
@@ -70,15 +72,6 @@ PARAMETERS = (
 )
 
 _GAUSS = np.polynomial.legendre.leggauss(5)
-
-
-def _shape(xi: float) -> np.ndarray:
-    """S̃(ξ), 2×6, for e = [u1, v1, l_e θ1, u2, v2, l_e θ2] (the slopes pre-scaled by l_e)."""
-    N1 = 1 - 3 * xi**2 + 2 * xi**3
-    N2 = xi - 2 * xi**2 + xi**3
-    N3 = 3 * xi**2 - 2 * xi**3
-    N4 = -(xi**2) + xi**3
-    return np.array([[1 - xi, 0, 0, xi, 0, 0], [0, N1, N2, 0, N3, N4]])
 
 
 def link_integrals(n_p: int) -> dict[str, sp.csc_array | np.ndarray]:
@@ -96,12 +89,12 @@ def link_integrals(n_p: int) -> dict[str, sp.csc_array | np.ndarray]:
     """
     nf = 3 * (n_p + 1)
     xs, ws = (_GAUSS[0] + 1) / 2, _GAUSS[1] / 2
-    S_int = sum(w * _shape(x) for x, w in zip(xs, ws))
-    SS = sum(w * _shape(x).T @ _shape(x) for x, w in zip(xs, ws))
-    skew = sum(w * (np.outer(_shape(x)[0], _shape(x)[1]) - np.outer(_shape(x)[1], _shape(x)[0]))
+    S_int = sum(w * shape(x) for x, w in zip(xs, ws))
+    SS = sum(w * shape(x).T @ shape(x) for x, w in zip(xs, ws))
+    skew = sum(w * (np.outer(shape(x)[0], shape(x)[1]) - np.outer(shape(x)[1], shape(x)[0]))
                for x, w in zip(xs, ws))
-    xS1 = [sum(w * x * _shape(x)[0] for x, w in zip(xs, ws)), S_int[0]]  # ∫ξ S̃₁, ∫S̃₁
-    xS2 = [sum(w * x * _shape(x)[1] for x, w in zip(xs, ws)), S_int[1]]
+    xS1 = [sum(w * x * shape(x)[0] for x, w in zip(xs, ws)), S_int[0]]  # ∫ξ S̃₁, ∫S̃₁
+    xS2 = [sum(w * x * shape(x)[1] for x, w in zip(xs, ws)), S_int[1]]
     ka = np.array([[1, 0, 0, -1, 0, 0], [0] * 6, [0] * 6, [-1, 0, 0, 1, 0, 0], [0] * 6, [0] * 6], dtype=float)
     kb4 = np.array([[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]], dtype=float)
     kb = np.zeros((6, 6))
@@ -194,17 +187,88 @@ def _link(q, qd, p_vals, n_p, ints):
     return M, Mqd, V_g, f_el, ca.mtimes(A, ca.vertcat(L, 0) + qf[nf - 3 : nf - 1])
 
 
-def build(n_p: int = 50, **params: float):
+#: The largest n_p: element assembly (the default) is linear in n_p; the hand-written global graph
+#: (``derivatives="graph"``) is limited to :data:`N_P_MAX_GRAPH`.
+N_P_MAX = 100_000
+N_P_MAX_GRAPH = 20_000
+
+
+def build(n_p: int = 50, *, derivatives: str = "elements", **params: float):
     """Build the flexible double pendulum with ``n_p`` elements per link.
+
+    ``derivatives``: ``"elements"`` assembles it from FFR beam elements
+    (:func:`linexport.multibody.beam.ffr_element`, :mod:`linexport.assembly`: linear cost in n_p),
+    ``"graph"`` builds the hand-written global graph above (n_p <= :data:`N_P_MAX_GRAPH`) — the same model
+    term by term, an independent derivation of it.
 
     Returns
     -------
     linexport.Mechanism
         The default guess is the undeformed configuration hanging along −y.
     """
-    if isinstance(n_p, bool) or not isinstance(n_p, (int, np.integer)) or n_p < 1 or n_p > 20000:
-        raise ParameterError(f"flexible pendulum: n_p must be an integer in 1..20000, received {n_p!r}")
+    if derivatives not in ("elements", "graph"):
+        raise ParameterError(f"flexible pendulum: derivatives must be 'elements' or 'graph', received "
+                             f"{derivatives!r}")
+    limit = N_P_MAX if derivatives == "elements" else N_P_MAX_GRAPH
+    if isinstance(n_p, bool) or not isinstance(n_p, (int, np.integer)) or n_p < 1 or n_p > limit:
+        raise ParameterError(f"flexible pendulum: n_p must be an integer in 1..{limit}, received {n_p!r}")
     n_p = int(n_p)
+    nl = 3 * n_p + 6  # coordinates per link
+    coords = []
+    for i in (1, 2):
+        coords += [f"x{i}", f"y{i}", f"th{i}"]
+        for k in range(n_p + 1):
+            coords += [f"qfx{i}_{k}", f"qfy{i}_{k}", f"qfth{i}_{k}"]
+    L = PARAMETERS[0].check(params.get("L", PARAMETERS[0].default))
+    guess = np.zeros(2 * nl)
+    guess[2] = guess[nl + 2] = -math.pi / 2
+    guess[nl + 1] = -L
+    if derivatives == "elements":
+        return _elements(n_p, coords, guess).build(**params)
+    return _graph(n_p, coords, guess).with_parameters(**params)
+
+
+def _elements(n_p: int, coords, guess) -> Assembly:
+    """The pendulum as element contributions: 2 n_p FFR beam elements, the joints' equations, the input
+    torque and joint damping, the outputs."""
+    nl = 3 * n_p + 6
+    asm = Assembly(NAME, coords, guess, inputs=["tau"], parameters=PARAMETERS, structure={"n_p": n_p})
+    p = ca.SX.sym("p", len(PARAMETERS))
+    L, rho, E, r, gx, gy, beta, c_joint = (p[i] for i in range(len(PARAMETERS)))
+    area = ca.pi * r**2
+    beam = ffr_element(p, rho * area, E * area, E * ca.pi * r**4 / 4, L / n_p, (gx, gy), beta)
+    j = np.arange(n_p)
+    for o in (0, nl):  # the elements of each link: its frame and the two nodes' elastic coordinates
+        nodes = o + 3 + 3 * j[:, None] + np.arange(6)[None, :]
+        asm.body(beam, np.hstack([np.broadcast_to(o + np.arange(3), (n_p, 3)), nodes]), data=j)
+    # the input torque at O on link 1 and the viscous damping of both joints (link 2 turns relative to the
+    # tangent of link 1's tip): on (th1, qfth1_np, th2)
+    w, qd3, u = ca.SX.sym("q", 3), ca.SX.sym("qd", 3), ca.SX.sym("u")
+    rel = qd3[2] - qd3[0] - qd3[1]
+    joints = ca.vertcat(u - c_joint * qd3[0] + c_joint * rel, c_joint * rel, -c_joint * rel)
+    asm.body(ca.Function("joint_torques", [w, qd3, u, p], [joints], ["q", "qd", "u", "p"], ["f"]),
+             [2, nl - 1, nl + 2])
+    # constraints (m = 10): link 1's origin at O, link 2's at link 1's deformed tip, q_f = 0 at each first node
+    q2, q7, q3 = ca.SX.sym("q", 2), ca.SX.sym("q", 7), ca.SX.sym("q", 3)
+    asm.constraint(ca.Function("pin_O", [q2], [q2], ["q"], ["phi"]), [0, 1])
+    tip1 = node_position(q7[0:2], q7[2], q7[3:5], L)
+    asm.constraint(ca.Function("pin_P1", [q7, p], [q7[5:7] - tip1], ["q", "p"], ["phi"]),
+                   [0, 1, 2, nl - 3, nl - 2, nl, nl + 1])
+    asm.constraint(ca.Function("clamp", [q3], [q3], ["q"], ["phi"]), [[3, 4, 5], [nl + 3, nl + 4, nl + 5]])
+    # outputs: the joint angle at O, link 2's tip position, its transverse elastic deflection (in its frame)
+    q5 = ca.SX.sym("q", 5)
+    tip2 = node_position(q5[0:2], q5[2], q5[3:5], L)
+    at2 = [nl, nl + 1, nl + 2, 2 * nl - 3, 2 * nl - 2]
+    asm.output("th1", ca.Function("th1", [q3], [q3[0]], ["q"], ["y"]), [2, 0, 1])
+    asm.output("x_tip", ca.Function("x_tip", [q5, p], [tip2[0]], ["q", "p"], ["y"]), at2)
+    asm.output("y_tip", ca.Function("y_tip", [q5, p], [tip2[1]], ["q", "p"], ["y"]), at2)
+    asm.output("tip_deflection", ca.Function("tip_deflection", [q2], [q2[0]], ["q"], ["y"]), [2 * nl - 2, 0])
+    return asm
+
+
+def _graph(n_p: int, coords, guess):
+    """The hand-written global graph (the module docstring): every parameter-dependent matrix a sum of
+    constant sparse integrals times powers of l_e."""
     nl = 3 * n_p + 6  # coordinates per link
     n = 2 * nl
     q, qd = ca.MX.sym("q", n), ca.MX.sym("qd", n)
@@ -228,17 +292,7 @@ def build(n_p: int = 50, **params: float):
     torque[nl - 1] = c_joint * w_rel
     f = -ca.gradient(V1 + V2, q) + ca.vertcat(f1, f2) - quad + torque
     Phi = ca.vertcat(q1[0:2], q2[0:2] - (q1[0:2] + tip1), q1[3:6], q2[3:6])
-    coords = []
-    for i in (1, 2):
-        coords += [f"x{i}", f"y{i}", f"th{i}"]
-        for k in range(n_p + 1):
-            coords += [f"qfx{i}_{k}", f"qfy{i}_{k}", f"qfth{i}_{k}"]
-    L = PARAMETERS[0].check(params.get("L", PARAMETERS[0].default))
-    guess = np.zeros(n)
-    guess[2] = guess[nl + 2] = -math.pi / 2
-    guess[nl + 1] = -L
     outputs = {"th1": q1[2], "x_tip": q2[0] + tip2[0], "y_tip": q2[1] + tip2[1],
                "tip_deflection": q2[nl - 2]}  # transverse elastic deflection of link 2's tip, in its frame
-    mech = mechanism(NAME, q=q, qd=qd, M=M, f=f, phi=Phi, u=u, inputs=["tau"], p=p, parameters=PARAMETERS,
+    return mechanism(NAME, q=q, qd=qd, M=M, f=f, phi=Phi, u=u, inputs=["tau"], p=p, parameters=PARAMETERS,
                      coordinates=coords, q_guess=guess, outputs=outputs, structure={"n_p": n_p})
-    return mech.with_parameters(**params)

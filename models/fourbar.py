@@ -48,11 +48,17 @@ import casadi as ca
 import numpy as np
 
 from .. import Parameter, mechanism
+from ..assembly import Assembly
 from ..errors import ParameterError
 
 NAME = "fourbar"
 DESCRIPTION = "N-loop four-bar linkage with diagonal springs (paper Section 4.1)"
-STRUCTURE = {"N": (int, 1, "number of loops, 1..20000 (n = 2N+3, m = 2N+2)")}
+STRUCTURE = {"N": (int, 1, "number of loops, 1..200000 (n = 2N+3, m = 2N+2)")}
+
+#: The largest N: element assembly (the default) is linear in N; the global graph (``derivatives="graph"``)
+#: is limited to :data:`N_MAX_GRAPH`, beyond which its CasADi Jacobian sparsity (n²/64 sweeps) dominates.
+N_MAX = 200_000
+N_MAX_GRAPH = 20_000
 PARAMETERS = (
     Parameter("l", 1.0, "rod length [m]", lower=0.0, positive=True),
     Parameter("mass", 1.0, "rod mass, uniformly distributed [kg]", lower=0.0, positive=True),
@@ -83,16 +89,19 @@ def guess(mech, values: dict) -> np.ndarray:
     return q
 
 
-def build(N: int = 1, phi_guess: float = 2.0, **params: float):
+def build(N: int = 1, phi_guess: float = 2.0, *, derivatives: str = "elements", **params: float):
     """Build the N-loop four-bar.
 
     Parameters
     ----------
     N : int
-        Number of loops, N >= 1.
+        Number of loops, 1 <= N <= :data:`N_MAX`.
     phi_guess : float
         Crank angle of the default equilibrium guess [rad]; the guess places
         every crank at this angle, which satisfies the constraints.
+    derivatives : {"elements", "graph"}
+        ``"elements"``: assembled from its rods, springs and joints (:mod:`linexport.assembly`: linear cost
+        in N); ``"graph"``: one global CasADi graph (N <= :data:`N_MAX_GRAPH`), the same equations.
     **params : float
         Values for the symbolic parameters (see ``PARAMETERS``).
 
@@ -100,9 +109,64 @@ def build(N: int = 1, phi_guess: float = 2.0, **params: float):
     -------
     linexport.Mechanism
     """
-    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1 or N > 20000:
-        raise ParameterError(f"four-bar: N must be an integer in 1..20000, received {N!r}")
+    if derivatives not in ("elements", "graph"):
+        raise ParameterError(f"four-bar: derivatives must be 'elements' or 'graph', received {derivatives!r}")
+    limit = N_MAX if derivatives == "elements" else N_MAX_GRAPH
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1 or N > limit:
+        raise ParameterError(f"four-bar: N must be an integer in 1..{limit}, received {N!r}")
     N = int(N)
+    lval = PARAMETERS[0].check(params.get("l", PARAMETERS[0].default))
+    try:
+        guess = configuration(N, float(phi_guess), lval)
+    except (TypeError, ValueError):
+        raise ParameterError(f"four-bar: phi_guess must be a real number, received {phi_guess!r}") from None
+    if derivatives == "elements":
+        return _elements(N, guess).build(**params)
+    return _graph(N, guess).with_parameters(**params)
+
+
+def _elements(N: int, guess: np.ndarray) -> Assembly:
+    """The four-bar as element contributions: cranks, couplers, springs, the input torque, the rod and angle
+    equations, each one small function mapped over its instances (crank and spring i carry i as data)."""
+    n = 2 * N + 3
+    coords = [f"{a}B{i}" for i in range(N + 1) for a in ("x", "y")] + ["phi"]
+    asm = Assembly(NAME, coords, guess, inputs=["tau"], parameters=PARAMETERS, structure={"N": N})
+    p = ca.SX.sym("p", len(PARAMETERS))
+    l, m, k, l0, c, gx, gy = (p[i] for i in range(len(PARAMETERS)))
+    g = ca.vertcat(gx, gy)
+    q2, q3, q4 = ca.SX.sym("q", 2), ca.SX.sym("q", 3), ca.SX.sym("q", 4)
+    qd2, u, i, lam = ca.SX.sym("qd", 2), ca.SX.sym("u"), ca.SX.sym("c"), ca.SX.sym("lam")
+    I2 = ca.SX.eye(2)
+    A = ca.vertcat(i * l, 0)  # the ground point A_i
+    d = q2 - A  # spring i + 1: from A_i to B_{i+1}
+    L = ca.norm_2(d)
+    B = np.arange(2 * (N + 1)).reshape(N + 1, 2)  # the coordinates of B_0 .. B_N
+    couplers = np.hstack([B[:-1], B[1:]])
+    tip = [[2 * N, 2 * N + 1, n - 1]]
+    # inertia and gravity (the module docstring): a crank's moving end, a coupler's two ends
+    asm.body(ca.Function("crank", [q2, p], [m / 3 * I2, m / 2 * g], ["q", "p"], ["M", "f"]), B)
+    asm.body(ca.Function("coupler", [q4, p], [m / 6 * ca.blockcat([[2 * I2, I2], [I2, 2 * I2]]),
+                                             ca.vertcat(m / 2 * g, m / 2 * g)], ["q", "p"], ["M", "f"]), couplers)
+    asm.body(ca.Function("spring", [q2, qd2, p, i], [-(k * (L - l0) + c * ca.dot(d, qd2) / L) * d / L],
+                         ["q", "qd", "p", "c"], ["f"]), B[1:], data=np.arange(N))
+    asm.body(ca.Function("torque", [q2, u, p], [u / l**2 * ca.vertcat(-q2[1], q2[0])], ["q", "u", "p"], ["f"]),
+             B[:1])
+    asm.constraint(ca.Function("crank_rod", [q2, p, i], [ca.sumsqr(q2 - A) - l**2], ["q", "p", "c"], ["phi"]),
+                   B, data=np.arange(N + 1))
+    asm.constraint(ca.Function("coupler_rod", [q4, p], [ca.sumsqr(q4[2:] - q4[:2]) - l**2], ["q", "p"], ["phi"]),
+                   couplers)
+    asm.constraint(ca.Function("angle", [q3, p, i], [(q3[0] - i * l) * ca.sin(q3[2]) - q3[1] * ca.cos(q3[2])],
+                               ["q", "p", "c"], ["phi"]), tip, data=[[N]])
+    asm.output("phi", ca.Function("phi", [q3], [q3[2]], ["q"], ["y"]), tip)
+    asm.output("xBN", ca.Function("xBN", [q2], [q2[0]], ["q"], ["y"]), B[N])
+    asm.output("yBN", ca.Function("yBN", [q2], [q2[1]], ["q"], ["y"]), B[N])
+    # the constraint force of rod A0-B0 on B0 along the rod, -2 l lambda_0 (positive outwards)
+    asm.output("F_rod0", ca.Function("F_rod0", [p, lam], [-2 * l * lam], ["p", "lam"], ["y"]), B[0], lam_at=[0])
+    return asm
+
+
+def _graph(N: int, guess: np.ndarray):
+    """The four-bar as one global SX graph (the same equations as :func:`_elements`)."""
     n = 2 * N + 3
     q = ca.SX.sym("q", n)
     qd = ca.SX.sym("qd", n)
@@ -150,11 +214,6 @@ def build(N: int = 1, phi_guess: float = 2.0, **params: float):
     angle = (B[N][0] - A[N][0]) * ca.sin(phi) - (B[N][1] - A[N][1]) * ca.cos(phi)
     Phi = ca.vertcat(*rods, angle)
 
-    lval = PARAMETERS[0].check(params.get("l", PARAMETERS[0].default))
-    try:
-        guess = configuration(N, float(phi_guess), lval)
-    except (TypeError, ValueError):
-        raise ParameterError(f"four-bar: phi_guess must be a real number, received {phi_guess!r}") from None
     coords = [f"{a}B{i}" for i in range(N + 1) for a in ("x", "y")] + ["phi"]
 
     lam = ca.SX.sym("lam", Phi.numel())
@@ -177,4 +236,4 @@ def build(N: int = 1, phi_guess: float = 2.0, **params: float):
         lam=lam,
         structure={"N": N},
     )
-    return mech.with_parameters(**params)
+    return mech

@@ -43,7 +43,7 @@ def test_method_option(capsys):
     "argv, match",
     [
         (["linearize", "nomodel"], "unknown model"),
-        (["linearize", "fourbar", "-p", "N=0"], "N must be an integer in 1..20000"),
+        (["linearize", "fourbar", "-p", "N=0"], "N must be an integer in 1..200000"),
         (["linearize", "fourbar", "-p", "mass=-2"], "parameter 'mass'"),
         (["linearize", "fourbar", "-p", "k=inf"], "finite"),
         (["linearize", "fourbar", "-p", "k"], "NAME=VALUE"),

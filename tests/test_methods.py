@@ -129,8 +129,10 @@ def test_static_point_skips_the_general_terms():
     op = lx.static_equilibrium(mech)
     for method in ("mcs", "rcs", "ucs"):
         lx.linearize(mech, op, method)
-    kinds = {key[0] for key in mech.graph.functions}
+    kinds = {key[0] for graph in (mech.graph, mech.graph.at_rest()) for key in graph.functions}
     assert "first_order" in kinds and not kinds & {"penalty", "projected", "mass_acceleration"}
+    # the assembled four-bar's static terms: the at-rest variant (its elements' velocity terms left out)
+    assert mech.derivatives == "elements" and ("first_order",) in mech.graph.at_rest().functions
 
 
 @pytest.mark.parametrize("scale", [{"mass": 1e-4, "k": 25e-4}, {"mass": 1e4, "k": 25e4},

@@ -45,7 +45,6 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
 
-import casadi as ca
 import numpy as np
 
 from ..eigen import BOUND_ULPS, EIGH_SPREAD_MAX, SYMMETRY_TOL, Spectrum, sort_order
@@ -54,7 +53,7 @@ from ..errors import LinexportError, MethodError
 from ..matrices import use_dense
 from ..model import Mechanism
 from ..terms import (eigen_gradients_batch, first_order_directions_batch, first_order_terms_batch,
-                     phi_q_direction_norms_batch, phi_q_directions)
+                     phi_q_direction_norms_batch, phi_q_directions, reverse_mode_cheap)
 from .bounds import PROPAGATION_SAFETY, accuracy_notes
 from .method import MethodTerms, get_method
 from .partition import partition, partition_stack, rank_may_change, rank_may_change_stack
@@ -390,7 +389,7 @@ def _solver_bounds(K, C, M, mags, s, V, W) -> np.ndarray:
 def _reverse_mode(mech: Mechanism, eigenvalues: int, directions: int) -> bool:
     """Whether the bounds' changes come by reverse mode: as the single-point path decides
     (:func:`~.bounds._derivative_changes`), fewer real parts than displacements on an SX graph."""
-    return 2 * eigenvalues < directions and isinstance(mech.graph.q, ca.SX)
+    return 2 * eigenvalues < directions and reverse_mode_cheap(mech)
 
 
 def _propagated(mech, args, first, D, opts, T, G, sigma, Gd, R, dep, s, V, W, M):

@@ -33,12 +33,12 @@ from __future__ import annotations
 import dataclasses
 import warnings
 
-import casadi as ca
 import numpy as np
 
 from ..eigen import error_bounds
 from ..errors import AccuracyWarning, FallbackWarning, LinexportError, note
 from ..matrices import use_dense
+from ..terms import reverse_mode_cheap
 from .method import StructureChange
 
 __all__ = ["BOUND_WARN", "DIRECTIONAL_STEP", "PROPAGATION_SAFETY", "accuracy_notes", "eigenvalue_bounds"]
@@ -121,10 +121,10 @@ def _propagated(meth, mech, terms, opts, spec, A, E, general) -> np.ndarray:
 def _derivative_changes(meth, mech, terms, opts, spec, directions, Wc, denom):
     """|δs| along each displacement from the method's exact term derivatives, or None without the hook
     (StructureChange, from the hook, where the structure may change within the displacements)."""
-    # reverse mode where it is the cheaper: fewer real parts than displacements, on an SX graph (building
-    # the gradient function of an MX graph took minutes for the flexible pendulum's 16 eigenvalues)
+    # reverse mode where it is the cheaper: fewer real parts than displacements, on an SX graph or an assembled model
+    # (building the gradient function of a hand-written MX graph took minutes for the flexible pendulum's 16 eigenvalues)
     grad = None
-    if 2 * spec.physical.size < directions.shape[0] and isinstance(mech.graph.q, ca.SX):
+    if 2 * spec.physical.size < directions.shape[0] and reverse_mode_cheap(mech):
         grad = meth.eigenvalue_gradient(mech, terms, opts, directions, spec.right, Wc, spec.physical)
     if grad is not None:  # every displacement from one reverse-mode gradient per eigenvalue
         with np.errstate(divide="ignore", invalid="ignore"):
