@@ -33,12 +33,13 @@ import scipy.sparse as sp
 from ..eigen import Classifier
 from ..equilibrium import penalty_equilibrium, static_equilibrium
 from ..errors import AccuracyWarning, MethodError, note
-from ..matrices import gram, solve, to_dense, to_matrix, use_dense
+from ..matrices import factorize, gram, solve, to_dense, to_matrix, use_dense
 from ..model import Mechanism
-from ..terms import (eigen_gradients, first_order_directions, first_order_terms, penalty_first_order_terms,
-                     penalty_function, penalty_ode_function, phi_q_directions)
+from ..terms import (eigen_gradients, first_order_directions, first_order_terms, first_order_terms_derivative,
+                     penalty_first_order_terms,
+                     penalty_function, penalty_ode_function, phi_q_directions, reverse_mode_cheap)
 from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, check_number, register_method
-from .partition import independent_rows, rank_may_change
+from .partition import independent_rows, rank_may_change, rank_may_change_sparse
 
 __all__ = ["PenaltyMatrices", "UCS", "UCSOptions", "penalty_ode"]
 
@@ -256,12 +257,17 @@ class UCS(Method):
         op = terms.operating_point
         # the derivative at a regular configuration; at a singular one whether the rank is settled is decided
         # at the constrained equilibrium, by the comparison below
-        if op.kind == "penalty" and op.static and use_dense(mech.n) and spectrum.right is not None \
-                and terms.constraint_rank == mech.m:
+        if op.kind == "penalty" and op.static and spectrum.right is not None and terms.constraint_rank == mech.m:
+            derivative = None
             try:
-                return RICHARDSON_SAFETY / 2 * opts.alpha * np.abs(self._alpha_derivative(mech, terms, opts, spectrum))
+                if use_dense(mech.n):
+                    derivative = self._alpha_derivative(mech, terms, opts, spectrum)
+                elif spectrum.left is not None and reverse_mode_cheap(mech):
+                    derivative = self._alpha_derivative_sparse(mech, terms, opts, spectrum)
             except StructureChange:  # near a singular configuration: the comparison below decides
                 pass
+            if derivative is not None:
+                return RICHARDSON_SAFETY / 2 * opts.alpha * np.abs(derivative)
         # the comparison penalty: 2α, or α/2 at the top of alpha's range (s(α/2) − s(α) = c/α: twice the gap)
         factor = 2.0 if 2 * opts.alpha <= ALPHA_MAX else 0.5
         twice = dataclasses.replace(opts, alpha=factor * opts.alpha)
@@ -313,6 +319,51 @@ class UCS(Method):
         denom = np.sum(Wc * (E @ V), axis=0)
         with np.errstate(divide="ignore", invalid="ignore"):
             return self.pencil_change(terms, total, V, Wc, s)[0] / denom
+
+    def _alpha_derivative_sparse(self, mech, terms, opts, spectrum) -> np.ndarray:
+        """:meth:`_alpha_derivative` for sparse models: dq/dα by one sparse LU of K_p, the terms' change along
+        it by one sparse forward-mode derivative of the first-order terms
+        (:func:`~linexport.terms.first_order_terms_derivative`, the multipliers following q as in
+        :meth:`term_derivatives`), the direct change from the Gram terms in sparse products.  For a
+        model above :data:`~linexport.matrices.DENSE_MAX` rows the Richardson comparison it replaces costs a
+        second linearization with two further equilibria (4.7 of the pendulum's 6.2 s at n_p = 5000)."""
+        from .bounds import PROPAGATION_SAFETY
+
+        op = terms.operating_point
+        pm = opts.matrices(mech.m)
+        k = pm.Xi * pm.Omega
+        T = terms.first_order or penalty_first_order_terms(mech, op.q, op.qd, op.u, op.t, k)[0]
+        G = sp.csc_array(T.phi_q)
+        unit = pm.Xi / opts.alpha  # dΞ/dα
+        F = factorize(terms.K)
+        if F.singular:  # the equilibrium does not move uniquely with alpha: the comparison decides
+            raise StructureChange
+        dq = F(-(G.T @ (unit * pm.Omega * T.phi)))
+        V, W, s = spectrum.right, spectrum.left, spectrum.physical
+        Wc = np.conj(W)
+        n = mech.n
+        v1, v2, w2 = V[:n], V[n:2 * n], Wc[n:2 * n]
+        # the terms' change along dq, λ = ΞΩΦ(q) following q (term_derivatives' formulas, sparse)
+        d = first_order_terms_derivative(mech, op.q, op.qd, op.u, op.t, k * T.phi, dq,
+                                         np.zeros(mech.parameter_values.size), k * (G @ dq))
+        dG = sp.csc_array(d.phi_q)
+        if rank_may_change_sparse(G, float(np.sqrt(np.sum(dG.data ** 2))), opts.rank_tol, PROPAGATION_SAFETY):
+            raise StructureChange
+        Gv1, Gv2, Gw2, dGv1, dGv2, dGw2 = G @ v1, G @ v2, G @ w2, dG @ v1, dG @ v2, dG @ w2
+
+        def gram(w, a, b, da, db):  # bᵀ δ(GᵀwG) a = (δG b)ᵀ w (G a) + (G b)ᵀ w (δG a), per column
+            return np.sum(db * (w[:, None] * a) + b * (w[:, None] * da), axis=0)
+
+        moved = -(np.sum(w2 * (d.H @ v1 - d.f_q @ v1 - d.f_qd @ v2 + (d.M @ v2) * s[None, :]), axis=0)
+                  + gram(k, Gv1, Gw2, dGv1, dGw2) + gram(pm.Xi * pm.Theta, Gv2, Gw2, dGv2, dGw2)
+                  + s * gram(pm.Xi, Gv2, Gw2, dGv2, dGw2))
+        H = sp.csc_array(T.H) / opts.alpha
+        direct = -(np.sum(Gw2 * ((unit * pm.Omega)[:, None] * Gv1 + (unit * pm.Theta)[:, None] * Gv2
+                                 + unit[:, None] * Gv2 * s[None, :]), axis=0) + np.sum(w2 * (H @ v1), axis=0))
+        E = self.pencil(terms)[0]
+        denom = np.sum(Wc * (E @ V), axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return (moved + direct) / denom
 
     def _gap(self, mech, op, opts, spectrum, weight) -> np.ndarray:
         """``weight`` · the distance of each physical eigenvalue to the nearest of a linearization with ``opts``."""
