@@ -37,6 +37,7 @@ import scipy.sparse as sp
 
 from .errors import AccuracyWarning, ConvergenceError, OperatingPointError, SingularConfigurationError, note
 from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, one_blas_thread,
+                       sparse_full_row_rank,
                        pivoted_qr, sigma_bounds, solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
 from .terms import (constraint_rates, first_order_terms, first_order_terms_batch,
                     penalty_first_order_terms)
@@ -165,6 +166,8 @@ def constraint_rank(phi_q, rank_tol: float) -> int:
         try:
             if cols.size < G.shape[0]:
                 raise SparsePivotError(f"only {cols.size} coordinates are involved")
+            if sparse_full_row_rank(G, rank_tol):  # the singular-value criterion, O(nnz)
+                return G.shape[0]
             sparse_pivots(G[:, cols], rank_tol)
         except SparsePivotError as exc:
             raise SingularConfigurationError(
@@ -305,7 +308,7 @@ def _newton(
     correction J(x)⁻¹ r(x + t Δx) is smaller than (1 − t/4) of Δx (Deuflhard's
     natural monotonicity test, which no scaling of the equations changes),
     measured in the unknowns' own units (the column scaling of the
-    equilibrated J).  Where no step makes progress — the damping fails, or a
+    equilibrated J), or when it meets the stopping test.  Where no step makes progress — the damping fails, or a
     full step no longer changes the coordinates (the first ``nq`` components
     below 1e3·eps of their size) — the point is accepted if every
     |r_i| ≤ tol · scale_i + floor_i, floor being the rounding floor
@@ -345,7 +348,14 @@ def _newton(
         for _ in range(1 if at_floor else 40):  # at the rounding floor only a full step is worth a try
             x_try = x + t_step * step
             res_try, J_try = residual(x_try)
-            if np.all(np.isfinite(res_try)) and np.linalg.norm(solve(-res_try) / units) <= (1 - t_step / 4) * size0:
+            if not np.all(np.isfinite(res_try)):
+                t_step *= 0.5
+                continue
+            # a trial point that meets the stopping test is a solution whatever the monotonicity test says (on
+            # an ill-conditioned J its simplified correction is rounding noise: a 20 x 4 truss of beams had
+            # |r| = 0.27 tol and was refused, then stalled 90 times above tol)
+            if np.all(np.abs(res_try) <= tol * scale) or \
+                    np.linalg.norm(solve(-res_try) / units) <= (1 - t_step / 4) * size0:
                 break
             t_step *= 0.5
         else:
