@@ -65,7 +65,8 @@ __all__ = ["ENTRY_POINT_GROUP", "Model", "Unavailable", "available", "build", "c
 #: The entry-point group of installed models: ``[project.entry-points."linexport.models"]`` in pyproject.toml.
 ENTRY_POINT_GROUP = "linexport.models"
 
-_MODULES = ("fourbar", "flexible_pendulum", "pendulum", "andrews", "bricard", "flyball", "slider_crank", "cartpole", "ziegler")
+_MODULES = ("fourbar", "flexible_pendulum", "pendulum", "andrews", "bricard", "flyball", "slider_crank", "cartpole", "ziegler",
+            "truss_boom")
 
 _PROTOCOL = "build, STRUCTURE, PARAMETERS; optionally DESCRIPTION, guess, STOP_TIME"
 

@@ -8,7 +8,7 @@ and unit vectors, a constant mass matrix, quadratic constraints.
 """
 
 from .bodies import Body, Element
-from .planar import Planar, planar
+from .planar import Beam, BeamNode, Planar, planar
 from .spatial import Spatial, spatial
 
-__all__ = ["Body", "Element", "Planar", "Spatial", "planar", "spatial"]
+__all__ = ["Beam", "BeamNode", "Body", "Element", "Planar", "Spatial", "planar", "spatial"]

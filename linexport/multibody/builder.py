@@ -40,14 +40,20 @@ class Builder:
         The mechanism's name (an identifier: it becomes file and C names on export).
     dim : int
         2 (planar) or 3 (spatial).
+    derivatives : {"elements", "graph"}
+        How :meth:`build` makes the mechanism: ``"elements"`` (default) as element groups of
+        :mod:`linexport.assembly` (:mod:`.elements`: sparsity and derivatives by construction, linear cost in
+        the size; a rotating frame falls back to the graph), ``"graph"`` as one global SX graph.
     """
 
     _AXES = "xyz"
 
-    def __init__(self, name: str, dim: int):
+    def __init__(self, name: str, dim: int, *, derivatives: str = "elements"):
         if not isinstance(name, str) or not _IDENT.match(name):
             raise ModelError(f"mechanism name: expected an identifier (letters, digits, _), received {name!r}")
-        self.name, self.dim = name, dim
+        if derivatives not in ("elements", "graph"):
+            raise ModelError(f"mechanism {name!r}: derivatives must be 'elements' or 'graph', received {derivatives!r}")
+        self.name, self.dim, self.derivatives = name, dim, derivatives
         self._names: set[str] = set()
         self._elements: dict[str, Element] = {}
         self._ref: dict[str, ca.SX] = {}  # reference position / direction (may depend on parameters)
@@ -72,6 +78,7 @@ class Builder:
         self._qs: list[ca.SX] = []  # one symbol per coordinate, made as coordinates are declared
         self._qds: list[ca.SX] = []
         self._rotation: tuple[ca.SX, ca.SX] | None = None  # (rate, unit axis) of a rotating frame
+        self._beams: dict[str, Any] = {}  # flexible beam bodies (planar, :meth:`Planar.beam`)
         self.t = ca.SX.sym("t")
         """The time symbol, for driving constraints and time-dependent forces."""
 
@@ -587,6 +594,8 @@ class Builder:
         try:
             angle = self.angle(about)
         except ModelError:
+            if about in self._joints and self._joints[about]["kind"] == "pin":
+                raise  # its own reason (a pin to a rigid body's point has no angle)
             joints = [k for k, v in self._joints.items() if v["kind"] == "revolute"]
             raise ModelError(f"torque: {about!r} is not a revolute joint{' or body' if self.dim == 2 else ''}; "
                              f"revolute joints: {', '.join(joints) or '(none)'}") from None
@@ -651,20 +660,39 @@ class Builder:
                 parent = self._joints[b.welded]["bodies"][0]
                 self._normed.update(e for e in b.elements if self._elements[e].kind == "vector"
                                     and (parent is None or e not in parent.elements))
+        blocks = []  # (owner, rows) per constraint entry, for the element assembly
+        start = 0  # the first row of the next block
         for owner, fn in self._constraints:
             block = [ca.SX(r) for r in fn(qs)]
-            start = sum(int(r.numel()) for r in rows)
+            blocks.append((owner, block))
             rows.extend(block)
             size = sum(int(r.numel()) for r in block)
             owners += [owner] * size
             if owner.startswith("joint "):
                 placeholders.append((owner[6:], start, size))
+            start += size
         phi = ca.vertcat(*rows) if rows else ca.SX(0, 1)
         self._check_held(q, rows, owners)
         m = int(phi.numel())
+        qref = self._numeric(ca.vertcat(*self._reference_q())).reshape(-1)
+        guess = self._guess_vector(qref)
+        self._check_reference(phi, q, p, qref, owners)
+        params = tuple(spec for spec, _ in self._params)
+        beams = self._beam_elements(p)
+        if self.derivatives == "elements" and self._rotation is None:
+            from .elements import assemble
+
+            mech = assemble(self, qs=qs, qds=qds, u=u, p=p, blocks=blocks, placeholders=placeholders,
+                            outputs=dict(self._outputs), guess=guess, params=params, beams=beams)
+            return mech.with_parameters(**values)
         lam = ca.SX.sym("lam", m)
         M = self._mass_matrix(qs, n)
         f = self._force_vector(q, qd, qs, n)
+        for fun, at_rows, data in beams:  # inlined: P_eᵀ M_e P_e and P_eᵀ f_e
+            for at, c in zip(at_rows, data):
+                Me, fe = fun(q[at], qd[at], p, c)
+                M[at, at] += Me
+                f[at] += fe
         if self._rotation is not None:
             f -= self._fictitious(M, q, qd)
         outputs = dict(self._outputs)
@@ -675,10 +703,6 @@ class Builder:
                 news.append(lam[start : start + size])
             for k, e in outputs.items():
                 outputs[k] = ca.substitute([e], olds, news)[0]
-        qref = self._numeric(ca.vertcat(*self._reference_q())).reshape(-1)
-        guess = self._guess_vector(qref)
-        self._check_reference(phi, q, p, qref, owners)
-        params = tuple(spec for spec, _ in self._params)
         mech = mechanism(self.name, q=q, qd=qd, M=M, f=f, phi=phi if m else None, u=u if self._inputs else None,
                          inputs=[k for k, _ in self._inputs], p=p if psyms else None, parameters=params, t=self.t,
                          coordinates=self._coord_names, q_guess=guess, outputs=outputs, lam=lam,
@@ -717,7 +741,12 @@ class Builder:
         def body(b):
             return ground if b is None else element(b.elements[0])
 
+        beam_of = {rec["first"] + k: name for name, rec in self._beams.items()
+                   for k in range(3 * rec["elements"] + 6)}
+
         def coordinate(i):
+            if i in beam_of:  # a beam's coordinates move with it
+                return beam_of[i]
             ref = self._coord_ref[i]
             return ref[1] if isinstance(ref, tuple) else self._coord_names[i]
 
@@ -730,6 +759,8 @@ class Builder:
             if "bodies" in j:
                 tie(body(j["bodies"][0]), body(j["bodies"][1]))
             kind = j["kind"]
+            if kind == "pin":  # its ends: ground points, moving points, beams
+                tie(*(ground if o in self._elements and self._elements[o].ground else o for o in j["owners"]))
             if kind in ("coincide", "link"):
                 tie(*(element(e) for e in j["points"]))
             elif kind == "angle":  # the angle follows its points, and holds nothing
@@ -754,6 +785,9 @@ class Builder:
         for name, b in self._bodies.items():
             if find(body(b)) != find(ground):
                 groups.setdefault(find(body(b)), []).append(name)
+        for name in self._beams:
+            if find(name) != find(ground):
+                groups.setdefault(find(name), []).append(name)
         if groups:
             one = len(groups) == 1 and len(next(iter(groups.values()))) == 1
             what = "; ".join(f"body {g[0]!r}" if len(g) == 1 else
@@ -799,23 +833,25 @@ class Builder:
     def _check_reference(self, phi, q, p, qref, owners) -> None:
         if not phi.numel():
             return
-        fun = ca.Function("check", [q, p, self.t], [phi, ca.jacobian(phi, q)])
         pv = [spec.default for spec, _ in self._params]
-        val, jac = fun(qref, pv, 0.0)
-        val, jac = np.array(val, dtype=float).reshape(-1), np.array(jac, dtype=float)
+        val = np.array(ca.Function("check", [q, p, self.t], [phi])(qref, pv, 0.0), dtype=float).reshape(-1)
         scale = 1.0 + np.max(np.abs(qref))
         bad = np.flatnonzero(np.abs(val) > 1e-9 * scale ** 2)
         if bad.size:
             i = int(bad[np.argmax(np.abs(val[bad]))])
             raise ModelError(f"mechanism {self.name!r}: the reference configuration violates {owners[i]} "
                              f"(residual {val[i]:.3e}); the positions given with at=... must be consistent")
+        if phi.numel() < q.numel():  # fewer equations than coordinates: some freedom is certain
+            return
+        jac = np.array(ca.Function("check_q", [q, p, self.t], [ca.jacobian(phi, q)])(qref, pv, 0.0), dtype=float)
         rank = np.linalg.matrix_rank(jac, tol=1e-9 * max(np.max(np.abs(jac)), 1.0) * max(jac.shape))
         if rank >= q.numel():
             raise ModelError(f"mechanism {self.name!r}: it has no degrees of freedom ({q.numel()} coordinates, "
                              f"constraint rank {rank} at the reference configuration)")
 
-    def _mass_matrix(self, qs, n: int) -> ca.SX:
-        entries: dict[tuple[int, int], ca.SX] = {}
+    def _mass_blocks(self, qs):
+        """Each body's mass matrix on its own coordinates: (coordinate indices, dense SX block), constant in
+        natural coordinates (García de Jalón & Bayo): M_b = m J₀ᵀJ₀ + Σ m c̄_k (J₀ᵀJ_k + J_kᵀJ₀) + Σ Π_kl J_kᵀJ_l."""
         for b in self._bodies.values():
             ids = [self._offset[e] + k for e in b.elements if not self._elements[e].ground for k in range(self.dim)]
             if not ids:
@@ -841,6 +877,11 @@ class Builder:
                     Mb += m * cbar[k] * (ca.mtimes(J0.T, Jk) + ca.mtimes(Jk.T, J0))
                     for l_, Jl in enumerate(Js):
                         Mb += Pi[k, l_] * ca.mtimes(Jk.T, Jl)
+            yield ids, Mb
+
+    def _mass_matrix(self, qs, n: int) -> ca.SX:
+        entries: dict[tuple[int, int], ca.SX] = {}
+        for ids, Mb in self._mass_blocks(qs):
             for a, ia in enumerate(ids):
                 for c, ic in enumerate(ids):
                     v = Mb[a, c]
@@ -853,14 +894,23 @@ class Builder:
         return ca.SX(ca.Sparsity.triplet(n, n, [r for r, _ in keys], [c for _, c in keys]),
                      ca.vertcat(*(entries[k] for k in keys)))
 
-    def _force_vector(self, q, qd, qs, n: int) -> ca.SX:
-        f = ca.SX.zeros(n, 1)
+    def _generalized_forces(self, qs) -> list[tuple[ca.SX, ca.SX]]:
+        """(r, F) pairs whose generalized forces J(r)ᵀF make f: each rigid body's weight at its centre of mass,
+        the applied forces and spring forces at their points, the torques about their angles."""
+        out = []
         if self._gravity is not None:
             for b in self._bodies.values():
-                r = self._material(b, self._local(b, b.com), qs)
-                f += ca.mtimes(ca.jacobian(r, q).T, b.mass * self._gravity)
-        for r, F, _ in self._forces:
+                out.append((self._material(b, self._local(b, b.com), qs), b.mass * self._gravity))
+        out += [(r, F) for r, F, _ in self._forces]
+        out += list(self._torques)
+        return out
+
+    def _force_vector(self, q, qd, qs, n: int) -> ca.SX:
+        f = ca.SX.zeros(n, 1)
+        for r, F in self._generalized_forces(qs):
             f += ca.mtimes(ca.jacobian(r, q).T, F)
-        for angle, torque in self._torques:
-            f += ca.jacobian(angle, q).T * torque
         return ca.densify(f)
+
+    def _beam_elements(self, p) -> list:
+        """(element function, index rows, data rows) of each flexible beam (none in this base class)."""
+        return []

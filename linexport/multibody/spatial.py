@@ -41,10 +41,12 @@ class Spatial(Builder):
     ----------
     name : str
         The mechanism's name (an identifier).
+    derivatives : {"elements", "graph"}
+        Element assembly (default) or one global graph (:class:`~linexport.multibody.builder.Builder`).
     """
 
-    def __init__(self, name: str):
-        super().__init__(name, 3)
+    def __init__(self, name: str, *, derivatives: str = "elements"):
+        super().__init__(name, 3, derivatives=derivatives)
 
     def vector(self, name: str, at: Sequence[Real], *, guess: Sequence[float] | None = None) -> Element:
         """A moving unit vector, ``at`` in the reference configuration (coordinates ``name_x, _y, _z``)."""
@@ -177,6 +179,6 @@ class Spatial(Builder):
         return ref + ca.atan2(ca.dot(u, ca.cross(turned, wb)), ca.dot(turned, wb))
 
 
-def spatial(name: str) -> Spatial:
-    """A new :class:`Spatial` builder (the lower-case factory)."""
-    return Spatial(name)
+def spatial(name: str, *, derivatives: str = "elements") -> Spatial:
+    """A new :class:`Spatial` builder (the lower-case factory); ``derivatives`` as there."""
+    return Spatial(name, derivatives=derivatives)
