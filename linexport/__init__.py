@@ -8,6 +8,7 @@ model → equilibrium → linearize (one module per method behind one contract)
 → eigen → systems → export → cli.
 """
 
+from .assembly import Assembly
 from .display import format_eigenvalue, format_value
 from .eigen import Classifier, Spectrum, eigenpairs
 from .equilibrium import OperatingPoint, operating_point, penalty_equilibrium, static_equilibria, static_equilibrium
@@ -53,6 +54,7 @@ from .version import __version__
 __all__ = [
     "METHODS",
     "AccuracyWarning",
+    "Assembly",
     "Classifier",
     "ConvergenceError",
     "CriticalPoint",

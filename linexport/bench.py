@@ -56,9 +56,14 @@ CASES = {
     "UCS a=1e8": ("ucs", {"alpha": 1e8}),
 }
 SCALING_FOURBAR = (10, 100, 1000)
-SCALING_FOURBAR_LARGE = (10000,)
+SCALING_FOURBAR_LARGE = (10000, 100000)
 SCALING_PENDULUM = (50, 500, 2000)
-SCALING_PENDULUM_LARGE = (5000,)
+SCALING_PENDULUM_LARGE = (5000, 10000)
+#: The truss boom's sizes, bays x rows x elements per member (n = 840 … 102,300), its 10 lowest modes.
+SCALING_TRUSS = ("10x2x2", "20x4x4")
+SCALING_TRUSS_LARGE = ("50x10x5", "50x10x20")
+#: The slopes of the large sizes are fitted from this many coordinates up (the issue's n ≈ 10³).
+SLOPE_FROM_N = 800
 
 
 def machine() -> dict:
@@ -252,17 +257,25 @@ def profile_call(N: int, method: str, bounds: bool, calls: int = 300) -> dict:
 def scaling_case(model: str, size: int) -> dict:
     """One size, meant to run in a fresh process (its peak memory is reported): build, equilibrium, and
     each method with error bounds (four-bar: whole physical spectrum; pendulum: 8 lowest modes)."""
-    from .models import flexible_pendulum, fourbar
+    from .models import flexible_pendulum, fourbar, truss_boom
 
     t0 = time.perf_counter()
-    mech = fourbar.build(N=size) if model == "fourbar" else flexible_pendulum.build(n_p=size)
+    if model == "truss_boom":  # size: "bays x rows x elements"
+        mech = truss_boom.build(*(int(x) for x in str(size).split("x")))
+    else:
+        mech = fourbar.build(N=int(size)) if model == "fourbar" else flexible_pendulum.build(n_p=int(size))
     build = time.perf_counter() - t0
     t0 = time.perf_counter()
     op = static_equilibrium(mech)  # includes compiling the derivative functions on first use
     out = {"model": model, "size": size, "n": mech.n, "build_s": build, "equilibrium_s": time.perf_counter() - t0,
            "methods": {}}
-    eigs = "all" if model == "fourbar" else 8
+    eigs = {"fourbar": "all", "flexible_pendulum": 8, "truss_boom": 10}[model]
     for meth in METHODS:
+        if model == "truss_boom" and meth == "ucs":  # UCS's 2m penalty eigenvalues at -omega lie nearer the
+            # shift (0) than the boom's lowest mode (12 rad/s): shift-invert must pass all 2m of them first
+            out["methods"][meth] = {"error_message": f"skipped: its {2 * mech.m} penalty eigenvalues near -omega "
+                                    "precede the modes at the shift", "seconds": float("nan")}
+            continue
         t0 = time.perf_counter()
         try:
             lin = linearize(mech, op, meth, eigs=eigs, bounds=True)
@@ -321,6 +334,7 @@ def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progr
     if scaling is None:
         sizes = [("fourbar", N) for N in SCALING_FOURBAR + (SCALING_FOURBAR_LARGE if large else ())]
         sizes += [("flexible_pendulum", n) for n in SCALING_PENDULUM + (SCALING_PENDULUM_LARGE if large else ())]
+        sizes += [("truss_boom", n) for n in SCALING_TRUSS + (SCALING_TRUSS_LARGE if large else ())]
     else:
         sizes = list(scaling)
     bar = progress_bar(2 * len(fourbar_sizes) + len(sizes) + 1, "bench", show_progress)
@@ -354,16 +368,17 @@ def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progr
                 failed.append({"model": model, "size": size, "reason": last})
         bar.update()
     bar.close()
-    slopes = {}
-    for model in ("fourbar", "flexible_pendulum"):
-        cases = [c for c in scaling if c["model"] == model]
-        ns = [c["n"] for c in cases]
-        slopes[model] = {"build": _slope(ns, [c["build_s"] for c in cases]),
-                         "equilibrium": _slope(ns, [c["equilibrium_s"] for c in cases]),
-                         **{m: _slope(ns, [c["methods"][m].get("seconds", np.nan) if "solver" in c["methods"][m]
-                                           else np.nan for c in cases]) for m in METHODS}}
+    slopes, slopes_large = {}, {}
+    for model in ("fourbar", "flexible_pendulum", "truss_boom"):
+        for out, low in ((slopes, 0), (slopes_large, SLOPE_FROM_N)):
+            cases = [c for c in scaling if c["model"] == model and c["n"] >= low]
+            ns = [c["n"] for c in cases]
+            out[model] = {"build": _slope(ns, [c["build_s"] for c in cases]),
+                          "equilibrium": _slope(ns, [c["equilibrium_s"] for c in cases]),
+                          **{m: _slope(ns, [c["methods"][m].get("seconds", np.nan) if "solver" in c["methods"][m]
+                                            else np.nan for c in cases]) for m in METHODS}}
     return {"machine": machine(), "repeats": repeats, "peers": list(found), "accuracy": rows, "profile": profile,
-            "scaling": scaling, "scaling_failed": failed, "slopes": slopes}
+            "scaling": scaling, "scaling_failed": failed, "slopes": slopes, "slopes_large": slopes_large}
 
 
 def _fmt(x, spec: str) -> str:
@@ -395,19 +410,22 @@ def format_bench(res: dict) -> str:
         for group in prof[0]["shares_ms"]:
             out.append(f"{group:<30}" + "".join(f"{p['shares_ms'][group]:14.3f}" for p in prof))
     out += ["", "scaling (each size in a fresh process; with error bounds; four-bar: whole physical spectrum, "
-                "pendulum: 8 lowest modes), seconds:",
-            f"{'model':<18} {'size':>6} {'n':>6} {'build':>7} {'equil.':>7} {'MCS':>7} {'RCS':>7} {'UCS':>7} "
+                "pendulum: 8 lowest modes, truss boom: 10), seconds:",
+            f"{'model':<18} {'size':>8} {'n':>6} {'build':>7} {'equil.':>7} {'MCS':>7} {'RCS':>7} {'UCS':>7} "
             f"{'peak MB':>8}  s1 ± bound (MCS / RCS / UCS)"]
     for c in res["scaling"]:
         ms = c["methods"]
         cells = " ".join(f"{ms[k]['seconds']:7.3f}" if "solver" in ms[k] else f"{'fail':>7}" for k in METHODS)
         s1 = " / ".join(f"{ms[k]['s1']:.6f}±{ms[k]['bound_s1']:.0e}" if "solver" in ms[k] else "—" for k in METHODS)
-        out.append(f"{c['model']:<18} {c['size']:>6} {c['n']:>6} {c['build_s']:7.3f} {c['equilibrium_s']:7.3f} "
+        out.append(f"{c['model']:<18} {c['size']:>8} {c['n']:>6} {c['build_s']:7.3f} {c['equilibrium_s']:7.3f} "
                    f"{cells} {c['peak_rss_mb']:8.0f}  {s1}")
     for f in res.get("scaling_failed", []):
         out.append(f"{f['model']:<18} {f['size']:>6}  failed: {f['reason']}")
     for model, sl in res["slopes"].items():
         out.append(f"log-log slopes of time against n, {model}: "
+                   + ", ".join(f"{k} {_fmt(v, '.2f')}" for k, v in sl.items()))
+    for model, sl in res.get("slopes_large", {}).items():
+        out.append(f"log-log slopes from n = {SLOPE_FROM_N}, {model}: "
                    + ", ".join(f"{k} {_fmt(v, '.2f')}" for k, v in sl.items()))
     return "\n".join(out)
 
@@ -482,4 +500,4 @@ def plot_bench(res: dict, directory) -> list[str]:
 
 
 if __name__ == "__main__":  # one scaling case, JSON on stdout (used by bench)
-    print(json.dumps(scaling_case(sys.argv[1], int(sys.argv[2]))))
+    print(json.dumps(scaling_case(sys.argv[1], sys.argv[2] if sys.argv[1] == "truss_boom" else int(sys.argv[2]))))

@@ -37,7 +37,7 @@ import scipy.sparse as sp
 
 from .errors import AccuracyWarning, ConvergenceError, OperatingPointError, SingularConfigurationError, note
 from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, one_blas_thread,
-                       sparse_full_row_rank,
+                       rank_certificate_pays, sparse_full_row_rank,
                        pivoted_qr, sigma_bounds, solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
 from .terms import (constraint_rates, first_order_terms, first_order_terms_batch,
                     penalty_first_order_terms)
@@ -166,7 +166,7 @@ def constraint_rank(phi_q, rank_tol: float) -> int:
         try:
             if cols.size < G.shape[0]:
                 raise SparsePivotError(f"only {cols.size} coordinates are involved")
-            if sparse_full_row_rank(G, rank_tol):  # the singular-value criterion, O(nnz)
+            if rank_certificate_pays(G[:, cols]) and sparse_full_row_rank(G, rank_tol):  # singular values
                 return G.shape[0]
             sparse_pivots(G[:, cols], rank_tol)
         except SparsePivotError as exc:

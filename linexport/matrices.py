@@ -24,7 +24,7 @@ from threadpoolctl import ThreadpoolController
 
 from .errors import ConvergenceError, FallbackWarning
 
-__all__ = ["DENSE_MAX", "FILL_RETRY", "sparse_lu", "sparse_full_row_rank", "THREAD_MIN", "use_dense", "to_matrix", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
+__all__ = ["DENSE_MAX", "FILL_RETRY", "BorderedLU", "sparse_lu", "sparse_full_row_rank", "rank_certificate_pays", "THREAD_MIN", "use_dense", "to_matrix", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
            "first_order_pencil", "block", "pivoted_qr", "qr_square", "sigma_bounds", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
            "Factorization", "factorize", "sparse_pivots", "SparsePivotError"]
 
@@ -286,7 +286,122 @@ def equilibrate(J, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
 FILL_RETRY = 20.0
 
 
-def sparse_lu(A) -> spla.SuperLU:
+#: A row or column with more than this many times the median count of non-zeros (and at least
+#: :data:`DENSE_LINE_MIN`) is a dense line of an arrow matrix (:class:`BorderedLU`).
+DENSE_LINE_FACTOR = 8.0
+DENSE_LINE_MIN = 64
+#: At most this many dense lines are split off (the border's Schur complement is dense).
+BORDER_MAX = 200
+
+
+class BorderedLU:
+    r"""LU of an arrow matrix — sparse but for a few dense rows and columns (the floating frames of flexible
+    bodies: a frame's coordinates couple to all its elastic coordinates) — by its sparse block and the dense
+    Schur complement of the border, refined once against J (:meth:`solve`).
+
+    With the border B (the dense lines' indices) last, J = [[A, B₁], [B₂, D]] and
+    J⁻¹b follows from A's sparse LU and S = D − B₂A⁻¹B₁ (k × k, dense LU): y = A⁻¹b₁,
+    x₂ = S⁻¹(b₂ − B₂y), x₁ = y − A⁻¹B₁x₂; Jᵀ likewise.  Measured on the flexible pendulum's Newton matrix at
+    n_p = 10,000 (60,022 rows, 380,064 non-zeros, 6 dense lines): COLAMD with partial pivoting filled 194 M
+    entries in 4.5–5.9 s, SuperLU's symmetric mode 31 M in 1.8 s; A's LU 0.4 M.  The interface is SuperLU's
+    (``solve(b, trans)``, ``nnz``); its callers' rcond and residual tests judge it as they judge SuperLU's.
+    """
+
+    def __init__(self, J, border: np.ndarray):
+        J = sp.csc_array(J)
+        N = J.shape[0]
+        self._J = J
+        inner = np.setdiff1d(np.arange(N), border)
+        self.border, self.inner, self.shape = border, inner, J.shape
+        self.dtype = np.result_type(J.dtype, float)
+        A = J[inner][:, inner]
+        self._B1 = J[inner][:, border].toarray()
+        self._B2 = J[border][:, inner].toarray()
+        self._D = J[border][:, border].toarray()
+        self._lu = spla.splu(sp.csc_array(A))
+        self._W = self._lu.solve(np.asarray(self._B1, dtype=self.dtype))  # A⁻¹B₁
+        self._S = sla.lu_factor(self._D - self._B2 @ self._W, check_finite=False)
+        self._Wt = None  # A⁻ᴴB₂ᴴ, for transposed solves
+        self.nnz = self._lu.L.nnz + self._lu.U.nnz + self._W.size + self._D.size
+
+    def solve(self, b, trans: str = "N"):
+        """J⁻¹b (``trans`` "T": J⁻ᵀb, "H": J⁻ᴴb), with one step of iterative refinement against J: the Schur
+        solve alone is not backward stable where A is ill-conditioned (backward error 1.6e-11 on the
+        pendulum's Newton matrix at n_p = 2000), refined it is (1.2e-15; SuperLU's whole LU: 6e-15)."""
+        b = np.asarray(b)
+        if b.ndim == 2:
+            return np.column_stack([self.solve(b[:, j], trans) for j in range(b.shape[1])])
+        x = self._solve(b, trans)
+        op = self._J if trans == "N" else (self._J.T if trans == "T" else self._J.conj().T)
+        return x + self._solve(b - op @ x, trans)
+
+    def _solve(self, b, trans: str):
+        dtype = np.result_type(self.dtype, b.dtype)
+        b1, b2 = b[self.inner].astype(dtype), b[self.border].astype(dtype)
+        x = np.empty(self.shape[0], dtype=dtype)
+        if trans == "N":
+            y = self._lu.solve(b1)
+            x2 = sla.lu_solve(self._S, b2 - self._B2 @ y, check_finite=False)
+            x[self.inner], x[self.border] = y - self._W @ x2, x2
+            return x
+        conj = trans == "H"
+        B2t = self._B2.conj().T if conj else self._B2.T
+        if self._Wt is None or self._Wt[0] != trans:
+            self._Wt = (trans, self._lu.solve(np.asarray(B2t, dtype=dtype), trans=trans))
+        Wt = self._Wt[1]
+        y = self._lu.solve(b1, trans=trans)
+        B1t = self._B1.conj().T if conj else self._B1.T
+        x2 = sla.lu_solve(self._S, b2 - B1t @ y, trans=2 if conj else 1, check_finite=False)
+        x[self.inner], x[self.border] = y - Wt @ x2, x2
+        return x
+
+
+def _dense_lines(A: sp.csc_array) -> np.ndarray:
+    """The border of an arrow matrix A: its dense rows and columns (:data:`DENSE_LINE_FACTOR`), as one index
+    set, and then every line left empty in the inner block without them (a constraint on the frame
+    coordinates only, its multiplier's column), until none is."""
+    col = np.diff(A.indptr)
+    row = np.bincount(A.indices, minlength=A.shape[0])
+    out = []
+    for counts in (row, col):
+        limit = max(DENSE_LINE_MIN, DENSE_LINE_FACTOR * np.median(counts[counts > 0])) if np.any(counts) else np.inf
+        out.append(np.flatnonzero(counts > limit))
+    border = np.union1d(*out)
+    if not border.size:
+        return border
+    C = sp.coo_array(A)
+    for _ in range(BORDER_MAX):
+        inside = np.ones(A.shape[0], bool)
+        inside[border] = False
+        keep = inside[C.row] & inside[C.col]
+        empty = inside & ((np.bincount(C.row[keep], minlength=A.shape[0]) == 0)
+                          | (np.bincount(C.col[keep], minlength=A.shape[0]) == 0))
+        if not np.any(empty) or border.size > BORDER_MAX:
+            break
+        border = np.union1d(border, np.flatnonzero(empty))
+    return border
+
+
+#: :func:`sparse_lu` keeps a :class:`BorderedLU` whose backward error on a random probe (both ways) is at most
+#: this many ulps of ‖A‖∞‖x‖∞ + ‖b‖∞.
+BORDER_PROBE_ULPS = 1e3
+
+
+def _backward_stable(A, lu) -> bool:
+    """Whether lu solves A x = b and Aᵀ x = b backward stably on a random probe (fixed seed)."""
+    b = np.random.default_rng(0).standard_normal(A.shape[0])
+    scale = float(abs(A).sum(axis=1).max())
+    for trans, op in (("N", A), ("T", A.T)):
+        x = lu.solve(b, trans=trans)
+        if not np.all(np.isfinite(x)):
+            return False
+        err = np.max(np.abs(op @ x - b)) / (scale * np.max(np.abs(x)) + np.max(np.abs(b)))
+        if err > BORDER_PROBE_ULPS * np.finfo(float).eps:
+            return False
+    return True
+
+
+def sparse_lu(A, *, bordered: bool = False) -> spla.SuperLU:
     """SuperLU's LU of a sparse square A: COLAMD with partial pivoting, and where that fills more than
     :data:`FILL_RETRY` times A's non-zeros, SuperLU's symmetric mode (minimum degree on Aᵀ + A, diagonal
     pivots unless below 0.01 of their column), the smaller of the two kept.
@@ -296,17 +411,34 @@ def sparse_lu(A) -> spla.SuperLU:
     filled 50.3 M entries in 1.27 s (backward error 2e-13); the symmetric mode keeps 0.2 M on every one
     (0.14–0.24 s, backward errors 4e-16–9e-15).  Both are threshold-pivoted LUs (backward stable up to the
     growth factor, which the callers' residual and rcond tests watch), so the choice changes no result beyond
-    rounding.  Raises RuntimeError (SuperLU's) where A is exactly singular.
+    rounding.  With ``bordered``, an arrow matrix (a few dense rows and columns) is factored by
+    :class:`BorderedLU` first, kept where it is backward stable on a probe: for Newton's matrices, not for
+    eigenvalue pencils, whose shift-invert needs a backward error with the pencil's own sparsity (the
+    Schur solve's is dense: on the RCS pencil of the pendulum at n_p = 2000 it turned infinite eigenvalues into
+    finite ones near 0, where SuperLU's LU kept them infinite).  Raises RuntimeError (SuperLU's) where A is
+    exactly singular.
     """
     A = sp.csc_array(A)
+    border = _dense_lines(A) if bordered and A.shape[0] > 2 * BORDER_MAX else np.zeros(0, int)
+    if 0 < border.size <= BORDER_MAX:  # an arrow matrix: its sparse block and the border's Schur complement
+        try:
+            bordered = BorderedLU(A, border)
+            if _backward_stable(A, bordered):
+                return bordered
+        except (RuntimeError, ValueError, np.linalg.LinAlgError):  # A's block singular: the whole LU decides
+            pass
     lu = spla.splu(A)
-    if lu.L.nnz + lu.U.nnz <= FILL_RETRY * max(A.nnz, 1):
+    fill = lu.L.nnz + lu.U.nnz
+    if fill <= FILL_RETRY * max(A.nnz, 1):
         return lu
+    del lu  # not two large factors in memory at once (194 M entries, 3 GB, for the pendulum at n_p = 10,000)
     try:
         sym = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01, options=dict(SymmetricMode=True))
+        if sym.L.nnz + sym.U.nnz < fill:
+            return sym
     except RuntimeError:
-        return lu
-    return sym if sym.L.nnz + sym.U.nnz < lu.L.nnz + lu.U.nnz else lu
+        pass
+    return spla.splu(A)
 
 
 def solve(A, B) -> np.ndarray:
@@ -352,7 +484,7 @@ class Factorization:
         if not use_dense(J.shape[0]):
             Js = sp.csc_array(sp.diags_array(r) @ to_csc(J) @ sp.diags_array(c))
             try:
-                lu = sparse_lu(Js)
+                lu = sparse_lu(Js, bordered=True)
                 # LAPACK's rcond test, for SuperLU: Hager-Higham's 1-norm estimate of the inverse (its random
                 # start vectors drawn from a fixed seed, so that the decision is the same on every run)
                 inverse = spla.LinearOperator(Js.shape, matvec=lu.solve, rmatvec=lambda x: lu.solve(x, trans="T"),
@@ -473,6 +605,20 @@ def sparse_pivots(G, rank_tol: float) -> np.ndarray:
     return np.sort(np.flatnonzero(lu.perm_r < m))  # Pr A: row k of A moves to position perm_r[k]
 
 
+#: ARPACK's iterations for each extreme eigenvalue of :func:`sparse_full_row_rank` (then None: undecided).
+GRAM_ITERATIONS = 300
+#: :func:`sparse_full_row_rank` pays where the dense completion of :func:`sparse_pivots`, n (n − m) entries,
+#: is larger than this: for the four-bar (n − m = 1) pivoting is the cheaper (its Gram eigenvalues, clustered
+#: along the chain, took ARPACK minutes at N = 100,000).
+GRAM_CERTIFICATE_MIN = 5_000_000
+
+
+def rank_certificate_pays(G) -> bool:
+    """Whether :func:`sparse_full_row_rank` is worth trying on G before :func:`sparse_pivots`."""
+    m, n = G.shape
+    return (n - m) * n > GRAM_CERTIFICATE_MIN
+
+
 def sparse_full_row_rank(G, rank_tol: float) -> bool | None:
     """Whether a sparse G (m × n, m ≤ n) has full row rank by the singular-value criterion σ_min >
     ``rank_tol`` · σ_max, from the extreme eigenvalues of the Gram matrix GGᵀ (ARPACK: the largest directly,
@@ -487,8 +633,10 @@ def sparse_full_row_rank(G, rank_tol: float) -> bool | None:
         return True
     gram = sp.csc_array(G @ G.T)
     try:
-        top = float(spla.eigsh(gram, k=1, which="LA", return_eigenvectors=False, tol=1e-6)[0]) * (1 + 1e-5)
-        low = float(spla.eigsh(gram, k=1, sigma=0.0, which="LM", return_eigenvectors=False)[0])
+        top = float(spla.eigsh(gram, k=1, which="LA", return_eigenvectors=False, tol=1e-6,
+                               maxiter=GRAM_ITERATIONS)[0]) * (1 + 1e-5)
+        low = float(spla.eigsh(gram, k=1, sigma=0.0, which="LM", return_eigenvectors=False,
+                               maxiter=GRAM_ITERATIONS)[0])
     except (RuntimeError, spla.ArpackError, spla.ArpackNoConvergence):
         return None
     rounding = 2 * (m + G.shape[1]) * np.finfo(float).eps * float(np.sum(G.data ** 2))

@@ -7,7 +7,6 @@ import pytest
 import scipy.sparse as sp
 
 from linexport import eigen, matrices
-from linexport.linearize.partition import rank_may_change_sparse
 
 EPS = np.finfo(float).eps
 
@@ -72,5 +71,3 @@ def test_the_gram_rank_certificate():
     # criterion cannot tell; the callers then decide by sparse pivoting
     deficient = sp.csr_array(np.geomspace(1.0, 1e-12, m)[:, None] * Q)
     assert matrices.sparse_full_row_rank(deficient, 1e-6) is None
-    assert not rank_may_change_sparse(G, 1e-6, 1e-8, 4.0)  # σ_min = 1e-3 far from the threshold
-    assert rank_may_change_sparse(G, 1e-3, 1e-8, 4.0)  # a change of σ_min's size may cross it

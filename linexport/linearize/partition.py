@@ -33,7 +33,7 @@ import numpy as np
 
 from ..errors import MethodError, SingularConfigurationError
 from ..matrices import (SparsePivotError, factorize, one_blas_thread, pivoted_qr, qr_square, sigma_bounds,
-                        sparse_full_row_rank,
+                        rank_certificate_pays, sparse_full_row_rank,
                         sparse_pivots, to_csc,
                         to_dense, use_dense)
 
@@ -160,7 +160,8 @@ def independent_rows(phi_q, rank_tol: float) -> tuple[int, ...]:
     """Indices (ascending) of a maximal set of linearly independent rows of Φ_q."""
     cols = _Columns(phi_q)
     if cols.dense is None:
-        if cols.involved.size >= cols.m and sparse_full_row_rank(cols.sparse, rank_tol):
+        if cols.involved.size >= cols.m and rank_certificate_pays(cols.sparse) and \
+                sparse_full_row_rank(cols.sparse, rank_tol):
             return tuple(range(cols.m))  # certified by the singular values, no coordinate partitioning needed
         return _sparse_rows_and_dependents(cols, rank_tol)[0]
     r, piv = _pivoted_rank(cols.dense.T, rank_tol)
@@ -183,40 +184,6 @@ def rank_may_change(phi_q, changes, rank_tol: float, safety: float) -> bool:
     if pivots[0] == 0:
         return True
     return bool(np.min(np.abs(pivots - rank_tol * pivots[0])) <= delta)
-
-
-#: Up to this many constraint rows the sparse rank test forms Φ_qΦ_qᵀ densely (its eigvalsh); above, ARPACK.
-GRAM_DENSE_MAX = 2000
-
-
-def rank_may_change_sparse(phi_q, change_norm: float, rank_tol: float, safety: float) -> bool:
-    """:func:`rank_may_change` for a sparse, full-row-rank Φ_q (m × n, m ≤ n) moved by a change of Frobenius
-    norm ``change_norm``: by Weyl's inequality no singular value moves by more than ‖δΦ_q‖₂ ≤ ‖δΦ_q‖_F, so
-    the rank cannot change while ``safety`` · change_norm stays below σ_min − rank_tol · σ_max (σ_min² the
-    smallest eigenvalue of Φ_qΦ_qᵀ — dense eigvalsh up to :data:`GRAM_DENSE_MAX` rows, else ARPACK in
-    shift-invert mode —, σ_max ≤ ‖Φ_q‖_F).  A sufficient test (the QR pivots of the dense one lie in
-    [σ_min, σ_max]); True where σ_min cannot be computed."""
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
-
-    G = sp.csr_array(phi_q)
-    m = G.shape[0]
-    if m == 0 or change_norm == 0.0:
-        return False
-    gram = (G @ G.T).tocsc()
-    try:
-        if m <= GRAM_DENSE_MAX:
-            low = float(np.linalg.eigvalsh(gram.toarray())[0])
-        else:
-            low = float(spla.eigsh(gram, k=1, sigma=0.0, which="LM", return_eigenvectors=False)[0])
-    except (np.linalg.LinAlgError, RuntimeError, spla.ArpackError, spla.ArpackNoConvergence):
-        return True
-    top = float(np.sqrt(np.sum(G.data ** 2)))
-    rounding = 2 * (m + G.shape[1]) * np.finfo(float).eps * top ** 2  # of the Gram eigenvalue
-    if low - rounding <= 0:
-        return True
-    gap = np.sqrt(low - rounding) - rank_tol * top
-    return bool(safety * change_norm >= (1 - DECISION_MARGIN) * gap)
 
 
 def _regular(cols: _Columns, rows, dep_full, rank_tol) -> bool:

@@ -39,7 +39,7 @@ from ..terms import (eigen_gradients, first_order_directions, first_order_terms,
                      penalty_first_order_terms,
                      penalty_function, penalty_ode_function, phi_q_directions, reverse_mode_cheap)
 from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, check_number, register_method
-from .partition import independent_rows, rank_may_change, rank_may_change_sparse
+from .partition import independent_rows, rank_may_change
 
 __all__ = ["PenaltyMatrices", "UCS", "UCSOptions", "penalty_ode"]
 
@@ -347,7 +347,11 @@ class UCS(Method):
         d = first_order_terms_derivative(mech, op.q, op.qd, op.u, op.t, k * T.phi, dq,
                                          np.zeros(mech.parameter_values.size), k * (G @ dq))
         dG = sp.csc_array(d.phi_q)
-        if rank_may_change_sparse(G, float(np.sqrt(np.sum(dG.data ** 2))), opts.rank_tol, PROPAGATION_SAFETY):
+        # the rank where the constrained limit lies (α dq/dα away, PROPAGATION_SAFETY times), as _rank_settled
+        # checks it for the comparison: a singular configuration within reach leaves the decision to that
+        moved = op.q + PROPAGATION_SAFETY * opts.alpha * dq
+        if len(independent_rows(first_order_terms(mech, moved, op.qd, op.u, op.t, k * T.phi).phi_q,
+                                opts.rank_tol)) != terms.constraint_rank:
             raise StructureChange
         Gv1, Gv2, Gw2, dGv1, dGv2, dGw2 = G @ v1, G @ v2, G @ w2, dG @ v1, dG @ v2, dG @ w2
 
