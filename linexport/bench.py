@@ -62,6 +62,9 @@ SCALING_PENDULUM_LARGE = (5000, 10000)
 #: The truss boom's sizes, bays x rows x elements per member (n = 840 … 102,300), its 10 lowest modes.
 SCALING_TRUSS = ("10x2x2", "20x4x4")
 SCALING_TRUSS_LARGE = ("50x10x5", "50x10x20")
+#: MCS is skipped where n · dof exceeds this (its projection R is dense for a lattice of loops: 32,550 × 22,800
+#: for the truss boom at 50 x 10 x 5, its error bounds' |R|ᵀ|K||R| past 600 s); the four-bar's R is 1 column.
+MCS_DENSE_MAX = 5e8
 #: The slopes of the large sizes are fitted from this many coordinates up (the issue's n ≈ 10³).
 SLOPE_FROM_N = 800
 
@@ -276,6 +279,10 @@ def scaling_case(model: str, size: int) -> dict:
             out["methods"][meth] = {"error_message": f"skipped: its {2 * mech.m} penalty eigenvalues near -omega "
                                     "precede the modes at the shift", "seconds": float("nan")}
             continue
+        if model == "truss_boom" and meth == "mcs" and mech.n * (mech.n - mech.m) > MCS_DENSE_MAX:
+            out["methods"][meth] = {"error_message": f"skipped: its velocity projection R ({mech.n} x "
+                                    f"{mech.n - mech.m}) is dense for this model", "seconds": float("nan")}
+            continue
         t0 = time.perf_counter()
         try:
             lin = linearize(mech, op, meth, eigs=eigs, bounds=True)
@@ -365,7 +372,8 @@ def bench(repeats: int = 21, large: bool = False, peers: bool = True, show_progr
                 scaling.append(json.loads(proc.stdout))
             else:  # a case that fails is reported, the others stand
                 last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
-                failed.append({"model": model, "size": size, "reason": last})
+                why = f"killed by signal {-proc.returncode} (out of memory?)" if proc.returncode < 0 else last
+                failed.append({"model": model, "size": size, "reason": why})
         bar.update()
     bar.close()
     slopes, slopes_large = {}, {}
@@ -480,16 +488,18 @@ def plot_bench(res: dict, directory) -> list[str]:
     fig.savefig(pareto, dpi=120)
     plt.close(fig)
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), squeeze=False)
-    for ax, model in zip(axes[0], ("fourbar", "flexible_pendulum")):
+    models = [mo for mo in ("fourbar", "flexible_pendulum", "truss_boom")
+              if any(c["model"] == mo for c in res["scaling"])]
+    fig, axes = plt.subplots(1, len(models), figsize=(5 * len(models), 4), squeeze=False)
+    for ax, model in zip(axes[0], models):
         cases = [c for c in res["scaling"] if c["model"] == model]
         ns = [c["n"] for c in cases]
         series = {"build": [c["build_s"] for c in cases], "equilibrium": [c["equilibrium_s"] for c in cases]}
         for k in METHODS:
             series[k.upper()] = [c["methods"][k]["seconds"] if "solver" in c["methods"][k] else np.nan for c in cases]
         for name, ts in series.items():
-            slope = res["slopes"][model].get(name.lower())
-            ax.loglog(ns, ts, "o-", label=f"{name} (slope {_fmt(slope, '.2f')})")
+            slope = res.get("slopes_large", res["slopes"])[model].get(name.lower())
+            ax.loglog(ns, ts, "o-", label=f"{name} (slope from n = {SLOPE_FROM_N}: {_fmt(slope, '.2f')})")
         ax.set_title(model), ax.set_xlabel("n (coordinates)"), ax.set_ylabel("time [s]")
         ax.grid(True, which="both", alpha=0.3), ax.legend(fontsize=7)
     fig.tight_layout()
