@@ -205,13 +205,6 @@ class _Assembled:
         """The same elements, their derivative terms valid at q̇ = 0 only."""
         return _Assembled(self.groups, self.n, self.m, self.nu, rest=True)
 
-    @property
-    def description(self) -> str:
-        kinds = {}
-        for g in self.groups:
-            kinds[g.kind] = kinds.get(g.kind, 0) + g.count
-        return ", ".join(f"{v} {k} elements" for k, v in kinds.items())
-
     def constraint_rows(self):
         """(group, first global row) of every constraint group, in order."""
         row = 0
@@ -229,9 +222,9 @@ class _Assembled:
         C = ca.DM(g.data.T) if g.data.size else ca.DM(0, g.count)
         return Q, QD, C
 
-    def _derivatives(self, g: _Group, key: str) -> ca.Function:
+    def _derivatives(self, g: _Group) -> ca.Function:
         """The element's own terms and dense Jacobians, one SX function per group (cached)."""
-        cache_key = (id(g), key)
+        cache_key = (id(g), "first_order")
         if cache_key in self._derivative:
             return self._derivative[cache_key]
         F = g.function
@@ -282,18 +275,19 @@ class _Assembled:
                 phis.append(ca.vec(mapped(Q, p, t, C)))
         return M.build(), f.build(), ca.vertcat(*phis) if phis else sym(0, 1)
 
-    def first_order(self, q, qd, u, p, t, lam):
-        """M, f, f_q, f_q̇, f_u, Φ, Φ_q, H(λ) (those of :func:`linexport.terms.first_order_terms`), assembled."""
+    def first_order(self, q, qd, u, p, t, lam, *, bodies: bool = True):
+        """M, f, f_q, f_q̇, f_u, Φ, Φ_q, H(λ) (those of :func:`linexport.terms.first_order_terms`), assembled;
+        without ``bodies`` the body elements are left out (their terms empty: for Φ_q alone)."""
         n, m, nu, sym = self.n, self.m, self.nu, type(q)
         mats = {k: _Scatter(s, sym) for k, s in (("M", (n, n)), ("f", (n, 1)), ("f_q", (n, n)), ("f_qd", (n, n)),
                                              ("f_u", (n, nu)), ("phi_q", (m, n)), ("H", (n, n)))}
         phis = []
         rows = dict((id(g), r) for g, r in self.constraint_rows())
         for g in self.groups:
-            if g.kind == "output":
+            if g.kind == "output" or (g.kind == "body" and not bodies):
                 continue
             Q, QD, C = self._inputs(g, q, qd)
-            D = self._derivatives(g, "first_order")
+            D = self._derivatives(g)
             mapped = D.map(g.count, "serial")
             if g.kind == "body":
                 outs = mapped(Q, QD, u, p, t, C)
@@ -336,9 +330,10 @@ class _Assembled:
         return tuple(ca.vertcat(*x) if x else type(q)(0, 1) for x in parts)
 
     def constraint_jacobian(self, q, p, t):
-        """Φ_q, assembled (for :func:`linexport.terms.phi_q_directions`)."""
+        """Φ_q, assembled from the constraint elements alone (for :func:`linexport.terms.phi_q_directions` and
+        the penalty and index-1 ODEs: no body element is evaluated for it)."""
         sym = type(q)
-        return self.first_order(q, sym(self.n, 1), sym(self.nu, 1), p, t, sym(self.m, 1))[6]
+        return self.first_order(q, sym(self.n, 1), sym(self.nu, 1), p, t, sym(self.m, 1), bodies=False)[6]
 
 
 class Assembly:
@@ -436,6 +431,8 @@ class Assembly:
                ) -> None:
         """Add a scalar output ``y`` of the coordinates ``at`` (one index set), and of the multipliers
         ``lam_at`` (constraint rows) if the function takes ``lam`` (a reaction: linearized by RCS only)."""
+        if any(g.kind == "output" and g.name == name for g in self._groups):
+            raise ModelError(f"output {name!r} exists already; expected a new output name")
         self._group("output", function, at, data, name, _OUTPUT_IN, ("y",), lam_at)
 
     def build(self, **values: float) -> Mechanism:

@@ -62,7 +62,7 @@ SCALING_PENDULUM_LARGE = (5000, 10000)
 #: The truss boom's sizes, bays x rows x elements per member (n = 840 … 102,300), its 10 lowest modes.
 SCALING_TRUSS = ("10x2x2", "20x4x4")
 SCALING_TRUSS_LARGE = ("50x10x5", "50x10x20")
-#: MCS is skipped where n · dof exceeds this (its projection R is dense for a lattice of loops: 32,550 × 22,800
+#: MCS is skipped on the truss boom where n · dof exceeds this (its projection R is dense for a lattice of loops: 32,550 × 22,800
 #: for the truss boom at 50 x 10 x 5, its error bounds' |R|ᵀ|K||R| past 600 s); the four-bar's R is 1 column.
 MCS_DENSE_MAX = 5e8
 #: The slopes of the large sizes are fitted from this many coordinates up (the issue's n ≈ 10³).
@@ -259,7 +259,8 @@ def profile_call(N: int, method: str, bounds: bool, calls: int = 300) -> dict:
 
 def scaling_case(model: str, size: int) -> dict:
     """One size, meant to run in a fresh process (its peak memory is reported): build, equilibrium, and
-    each method with error bounds (four-bar: whole physical spectrum; pendulum: 8 lowest modes)."""
+    each method with error bounds (four-bar: whole physical spectrum; pendulum: 8 lowest modes; truss boom,
+    ``size`` "bays x rows x elements": 10 lowest modes, MCS and UCS skipped where they do not apply)."""
     from .models import flexible_pendulum, fourbar, truss_boom
 
     t0 = time.perf_counter()
@@ -277,11 +278,11 @@ def scaling_case(model: str, size: int) -> dict:
         if model == "truss_boom" and meth == "ucs":  # UCS's 2m penalty eigenvalues at -omega lie nearer the
             # shift (0) than the boom's lowest mode (12 rad/s): shift-invert must pass all 2m of them first
             out["methods"][meth] = {"error_message": f"skipped: its {2 * mech.m} penalty eigenvalues near -omega "
-                                    "precede the modes at the shift", "seconds": float("nan")}
+                                    "precede the modes at the shift", "seconds": None}
             continue
         if model == "truss_boom" and meth == "mcs" and mech.n * (mech.n - mech.m) > MCS_DENSE_MAX:
             out["methods"][meth] = {"error_message": f"skipped: its velocity projection R ({mech.n} x "
-                                    f"{mech.n - mech.m}) is dense for this model", "seconds": float("nan")}
+                                    f"{mech.n - mech.m}) is dense for this model", "seconds": None}
             continue
         t0 = time.perf_counter()
         try:

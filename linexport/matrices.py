@@ -422,9 +422,9 @@ def sparse_lu(A, *, bordered: bool = False) -> spla.SuperLU:
     border = _dense_lines(A) if bordered and A.shape[0] > 2 * BORDER_MAX else np.zeros(0, int)
     if 0 < border.size <= BORDER_MAX:  # an arrow matrix: its sparse block and the border's Schur complement
         try:
-            bordered = BorderedLU(A, border)
-            if _backward_stable(A, bordered):
-                return bordered
+            arrow = BorderedLU(A, border)
+            if _backward_stable(A, arrow):
+                return arrow
         except (RuntimeError, ValueError, np.linalg.LinAlgError):  # A's block singular: the whole LU decides
             pass
     lu = spla.splu(A)

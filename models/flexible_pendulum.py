@@ -55,7 +55,7 @@ import scipy.sparse as sp
 from .. import Parameter, mechanism
 from ..assembly import Assembly
 from ..errors import ParameterError
-from ..multibody.beam import ffr_element, node_position, shape
+from ..multibody.beam import element_integrals, ffr_element, node_position, stiffness_blocks
 
 NAME = "flexible_pendulum"
 DESCRIPTION = "flexible double pendulum, floating frame of reference beam elements (paper Section 4.2)"
@@ -71,9 +71,6 @@ PARAMETERS = (
     Parameter("c_joint", 0.0, "viscous damping of the joints at O and P1 [N m s/rad]", lower=0.0),
 )
 
-_GAUSS = np.polynomial.legendre.leggauss(5)
-
-
 def link_integrals(n_p: int) -> dict[str, sp.csc_array | np.ndarray]:
     """Dimensionless inertia shape integrals and stiffness of one link, assembled over n_p elements.
 
@@ -88,17 +85,11 @@ def link_integrals(n_p: int) -> dict[str, sp.csc_array | np.ndarray]:
     * ``Ka``, ``Kb``: stiffness, K = EA/l_e · Ka + EI/l_e³ · D Kb D.
     """
     nf = 3 * (n_p + 1)
-    xs, ws = (_GAUSS[0] + 1) / 2, _GAUSS[1] / 2
-    S_int = sum(w * shape(x) for x, w in zip(xs, ws))
-    SS = sum(w * shape(x).T @ shape(x) for x, w in zip(xs, ws))
-    skew = sum(w * (np.outer(shape(x)[0], shape(x)[1]) - np.outer(shape(x)[1], shape(x)[0]))
-               for x, w in zip(xs, ws))
-    xS1 = [sum(w * x * shape(x)[0] for x, w in zip(xs, ws)), S_int[0]]  # ∫ξ S̃₁, ∫S̃₁
-    xS2 = [sum(w * x * shape(x)[1] for x, w in zip(xs, ws)), S_int[1]]
-    ka = np.array([[1, 0, 0, -1, 0, 0], [0] * 6, [0] * 6, [-1, 0, 0, 1, 0, 0], [0] * 6, [0] * 6], dtype=float)
-    kb4 = np.array([[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]], dtype=float)
-    kb = np.zeros((6, 6))
-    kb[np.ix_([1, 2, 4, 5], [1, 2, 4, 5])] = kb4
+    ints = element_integrals()  # one element's shape integrals (the quadrature the beam element uses)
+    S_int, SS, skew = ints["S"], ints["SS"], ints["skew"]
+    xS1 = [ints["xS1"], S_int[0]]  # ∫ξ S̃₁, ∫S̃₁
+    xS2 = [ints["xS2"], S_int[1]]
+    ka, kb = stiffness_blocks()
 
     trip = {k: ([], [], []) for k in ("Mff", "Skew", "Ka", "Kb")}
     Sbar = np.zeros((2, nf))

@@ -113,6 +113,15 @@ def test_assembly_refuses_malformed_elements(add, message):
         add(asm)
 
 
+def test_assembly_refuses_an_output_twice():
+    q = ca.SX.sym("q", 2)
+    asm = Assembly("toy", ["x", "y"], [1.0, 0.0])
+    y = ca.Function("y", [q], [q[0]], ["q"], ["y"])
+    asm.output("x", y, [0, 1])
+    with pytest.raises(lx.ModelError, match="output 'x' exists already"):
+        asm.output("x", y, [0, 1])
+
+
 def test_a_hand_assembled_pendulum_is_the_closed_form():
     """A point mass on a massless rod of length 1 (two coordinates and one length constraint): its element
     model hangs at (0, −1) with ω² = g, the closed form."""

@@ -109,6 +109,25 @@ def test_the_builder_beams_reproduce_the_hand_written_pendulum(n_p):
             assert [round(x, 4) for x in up] == list(TABLE3)
 
 
+def test_the_builder_beams_as_one_graph_equal_their_elements():
+    """derivatives="graph" inlines the same beam element functions into one SX graph: the terms agree to
+    rounding at a moving state."""
+    elements = beam_pendulum(3)
+    original = mb.planar
+    try:
+        mb.planar = lambda name, **options: original(name, derivatives="graph")
+        graph = beam_pendulum(3)
+    finally:
+        mb.planar = original
+    assert (graph.derivatives, elements.derivatives) == ("graph", "elements")
+    rng = np.random.default_rng(0)
+    q = elements.q_guess + 0.05 * rng.standard_normal(elements.n)
+    qd, lam = rng.standard_normal(elements.n), rng.standard_normal(elements.m)
+    Tg, Te = (terms.first_order_terms(m, q, qd, [0.2], 0.0, lam) for m in (graph, elements))
+    for field in Tg.__dataclass_fields__:
+        assert close(getattr(Tg, field), getattr(Te, field)), field
+
+
 def test_beam_input_errors():
     b = mb.planar("bad")
     with pytest.raises(lx.ModelError, match="elements must be a positive integer"):
@@ -120,6 +139,8 @@ def test_beam_input_errors():
     beam = b.beam("E", (0, 0), (1, 0), elements=2, mass_per_length=1, EA=1, EI=1)
     with pytest.raises(lx.ModelError, match="node 3 outside 0..2"):
         beam.node(3)
+    with pytest.raises(lx.ModelError, match="expected an integer node number"):
+        beam.node("tip")
     b.gravity((0, -9.81))
     with pytest.raises(lx.ModelError, match="connected to nothing"):
         b.build()
@@ -150,7 +171,8 @@ def test_a_truss_of_beams_reaches_its_equilibrium():
 @pytest.mark.uses_bounds
 def test_the_truss_static_gain_equals_differences_of_equilibria():
     """The RCS system's static gain from the tip force to the tip's height is d(tip_y)/dF of the nonlinear
-    equilibria (central differences, error O(h²) ≈ 1e-8 relative here)."""
+    equilibria (central differences: measured 6e-11 relative at h = 100 N, 9e-10 at 10 N where the
+    equilibria's own tolerance takes over; 1e-6 leaves that room on any machine)."""
     from linexport.models import truss_boom
 
     mech = truss_boom.build(6, 2, 2)

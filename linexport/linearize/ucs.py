@@ -37,7 +37,7 @@ from ..matrices import factorize, gram, solve, to_dense, to_matrix, use_dense
 from ..model import Mechanism
 from ..terms import (eigen_gradients, first_order_directions, first_order_terms, first_order_terms_derivative,
                      penalty_first_order_terms,
-                     penalty_function, penalty_ode_function, phi_q_directions, reverse_mode_cheap)
+                     penalty_function, penalty_ode_function, phi_q_directions)
 from .method import Method, MethodOptions, MethodTerms, StructureChange, TermDerivative, check_number, register_method
 from .partition import independent_rows, rank_may_change
 
@@ -262,7 +262,7 @@ class UCS(Method):
             try:
                 if use_dense(mech.n):
                     derivative = self._alpha_derivative(mech, terms, opts, spectrum)
-                elif spectrum.left is not None and reverse_mode_cheap(mech):
+                elif spectrum.left is not None:  # forward mode along one direction: any graph serves
                     derivative = self._alpha_derivative_sparse(mech, terms, opts, spectrum)
             except StructureChange:  # near a singular configuration: the comparison below decides
                 pass
@@ -349,8 +349,8 @@ class UCS(Method):
         dG = sp.csc_array(d.phi_q)
         # the rank where the constrained limit lies (α dq/dα away, PROPAGATION_SAFETY times), as _rank_settled
         # checks it for the comparison: a singular configuration within reach leaves the decision to that
-        moved = op.q + PROPAGATION_SAFETY * opts.alpha * dq
-        if len(independent_rows(first_order_terms(mech, moved, op.qd, op.u, op.t, k * T.phi).phi_q,
+        limit = op.q + PROPAGATION_SAFETY * opts.alpha * dq
+        if len(independent_rows(first_order_terms(mech, limit, op.qd, op.u, op.t, k * T.phi).phi_q,
                                 opts.rank_tol)) != terms.constraint_rank:
             raise StructureChange
         Gv1, Gv2, Gw2, dGv1, dGv2, dGw2 = G @ v1, G @ v2, G @ w2, dG @ v1, dG @ v2, dG @ w2

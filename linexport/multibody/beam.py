@@ -36,7 +36,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["GAUSS_POINTS", "shape", "element_integrals", "ffr_element", "node_position"]
+__all__ = ["GAUSS_POINTS", "shape", "element_integrals", "stiffness_blocks", "ffr_element", "node_position"]
 
 #: Gauss–Legendre points on [0, 1]: exact for the mass integrand (degree 6) and gravity (degree 3)
 GAUSS_POINTS = 5
@@ -58,11 +58,18 @@ def _rotation(th):
     return ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
 
 
-def _stiffness(EA, EI, le):
+def stiffness_blocks() -> tuple[np.ndarray, np.ndarray]:
+    """The element's dimensionless stiffness blocks (K_a, K_b), 6 × 6 on e = D q_f: K_e = EA/l_e K_a +
+    EI/l_e³ D K_b D (linear axial bar, cubic Hermite bending)."""
     ka = np.zeros((6, 6))
     ka[np.ix_([0, 3], [0, 3])] = [[1, -1], [-1, 1]]
     kb = np.zeros((6, 6))
     kb[np.ix_([1, 2, 4, 5], [1, 2, 4, 5])] = [[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]]
+    return ka, kb
+
+
+def _stiffness(EA, EI, le):
+    ka, kb = stiffness_blocks()
     d = ca.vertcat(1, 1, le, 1, 1, le)
     return EA / le * ca.DM(ka) + EI / le**3 * ca.mtimes(ca.mtimes(ca.diag(d), ca.DM(kb)), ca.diag(d))
 

@@ -134,9 +134,9 @@ def assemble(b, *, qs, qds, u, p, blocks, placeholders, outputs, guess, params, 
     lam_b = ca.SX.sym("lam", m)  # the builder's rows
     lam_names = {lam_b[i].name(): i for i in range(m)}
     olds, news = [], []
-    for joint, first, size in placeholders:
+    for joint, first, rows_of_joint in placeholders:
         olds.append(b._reactions[joint])
-        news.append(lam_b[first:first + size])
+        news.append(lam_b[first:first + rows_of_joint])
     for name, e in outputs.items():
         e = ca.substitute([ca.SX(e)], olds, news)[0] if olds else ca.SX(e)
         deps = sorted(set(_which([e], qi, qs)) | set(_which([e], qdi, qds))) or [0]

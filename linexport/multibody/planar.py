@@ -52,6 +52,8 @@ class Beam:
 
     def node(self, k: int) -> BeamNode:
         """Node k, 0 ≤ k ≤ elements (negative k counts from the tip, as in Python)."""
+        if isinstance(k, bool) or not isinstance(k, int):
+            raise ModelError(f"beam {self.name!r}: expected an integer node number, received {k!r}")
         kk = k + self.elements + 1 if k < 0 else k
         if not 0 <= kk <= self.elements:
             raise ModelError(f"beam {self.name!r}: node {k} outside 0..{self.elements}")
