@@ -179,6 +179,15 @@ def _nonzeros(X, count: int, pattern: ca.Sparsity):
     return ca.vec(X.nz[:]) if X.nnz() else type(X)(0, 1)
 
 
+def _numeric_nonzeros(X: ca.DM, count: int, pattern: ca.Sparsity) -> np.ndarray:
+    """A mapped numeric output's non-zeros in ``pattern`` order, instance after instance (the numeric twin
+    of :func:`_nonzeros`; CasADi may return a numeric output densified, so it is projected first)."""
+    full = ca.repmat(pattern, 1, count)
+    if X.sparsity() != full:
+        X = ca.project(X, full)
+    return np.array(X.nonzeros(), dtype=float)
+
+
 def _element_entries(pattern: ca.Sparsity, at_rows: np.ndarray, at_cols: np.ndarray | None, col_offset=None):
     """Global (rows, cols) of every instance's structural entries (instance-major), for a block with
     ``pattern`` whose rows map through ``at_rows`` (count × pattern rows) and columns through ``at_cols``
@@ -311,6 +320,58 @@ class _Assembled:
         phi = ca.vertcat(*phis) if phis else sym(0, 1)
         return (mats["M"].build(), ca.densify(f), mats["f_q"].build(), mats["f_qd"].build(), mats["f_u"].build(),
                 phi, mats["phi_q"].build(), mats["H"].build())
+
+    def first_order_derivative(self, values: Sequence[np.ndarray], seeds: Sequence[np.ndarray]) -> tuple:
+        """The directional derivative of :meth:`first_order`'s eight terms at numeric ``values`` (q, q̇, u, p,
+        t, λ) along ``seeds`` (the same six), as numbers: each element group's forward derivative (CasADi's
+        ``forward(1)`` of its own SX function, mapped) scatter-added into the terms' global patterns —
+        never a derivative of the global graph (on the pendulum at n_p = 10,000, CasADi's forward of the
+        assembled graph took 0.62 s to build).  Returns (M, f, f_q, f_q̇, f_u, Φ, Φ_q, H) as ``csc_array``
+        and 1-D arrays."""
+        n, m, nu = self.n, self.m, self.nu
+        q, qd, u, p, t, lam = (np.ravel(np.asarray(v, dtype=float)) for v in values)
+        dq, dqd, du, dp, dt, dlam = (np.ravel(np.asarray(v, dtype=float)) for v in seeds)
+        shapes = {"M": (n, n), "f": (n, 1), "f_q": (n, n), "f_qd": (n, n), "f_u": (n, nu), "phi": (m, 1),
+                  "phi_q": (m, n), "H": (n, n)}
+        parts = {k: ([], [], []) for k in shapes}
+        rows = dict((id(g), r) for g, r in self.constraint_rows())
+        for g in self.groups:
+            if g.kind == "output":
+                continue
+            D = self._derivatives(g)
+            key = (id(g), "forward")
+            if key not in self._derivative:
+                self._derivative[key] = (D.map(g.count, "serial"), D.forward(1).map(g.count, "serial"))
+            mapped, forward = self._derivative[key]
+            at, C = g.at.T, (g.data.T if g.data.size else np.zeros((0, g.count)))
+            if g.kind == "body":
+                args = [q[at], qd[at], u, p, t, C]
+                dargs = [dq[at], dqd[at], du, dp, dt, np.zeros(C.shape)]
+                names, cols = ("M", "f", "f_q", "f_qd", "f_u"), (g.at, None, g.at, g.at, None)
+                own = g.at
+            else:
+                r0, r = rows[id(g)], g.function.numel_out(0)
+                block = slice(r0, r0 + r * g.count)
+                args = [q[at], p, t, C, lam[block].reshape(g.count, r).T]
+                dargs = [dq[at], dp, dt, np.zeros(C.shape), dlam[block].reshape(g.count, r).T]
+                names, cols = ("phi", "phi_q", "H"), (None, g.at, g.at)
+                own = r0 + np.arange(g.count * r, dtype=np.int64).reshape(g.count, r)
+            nominal = mapped.call(args)
+            out = forward.call([*args, *nominal, *dargs])
+            for name, X, at_cols in zip(names, out, cols):
+                pattern = D.sparsity_out(name if g.kind == "body" or name != "phi" else 0)
+                at_rows = own if name in ("phi", "phi_q") else g.at
+                rr, cc = _element_entries(pattern, at_rows, at_cols, 0)
+                target = parts[name]
+                target[0].append(rr.ravel())
+                target[1].append(cc.ravel())
+                target[2].append(_numeric_nonzeros(X, g.count, pattern))
+        out = []
+        for name, shape in shapes.items():
+            r, c, v = (np.concatenate(x) if x else np.zeros(0) for x in parts[name])
+            X = sp.csc_array((v, (r.astype(np.int64), c.astype(np.int64))), shape=shape)
+            out.append(X.toarray().ravel() if name in ("f", "phi") else X)
+        return tuple(out)
 
     def constraint_rates(self, q, qd, p, t):
         """Φ, Φ̇ = Φ_q q̇ + Φ_t and γ = −(Φ̇_q q̇ + Φ̇_t), each constraint element's own, stacked."""

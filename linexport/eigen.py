@@ -86,6 +86,7 @@ __all__ = [
     "qz",
     "symmetric_eigenpairs",
     "is_symmetric_undamped",
+    "second_order_left",
     "equilibrate_pencil",
     "finite_mask",
     "nearest_modes",
@@ -473,7 +474,8 @@ def _factor(A, E, sigma: complex):
                                "choose another shift (sigma=...)") from None
 
 
-def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False, factor=None, adjoint: bool = False):
+def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False, factor=None, adjoint: bool = False,
+             v0: np.ndarray | None = None):
     """nev eigenpairs of (A, E) nearest sigma by ARPACK on (A − σE)⁻¹E; non-finite ones dropped.
 
     Returns (s, V, complete, factor).  With ``partial``, an ARPACK that does not converge for all nev (a
@@ -484,7 +486,8 @@ def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False, factor=None,
     ``factor`` is the (SuperLU, shifted matrix) pair of A − σE from an earlier call (not factored again);
     with ``adjoint`` the operator is (A − σE)⁻ᴴEᴴ, solved with that same LU (its transposed solve), whose
     eigenvectors are the pencil's left eigenvectors w (wᴴA = s wᴴE) with eigenvalues 1/(s̄ − σ̄); the
-    returned s are the pencil's eigenvalues in both cases."""
+    returned s are the pencil's eigenvalues in both cases.  ``v0``: ARPACK's start (default a fixed
+    vector of ones); one near the wanted invariant subspace saves iterations, any gives the same pairs."""
     lu, shifted = _factor(A, E, sigma) if factor is None else factor
     dtype = complex if np.iscomplexobj(shifted.data) else float
     N = A.shape[0]
@@ -495,7 +498,9 @@ def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False, factor=None,
                                  dtype=dtype)
     else:
         op = spla.LinearOperator(A.shape, matvec=lambda x: lu.solve(np.asarray(E @ x, dtype=dtype)), dtype=dtype)
-    v0 = np.ones(N, dtype=dtype) / np.sqrt(N)  # a fixed start: the same eigenpairs on every run
+    if v0 is None:
+        v0 = np.ones(N, dtype=dtype) / np.sqrt(N)  # a fixed start: the same eigenpairs on every run
+    v0 = np.asarray(v0, dtype=dtype)
     ncv = min(N, max(2 * nev + 1, 30))
     complete = True
     while True:
@@ -551,7 +556,7 @@ def _left_by_inverse_iteration(As, Es, s):
     return out
 
 
-def _left_from_factor(As, Es, s, nev, sigma, factor):
+def _left_from_factor(As, Es, s, nev, sigma, factor, start=None):
     """Left eigenvectors of (As, Es) for the eigenvalues s, from the right solution's own factorization.
 
     ARPACK on (A − σE)⁻ᴴEᴴ with the LU of A − σE made for the right eigenvectors (its transposed solve, no
@@ -559,11 +564,12 @@ def _left_from_factor(As, Es, s, nev, sigma, factor):
     nearest, which must be unambiguous (nearer than half the distance to the next: an ill-conditioned
     eigenvalue of a fine mesh may differ in its fourth digit between the two solutions, and the bounds check
     the vector in the pencil).  Eigenvalues without an unambiguous partner (all of them if ARPACK fails)
-    take inverse iteration (:func:`_left_by_inverse_iteration`), exact too but one LU each.
+    take inverse iteration (:func:`_left_by_inverse_iteration`), exact too but one LU each.  ``start``:
+    ARPACK's start vector (:func:`_left_vectors`).
     """
     out = np.empty((As.shape[0], s.size), dtype=complex)
     try:
-        sl, W, _, _ = _arnoldi(As, Es, nev, sigma, factor=factor, adjoint=True)
+        sl, W, _, _ = _arnoldi(As, Es, nev, sigma, factor=factor, adjoint=True, v0=start)
     except ConvergenceError:
         sl = W = None
     missing = []
@@ -581,6 +587,44 @@ def _left_from_factor(As, Es, s, nev, sigma, factor):
     if missing:
         out[:, missing] = _left_by_inverse_iteration(As, Es, s[missing])
     return out
+
+
+#: A left eigenvector from :func:`second_order_left` is kept where its backward error in the equilibrated
+#: pencil is within this factor of its right vector's (or of eps).  Its residual is the right one's through
+#: M and C (:func:`second_order_left`); measured on the pendulum at n_p = 2000: RCS 6 to 100 times the
+#: right one's, UCS 0.2 to 1 times.  An error of w enters the error bounds only beside the right residual
+#: (second order), so this guards against a pencil that is not the symmetric second-order one.
+LEFT_RESIDUAL_FACTOR = 1e3
+
+
+def _left_vectors(As, Es, spec: Spectrum, r, c, nev, sigma, factor, left_of) -> np.ndarray:
+    """Left eigenvectors of the equilibrated pencil (As, Es) for the spectrum's physical eigenvalues: from
+    ``left_of`` (original coordinates: w = r ∘ z for z of the equilibrated pencil) where each passes its
+    residual test, else from the adjoint solve (:func:`_left_from_factor`)."""
+    s = spec.physical
+    W = np.empty((As.shape[0], s.size), dtype=complex)
+    todo = np.arange(s.size)
+    Z = left_of(s, spec.right) if left_of is not None and s.size else None
+    if Z is not None:
+        Z, V = Z / r[:, None], spec.right / c[:, None]
+        AH, EH = sp.csc_array(As.conj().T), sp.csc_array(Es.conj().T)
+        left = np.abs(AH @ Z - (EH @ Z) * np.conj(s)[None, :]).max(axis=0) / (
+            (spla.norm(As, 1) + np.abs(s) * spla.norm(Es, 1)) * np.abs(Z).max(axis=0))
+        right = np.abs(As @ V - (Es @ V) * s[None, :]).max(axis=0) / (
+            (spla.norm(As, np.inf) + np.abs(s) * spla.norm(Es, np.inf)) * np.abs(V).max(axis=0))
+        ok = left <= LEFT_RESIDUAL_FACTOR * np.maximum(right, np.finfo(float).eps)
+        W[:, ok] = Z[:, ok]
+        todo = np.flatnonzero(~ok)
+    if todo.size:
+        # approximate left vectors (the structure's, failing the residual test only through rounding: UCS's
+        # at n_p = 10,000 by 1e-9 to 1e-4) start ARPACK near the subspace it seeks: 41 iterations instead of 83
+        start = None
+        if Z is not None:
+            start = np.sum(Z[:, todo] / np.abs(Z[:, todo]).max(axis=0), axis=1)
+            start = start.real if not np.iscomplexobj(As.data) else start
+            start = start / np.linalg.norm(start) if np.linalg.norm(start) > 0 else None
+        W[:, todo] = _left_from_factor(As, Es, s[todo], nev, sigma, factor, start)
+    return W
 
 
 def _classify(s, chord, V, cls: Classifier, c, partial: bool):
@@ -657,7 +701,7 @@ def _checked_request(k, sigma) -> complex:
 
 
 def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: complex = 0.0, *,
-               right: bool = False, left: bool = False, solver: str = "auto") -> Spectrum:
+               right: bool = False, left: bool = False, solver: str = "auto", left_of=None) -> Spectrum:
     """Physical eigenvalues (and eigenvectors if asked) of the pencil (A, E), spurious ones set apart.
 
     Parameters
@@ -675,6 +719,11 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
         :func:`error_bounds` gives their error bounds).
     solver : {"auto", "qz", "shift-invert"}
         See the module text for the automatic choice.
+    left_of : callable, optional
+        (s, V) ↦ W: left eigenvectors of (A, E) from right ones where the pencil's structure gives them,
+        None where it does not (:func:`second_order_left`).  Used by shift-invert; each w is kept where its backward error
+        ‖(A − sE)ᴴw‖ / ((‖A‖ + |s|‖E‖)‖w‖) of the equilibrated pencil is within :data:`LEFT_RESIDUAL_FACTOR`
+        times its right vector's, the others come from the adjoint solve with the same LU (:func:`_left_from_factor`).
 
     Returns
     -------
@@ -754,7 +803,7 @@ def eigenpairs(A, E, classifier: Classifier, k: int | None = None, sigma: comple
                                              "physical one was among them"))
             if not left:
                 return spec if right else dataclasses.replace(spec, right=None)
-            W = _left_from_factor(As, Es, spec.physical, nev, sigma, factor)
+            W = _left_vectors(As, Es, spec, r, c, nev, sigma, factor, left_of)
             return dataclasses.replace(spec, left=r[:, None] * W, right=spec.right if right else None)
         if finite_cap is not None and nev >= finite_cap:
             if whole:
@@ -780,18 +829,50 @@ def _with_note(spec: Spectrum, why) -> Spectrum:
 SYMMETRY_TOL = 1e-13
 
 
+def _symmetric(X) -> bool:
+    """|X − Xᵀ| ≤ :data:`SYMMETRY_TOL` · max|X| entrywise."""
+    X = to_dense(X) if X.shape[0] <= DENSE_MAX else to_csc(X)  # dense: a sparse transpose and difference cost 100 µs
+    big = abs(X).max() if X.size else 0.0
+    return not X.size or abs(X - X.T).max() <= SYMMETRY_TOL * big
+
+
 def is_symmetric_undamped(M, C, K) -> bool:
     """Whether M ẍ + C ẋ + K x is undamped (C = 0) with symmetric M and K, so that
     :func:`symmetric_eigenpairs` applies."""
     if (np.any(C) if isinstance(C, np.ndarray) else to_csc(C).count_nonzero()):
         return False
-    small = M.shape[0] <= DENSE_MAX  # dense tests: a sparse transpose and difference cost 100 µs each
-    for X in (M, K):
-        X = to_dense(X) if small else to_csc(X)
-        big = abs(X).max() if X.size else 0.0
-        if X.size and abs(X - X.T).max() > SYMMETRY_TOL * big:
-            return False
-    return True
+    return _symmetric(M) and _symmetric(K)
+
+
+def second_order_left(M, C, K, constrained: bool = False):
+    r"""Left eigenvectors of a first-order pencil of M ẍ + C ẋ + K x (:func:`~linexport.matrices.first_order_pencil`:
+    E = diag(I, M[, 0]), A = [[0, I, 0], [−K, −C, −Gᵀ], [−G, 0, 0]]) from its right ones, where M, C and K
+    are symmetric (:data:`SYMMETRY_TOL`).
+
+    For a right eigenvector v = [q; p; λ] (p = s q) the vector w = conj([C q + M p; q; λ]) solves
+    (A − sE)ᴴ w = 0: its rows read (s̄²M + s̄C + K) q̄ + Gᵀλ̄ = 0 and G q̄ = 0, the conjugate of the right
+    eigen-equation (M, C, K real symmetric).  Written with p rather than s q, w's residual is the right
+    one's, [r₂ − C r₁; M r₁; r₃] conjugated (r = (A − sE)v by blocks), not amplified by |s|.  No second eigen-solution: the pendulum's RCS at n_p = 10,000
+    spent 1.2 s of its 2.9 s on the adjoint ARPACK run this replaces.  Returns a function (s, V) ↦ W of the
+    eigenvalues and their right vectors (columns), None where M, C or K is not symmetric (tested when first
+    called, so that a solver that does not need it costs nothing); :func:`eigenpairs` checks each w by its
+    residual.
+    """
+    n = M.shape[0]
+    symmetric = []
+
+    def left(s, V):
+        if not symmetric:
+            symmetric.append(_symmetric(M) and _symmetric(C) and _symmetric(K))
+        if not symmetric[0]:
+            return None
+        q, p = V[:n], V[n:2 * n]
+        rows = [C @ q + M @ p, q]
+        if constrained:
+            rows.append(V[2 * n:])
+        return np.conj(np.vstack(rows))
+
+    return left
 
 
 #: ``eigh`` (dense) is taken automatically only where max|μ| / min|μ| is at most this: its error in μ is

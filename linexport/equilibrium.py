@@ -27,7 +27,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from numbers import Integral, Real
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping, NamedTuple, Sequence
 
 import casadi as ca
 import numpy as np
@@ -36,7 +36,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .errors import AccuracyWarning, ConvergenceError, OperatingPointError, SingularConfigurationError, note
-from .matrices import (DENSE_MAX, SparsePivotError, block, equilibrate, factorize, gram, one_blas_thread,
+from .matrices import (DENSE_MAX, Factorization, SparsePivotError, block, equilibrate, factorize, gram, one_blas_thread,
                        rank_certificate_pays, sparse_full_row_rank,
                        pivoted_qr, sigma_bounds, solve_or_lstsq, sparse_pivots, to_csc, to_dense, use_dense)
 from .terms import (constraint_rates, first_order_terms, first_order_terms_batch,
@@ -289,6 +289,15 @@ class _NewtonFailure(Exception):
         self.kind, self.x = kind, x
 
 
+class _Converged(NamedTuple):
+    """Internal: where Newton's method stopped, after how many iterations, and its last factorization (whose
+    ordering the polishing step reuses), None where it stopped before factoring."""
+
+    x: np.ndarray
+    iterations: int
+    factorization: Factorization | None
+
+
 def _newton(
     residual: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     x0: np.ndarray,
@@ -298,7 +307,7 @@ def _newton(
     rank_tol: float,
     what: str,
     nq: int,
-) -> tuple[np.ndarray, int]:
+) -> _Converged:
     """Damped Newton's method, affine covariant; minimum-norm steps where J is singular.
 
     Converged when every |r_i| ≤ tol · scale_i, ``scale`` being the size of the
@@ -324,20 +333,21 @@ def _newton(
     def excess(res, J, x, factor):  # > 1: not converged at this tolerance
         return float(np.max(np.abs(res) / (factor * scale + rounding_floor(J, x)))) if res.size else 0.0
 
+    solve = None
     for it in range(max_iter + 1):
         if not np.all(np.isfinite(res)):
             raise ConvergenceError(f"{what}: the residual became non-finite at iteration {it}")
         if np.all(np.abs(res) <= tol * scale):
-            return x, it
+            return _Converged(x, it, solve)
         if it == max_iter:
             break
-        solve = factorize(J, rank_tol * 1e-3)
+        solve = factorize(J, rank_tol * 1e-3, like=solve)  # one pattern: its ordering reused
         step = solve(-res)
         if np.all(np.abs(step[:nq]) <= 1e3 * eps * (1.0 + np.abs(x[:nq]))):
             x_new = x + step
             res_new, J_new = residual(x_new)
             if excess(res_new, J_new, x_new, math.sqrt(tol)) <= 1.0:
-                return x_new, it + 1  # at the floor, or converging slowly at a singular point
+                return _Converged(x_new, it + 1, solve)  # at the floor, or converging slowly at a singular point
             raise _NewtonFailure("stagnation", f"{what}: stagnated at iteration {it}: the Newton step no longer "
                                  f"changes q, residual {np.linalg.norm(res_new, np.inf):.3e} is "
                                  f"{excess(res_new, J_new, x_new, tol):.3g} times the tolerance", x)
@@ -360,7 +370,7 @@ def _newton(
             t_step *= 0.5
         else:
             if excess(res, J, x, tol) <= 1.0:
-                return x, it  # at the rounding floor: no step can lower the residual further
+                return _Converged(x, it, solve)  # at the rounding floor: no step can lower the residual further
             raise _NewtonFailure("line-search", f"{what}: damping failed at iteration {it}: no step along the "
                                  f"Newton direction reduces the residual {np.linalg.norm(res, np.inf):.3e}, which is "
                                  f"{excess(res, J, x, tol):.3g} times the tolerance (its rounding floor included)", x)
@@ -558,7 +568,7 @@ def static_equilibrium(
     qscale = np.linalg.norm(q0, np.inf) or 1.0
     what = f"static equilibrium of {mech.name!r}"
     try:
-        x, iterations = _newton(residual, np.concatenate([q0, lam0]), np.concatenate([fscale, cscale]),
+        x, iterations, last = _newton(residual, np.concatenate([q0, lam0]), np.concatenate([fscale, cscale]),
                                 tol, max_iter, rank_tol, what, n)
     except _NewtonFailure as exc:
         hint = {"line-search": "; the equations may have no solution near the initial guess (try another guess)",
@@ -568,13 +578,13 @@ def static_equilibrium(
         raise ConvergenceError(str(exc) + hint) from None
     # one polishing Newton step (kept if it lowers the residual), then the next correction as q's error
     res, J = residual(x)
-    F = factorize(J, rank_tol * 1e-3)
+    F = factorize(J, rank_tol * 1e-3, like=last)
     polished = x + F(-res)
     res_p, J_p = residual(polished)
     if np.all(np.isfinite(res_p)) and np.max(np.abs(res_p) / np.concatenate([fscale, cscale])) <= \
             np.max(np.abs(res) / np.concatenate([fscale, cscale])):
         x, res, J = polished, res_p, J_p
-        F = factorize(J, rank_tol * 1e-3)  # else the one above serves (a factorization is 10 s at n = 60,000)
+        F = factorize(J, rank_tol * 1e-3, like=F)  # else the one above serves (a factorization is 10 s at n = 60,000)
     q = x[:n]
     T = terms(q, np.zeros(m))
     lam = min_norm_multipliers(T.phi_q, T.f, rank_tol)
@@ -661,13 +671,13 @@ def penalty_equilibrium(
         return _newton(residual, q0, fscale, tol, max_iter, rank_tol, what, n)
 
     try:
-        q, iterations = solve(k, np.array(op.q))
+        q, iterations, last = solve(k, np.array(op.q))
     except _NewtonFailure as first:
         # continuation: from a stiffer penalty (closer to the constrained equilibrium) down to the one asked for
-        q, iterations = np.array(op.q), 0
+        q, iterations, last = np.array(op.q), 0, None
         try:
             for factor in CONTINUATION:
-                qq, it = solve(k * factor, q)
+                qq, it, last = solve(k * factor, q)
                 q, iterations = qq, iterations + it
         except _NewtonFailure:
             raise ConvergenceError(_penalty_failure(mech, op, k, str(first), fscale)) from None
@@ -680,7 +690,7 @@ def penalty_equilibrium(
             "the constrained one: another branch, not the constrained equilibrium perturbed", fscale))
     J = T.f_q - T.H - gram(T.phi_q, k)
     res = T.f - T.phi_q.T @ lam
-    F = factorize(J, rank_tol * 1e-3)
+    F = factorize(J, rank_tol * 1e-3, like=last)
     return _at_rest(mech, "penalty", q, op.u, op.t, lam, T, iterations, start, tol, max_iter, rank_tol,
                     {"alpha": Xi.tolist(), "omega": np.sqrt(Omega).tolist()}, F(-res),
                     notes=_conditioning_notes(F, what))

@@ -20,11 +20,12 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.sparse.csgraph import min_weight_full_bipartite_matching
 from threadpoolctl import ThreadpoolController
 
 from .errors import ConvergenceError, FallbackWarning
 
-__all__ = ["DENSE_MAX", "FILL_RETRY", "BorderedLU", "sparse_lu", "sparse_full_row_rank", "rank_certificate_pays", "THREAD_MIN", "use_dense", "to_matrix", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
+__all__ = ["DENSE_MAX", "FILL_RETRY", "MatchedLU", "matched_rows", "sparse_lu", "sparse_full_row_rank", "rank_certificate_pays", "THREAD_MIN", "use_dense", "to_matrix", "symmetric_condition", "to_csc", "to_dense", "scale_rows", "congruence", "gram", "partition_basis",
            "first_order_pencil", "block", "pivoted_qr", "qr_square", "sigma_bounds", "equilibrate", "one_blas_thread", "solve", "solve_or_lstsq",
            "Factorization", "factorize", "sparse_pivots", "SparsePivotError"]
 
@@ -281,110 +282,112 @@ def equilibrate(J, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
     return r, c
 
 
-#: A sparse LU with more than this many times A's non-zeros in L + U is made again in SuperLU's symmetric mode
+#: A COLAMD LU with more than this many times A's non-zeros in L + U is made again from a matched row order
 #: (:func:`sparse_lu`).
 FILL_RETRY = 20.0
 
+#: :class:`MatchedLU` takes a diagonal pivot unless it is below this fraction of its column's largest
+#: candidate (SuperLU's ``diag_pivot_thresh``; the matching has put large entries on the diagonal).
+DIAG_PIVOT_THRESH = 0.1
 
 #: A row or column with more than this many times the median count of non-zeros (and at least
-#: :data:`DENSE_LINE_MIN`) is a dense line of an arrow matrix (:class:`BorderedLU`).
+#: :data:`DENSE_LINE_MIN`) makes A an arrow matrix, factored from a matched row order first.
 DENSE_LINE_FACTOR = 8.0
 DENSE_LINE_MIN = 64
-#: At most this many dense lines are split off (the border's Schur complement is dense).
-BORDER_MAX = 200
+
+#: :func:`sparse_lu` keeps a :class:`MatchedLU` whose backward error on a random probe (both ways) is at most
+#: this many ulps of ‖A‖∞‖x‖∞ + ‖b‖∞.
+PROBE_ULPS_LU = 1e3
 
 
-class BorderedLU:
-    r"""LU of an arrow matrix — sparse but for a few dense rows and columns (the floating frames of flexible
-    bodies: a frame's coordinates couple to all its elastic coordinates) — by its sparse block and the dense
-    Schur complement of the border, refined once against J (:meth:`solve`).
+class MatchedLU:
+    r"""LU of a permuted A, QΠAQᵀ = LU: Π the rows of a maximum-product matching, which puts large entries on
+    the diagonal (:func:`matched_rows`), Q a minimum-degree order of the symmetrized pattern with its dense
+    lines last (:func:`symmetric_order`), then SuperLU in symmetric mode — the diagonal pivot unless below
+    :data:`DIAG_PIVOT_THRESH` of its column.
 
-    With the border B (the dense lines' indices) last, J = [[A, B₁], [B₂, D]] and
-    J⁻¹b follows from A's sparse LU and S = D − B₂A⁻¹B₁ (k × k, dense LU): y = A⁻¹b₁,
-    x₂ = S⁻¹(b₂ − B₂y), x₁ = y − A⁻¹B₁x₂; Jᵀ likewise.  Measured on the flexible pendulum's Newton matrix at
-    n_p = 10,000 (60,022 rows, 380,064 non-zeros, 6 dense lines): COLAMD with partial pivoting filled 194 M
-    entries in 4.5–5.9 s, SuperLU's symmetric mode 31 M in 1.8 s; A's LU 0.4 M.  The interface is SuperLU's
-    (``solve(b, trans)``, ``nnz``); its callers' rcond and residual tests judge it as they judge SuperLU's.
+    This is SuperLU_DIST's static-pivoting recipe, for the matrices where COLAMD's partial pivoting fills:
+    saddle points and first-order pencils have zero diagonals, floating frames dense rows, and row exchanges
+    towards those rows fill the factors.  Measured on the flexible pendulum at n_p = 10,000: the RCS pencil
+    (120,034 rows, 440,076 non-zeros, no non-zero diagonal entry) filled 194.6 M entries in 5.7–9.2 s under
+    COLAMD with any pivot threshold, 0.58 M matched (backward error 6e-17); SuperLU's own minimum degree on
+    the whole pattern took 0.53 s of that, the order with the two dense lines set aside 0.07 s.  The
+    interface is SuperLU's (``solve(b, trans)``, ``L``, ``U``, ``shape``); ``order`` = (Π, Q) serves a
+    later matrix of the same pattern (:func:`sparse_lu`'s ``like``).
     """
 
-    def __init__(self, J, border: np.ndarray):
-        J = sp.csc_array(J)
-        N = J.shape[0]
-        self._J = J
-        inner = np.setdiff1d(np.arange(N), border)
-        self.border, self.inner, self.shape = border, inner, J.shape
-        self.dtype = np.result_type(J.dtype, float)
-        A = J[inner][:, inner]
-        self._B1 = J[inner][:, border].toarray()
-        self._B2 = J[border][:, inner].toarray()
-        self._D = J[border][:, border].toarray()
-        self._lu = spla.splu(sp.csc_array(A))
-        self._W = self._lu.solve(np.asarray(self._B1, dtype=self.dtype))  # A⁻¹B₁
-        self._S = sla.lu_factor(self._D - self._B2 @ self._W, check_finite=False)
-        self._Wt = None  # A⁻ᴴB₂ᴴ, for transposed solves
-        self.nnz = self._lu.L.nnz + self._lu.U.nnz + self._W.size + self._D.size
+    def __init__(self, A, rows: np.ndarray, order: np.ndarray | None = None):
+        B = sp.csc_array(A[rows])
+        if order is None:
+            order = symmetric_order(B)
+        self._rows, self._order, self.order = rows, order, (rows, order)
+        self._lu = spla.splu(sp.csc_array(B[order][:, order]), permc_spec="NATURAL",
+                             diag_pivot_thresh=DIAG_PIVOT_THRESH, options=dict(SymmetricMode=True))
+        self.L, self.U, self.shape = self._lu.L, self._lu.U, A.shape
 
     def solve(self, b, trans: str = "N"):
-        """J⁻¹b (``trans`` "T": J⁻ᵀb, "H": J⁻ᴴb), with one step of iterative refinement against J: the Schur
-        solve alone is not backward stable where A is ill-conditioned (backward error 1.6e-11 on the
-        pendulum's Newton matrix at n_p = 2000), refined it is (1.2e-15; SuperLU's whole LU: 6e-15)."""
+        """A⁻¹b (``trans`` "T": A⁻ᵀb, "H": A⁻ᴴb): C = QΠAQᵀ factored, A⁻¹b = Qᵀ C⁻¹ QΠb, A⁻ᵀb = ΠᵀQᵀ C⁻ᵀ Qb."""
         b = np.asarray(b)
-        if b.ndim == 2:
-            return np.column_stack([self.solve(b[:, j], trans) for j in range(b.shape[1])])
-        x = self._solve(b, trans)
-        op = self._J if trans == "N" else (self._J.T if trans == "T" else self._J.conj().T)
-        return x + self._solve(b - op @ x, trans)
-
-    def _solve(self, b, trans: str):
-        dtype = np.result_type(self.dtype, b.dtype)
-        b1, b2 = b[self.inner].astype(dtype), b[self.border].astype(dtype)
-        x = np.empty(self.shape[0], dtype=dtype)
+        Q, rows = self._order, self._rows
         if trans == "N":
-            y = self._lu.solve(b1)
-            x2 = sla.lu_solve(self._S, b2 - self._B2 @ y, check_finite=False)
-            x[self.inner], x[self.border] = y - self._W @ x2, x2
+            y = self._lu.solve(b[rows][Q])
+            x = np.empty_like(y)
+            x[Q] = y
             return x
-        conj = trans == "H"
-        B2t = self._B2.conj().T if conj else self._B2.T
-        if self._Wt is None or self._Wt[0] != trans:
-            self._Wt = (trans, self._lu.solve(np.asarray(B2t, dtype=dtype), trans=trans))
-        Wt = self._Wt[1]
-        y = self._lu.solve(b1, trans=trans)
-        B1t = self._B1.conj().T if conj else self._B1.T
-        x2 = sla.lu_solve(self._S, b2 - B1t @ y, trans=2 if conj else 1, check_finite=False)
-        x[self.inner], x[self.border] = y - Wt @ x2, x2
+        z = self._lu.solve(b[Q], trans=trans)
+        y = np.empty_like(z)
+        y[Q] = z
+        x = np.empty_like(y)
+        x[rows] = y
         return x
 
 
-def _dense_lines(A: sp.csc_array) -> np.ndarray:
-    """The border of an arrow matrix A: its dense rows and columns (:data:`DENSE_LINE_FACTOR`), as one index
-    set, and then every line left empty in the inner block without them (a constraint on the frame
-    coordinates only, its multiplier's column), until none is."""
-    col = np.diff(A.indptr)
-    row = np.bincount(A.indices, minlength=A.shape[0])
-    out = []
-    for counts in (row, col):
-        limit = max(DENSE_LINE_MIN, DENSE_LINE_FACTOR * np.median(counts[counts > 0])) if np.any(counts) else np.inf
-        out.append(np.flatnonzero(counts > limit))
-    border = np.union1d(*out)
-    if not border.size:
-        return border
-    C = sp.coo_array(A)
-    for _ in range(BORDER_MAX):
-        inside = np.ones(A.shape[0], bool)
-        inside[border] = False
-        keep = inside[C.row] & inside[C.col]
-        empty = inside & ((np.bincount(C.row[keep], minlength=A.shape[0]) == 0)
-                          | (np.bincount(C.col[keep], minlength=A.shape[0]) == 0))
-        if not np.any(empty) or border.size > BORDER_MAX:
-            break
-        border = np.union1d(border, np.flatnonzero(empty))
-    return border
+def matched_rows(A: sp.csc_array) -> np.ndarray | None:
+    """The row order Π (ΠA = A[rows]) maximizing the product of the diagonal's moduli relative to their rows'
+    largest entries (weights log max_j |a_ij| − log |a_ij| + 1, minimized: MC64's product matching, Duff &
+    Koster 2001, by :func:`scipy.sparse.csgraph.min_weight_full_bipartite_matching`), or None where A has no
+    structurally non-zero diagonal under any row order (it is structurally singular)."""
+    W = sp.csr_array(A, copy=True)
+    W.eliminate_zeros()
+    counts = np.diff(W.indptr)
+    if not np.all(counts):  # an empty row
+        return None
+    mag = np.abs(W.data)
+    W.data = np.log(np.repeat(np.maximum.reduceat(mag, W.indptr[:-1]), counts)) - np.log(mag) + 1.0
+    try:
+        row, col = min_weight_full_bipartite_matching(W)
+    except ValueError:  # no full matching
+        return None
+    rows = np.empty(A.shape[0], dtype=np.intp)
+    rows[col] = row
+    return rows
 
 
-#: :func:`sparse_lu` keeps a :class:`BorderedLU` whose backward error on a random probe (both ways) is at most
-#: this many ulps of ‖A‖∞‖x‖∞ + ‖b‖∞.
-BORDER_PROBE_ULPS = 1e3
+def _dense(counts: np.ndarray) -> np.ndarray:
+    """Which lines, by their non-zero counts, are dense (:data:`DENSE_LINE_FACTOR`, :data:`DENSE_LINE_MIN`)."""
+    if not np.any(counts):
+        return np.zeros(counts.shape, bool)
+    return counts > max(DENSE_LINE_MIN, DENSE_LINE_FACTOR * np.median(counts[counts > 0]))
+
+
+def symmetric_order(B: sp.csc_array) -> np.ndarray:
+    """A fill-reducing symmetric order of B: multiple minimum degree on the pattern of Bᵀ + B without its dense
+    lines, which follow last (minimum degree spends most of its time updating their degrees, and eliminates
+    them last anyway).  SuperLU computes the order (``MMD_AT_PLUS_A``; scipy has no ordering alone), from
+    the LU of a diagonally dominant matrix of that pattern."""
+    P = sp.csr_array(abs(B) + abs(B.T))
+    dense = _dense(np.diff(P.indptr))
+    inner = np.flatnonzero(~dense)
+    S = sp.csr_array(P[inner][:, inner])
+    S.data[:] = 1.0
+    S = sp.csc_array(S + sp.diags_array(np.diff(S.indptr) + 1.0))  # strictly diagonally dominant
+    perm = spla.splu(S, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True)).perm_c
+    return np.concatenate([inner[np.argsort(perm)], np.flatnonzero(dense)])
+
+
+def _dense_lines(A: sp.csc_array) -> bool:
+    """Whether A has a dense row or column: the arrow of a floating frame."""
+    return bool(np.any(_dense(np.diff(A.indptr))) or np.any(_dense(np.bincount(A.indices, minlength=A.shape[0]))))
 
 
 def _backward_stable(A, lu) -> bool:
@@ -396,48 +399,58 @@ def _backward_stable(A, lu) -> bool:
         if not np.all(np.isfinite(x)):
             return False
         err = np.max(np.abs(op @ x - b)) / (scale * np.max(np.abs(x)) + np.max(np.abs(b)))
-        if err > BORDER_PROBE_ULPS * np.finfo(float).eps:
+        if err > PROBE_ULPS_LU * np.finfo(float).eps:
             return False
     return True
 
 
-def sparse_lu(A, *, bordered: bool = False) -> spla.SuperLU:
-    """SuperLU's LU of a sparse square A: COLAMD with partial pivoting, and where that fills more than
-    :data:`FILL_RETRY` times A's non-zeros, SuperLU's symmetric mode (minimum degree on Aᵀ + A, diagonal
-    pivots unless below 0.01 of their column), the smaller of the two kept.
+def _matched_lu(A, order=None) -> MatchedLU | None:
+    """A :class:`MatchedLU` of A where A has a full matching, its LU exists and is backward stable on a probe
+    (with ``order``, an earlier one's (rows, column order), that matching and order)."""
+    rows = matched_rows(A) if order is None else order[0]
+    if rows is None:
+        return None
+    try:
+        lu = MatchedLU(A, rows, None if order is None else order[1])
+    except RuntimeError:  # an exactly zero pivot under the static order: COLAMD with partial pivoting decides
+        return None
+    return lu if _backward_stable(A, lu) else None
 
-    Measured on the flexible pendulum at n_p = 5000 (30,012 rows, 190,060 non-zeros): COLAMD takes 0.01 s and
-    0.2–0.3 M entries on every Newton and pencil matrix but one, where partial pivoting's row exchanges
-    filled 50.3 M entries in 1.27 s (backward error 2e-13); the symmetric mode keeps 0.2 M on every one
-    (0.14–0.24 s, backward errors 4e-16–9e-15).  Both are threshold-pivoted LUs (backward stable up to the
-    growth factor, which the callers' residual and rcond tests watch), so the choice changes no result beyond
-    rounding.  With ``bordered``, an arrow matrix (a few dense rows and columns) is factored by
-    :class:`BorderedLU` first, kept where it is backward stable on a probe: for Newton's matrices, not for
-    eigenvalue pencils, whose shift-invert needs a backward error with the pencil's own sparsity (the
-    Schur solve's is dense: on the RCS pencil of the pendulum at n_p = 2000 it turned infinite eigenvalues into
-    finite ones near 0, where SuperLU's LU kept them infinite).  Raises RuntimeError (SuperLU's) where A is
-    exactly singular.
+
+def sparse_lu(A, *, like=None) -> spla.SuperLU | MatchedLU:
+    """A sparse LU of a square A: SuperLU's, with COLAMD and partial pivoting, or a :class:`MatchedLU`.
+
+    An arrow matrix (a dense row or column, :func:`_dense_lines`: the floating frames of flexible bodies) is
+    factored matched first, any other by COLAMD first; a COLAMD LU that fills more than :data:`FILL_RETRY`
+    times A's non-zeros is replaced by a matched one where that fills less.  A matched LU is kept only where
+    its backward error on a random probe is within :data:`PROBE_ULPS_LU` ulps (threshold pivoting can grow;
+    the callers' rcond and residual tests watch the rest); otherwise COLAMD's stands.  ``like``, an
+    earlier LU of a matrix with A's pattern (a Newton iteration's), lends a MatchedLU's row matching and column
+    order, tried first (the ordering is most of the time: on the pendulum's Newton matrix at n_p = 10,000,
+    0.53 s with it, 0.03 s without).  Both are exact
+    factorizations up to rounding, so the choice changes no result beyond rounding.  Measured on the
+    flexible pendulum: at n_p = 5000 COLAMD takes 0.01–0.03 s and 0.3 M entries on the RCS pencil, the
+    matched LU 0.15 s and 0.29 M; at n_p = 10,000 COLAMD 194.6 M entries, the matched LU 0.58 M.  Raises
+    RuntimeError (SuperLU's) where A is exactly singular.
     """
     A = sp.csc_array(A)
-    border = _dense_lines(A) if bordered and A.shape[0] > 2 * BORDER_MAX else np.zeros(0, int)
-    if 0 < border.size <= BORDER_MAX:  # an arrow matrix: its sparse block and the border's Schur complement
-        try:
-            arrow = BorderedLU(A, border)
-            if _backward_stable(A, arrow):
-                return arrow
-        except (RuntimeError, ValueError, np.linalg.LinAlgError):  # A's block singular: the whole LU decides
-            pass
+    order = getattr(like, "order", None)
+    if order is not None and like.shape == A.shape:
+        lu = _matched_lu(A, order)
+        if lu is not None:
+            return lu
+    if _dense_lines(A):
+        lu = _matched_lu(A)
+        if lu is not None:
+            return lu
     lu = spla.splu(A)
     fill = lu.L.nnz + lu.U.nnz
     if fill <= FILL_RETRY * max(A.nnz, 1):
         return lu
     del lu  # not two large factors in memory at once (194 M entries, 3 GB, for the pendulum at n_p = 10,000)
-    try:
-        sym = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01, options=dict(SymmetricMode=True))
-        if sym.L.nnz + sym.U.nnz < fill:
-            return sym
-    except RuntimeError:
-        pass
+    matched = _matched_lu(A)
+    if matched is not None and matched.L.nnz + matched.U.nnz < fill:
+        return matched
     return spla.splu(A)
 
 
@@ -474,7 +487,7 @@ class Factorization:
     for the balanced unknowns y), which also gives the unknowns' natural units.
     """
 
-    def __init__(self, J, rcond_min: float):
+    def __init__(self, J, rcond_min: float, like: "Factorization | None" = None):
         self.shape = J.shape
         self.row_scale, self.column_scale = equilibrate(J)
         r, c = self.row_scale, self.column_scale
@@ -484,7 +497,8 @@ class Factorization:
         if not use_dense(J.shape[0]):
             Js = sp.csc_array(sp.diags_array(r) @ to_csc(J) @ sp.diags_array(c))
             try:
-                lu = sparse_lu(Js, bordered=True)
+                earlier = like._lu[1] if like is not None and like._lu and like._lu[0] == "sparse" else None
+                lu = sparse_lu(Js, like=earlier)
                 # LAPACK's rcond test, for SuperLU: Hager-Higham's 1-norm estimate of the inverse (its random
                 # start vectors drawn from a fixed seed, so that the decision is the same on every run)
                 inverse = spla.LinearOperator(Js.shape, matvec=lu.solve, rmatvec=lambda x: lu.solve(x, trans="T"),
@@ -552,7 +566,7 @@ class Factorization:
         return c * y
 
 
-def factorize(J, rcond_min: float = 1e-12) -> Factorization:
+def factorize(J, rcond_min: float = 1e-12, like: Factorization | None = None) -> Factorization:
     """A :class:`Factorization` of J (equilibrated first, so that badly scaled but regular systems —
     stiffness 1e8 beside unit constraint rows — are not mistaken for singular ones).
 
@@ -560,9 +574,11 @@ def factorize(J, rcond_min: float = 1e-12) -> Factorization:
     below machine precision the SVD-based minimum-norm solution (``rcond_min`` relative cut-off) — the
     intended step at a singular configuration.  Larger J: sparse LU (SuperLU); a singular factor falls
     back to LSMR with a :class:`~linexport.FallbackWarning`, and LSMR's exit status is checked
-    (:class:`~linexport.ConvergenceError` if it did not reach a least-squares solution).
+    (:class:`~linexport.ConvergenceError` if it did not reach a least-squares solution).  ``like``, the
+    factorization of an earlier J with this pattern (a Newton iteration's), lends its sparse ordering
+    (:func:`sparse_lu`).
     """
-    return Factorization(J, rcond_min)
+    return Factorization(J, rcond_min, like)
 
 
 class SparsePivotError(RuntimeError):

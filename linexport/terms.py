@@ -203,7 +203,7 @@ def jacobian(expr, x, dense_factor: float = 8.0):
     keep = ~is_dr[row] & ~is_dc[col]
     if np.any(keep):  # forward mode with a column colouring of the remaining pattern
         rest = ca.Sparsity.triplet(nr, nc, row[keep].tolist(), col[keep].tolist())
-        coloring = rest.T.uni_coloring(rest)  # nc x colours, one 1 per column of rest
+        coloring = rest.uni_coloring(rest.T)  # nc x colours, one 1 per column of rest (colours its columns)
         c_row, c_col = _pattern(coloring)
         color = np.empty(nc, dtype=np.int64)
         color[c_row] = c_col
@@ -314,17 +314,23 @@ def _dm_to(x, vector: bool):
 def first_order_terms_derivative(mech: Mechanism, q, qd, u, t, lam, dq, dp, dlam) -> FirstOrderTerms:
     """The directional derivative of :func:`first_order_terms` along (dq, dp, dλ), by forward-mode AD.
 
-    Exact (CasADi's forward derivative of the same compiled function): used for the eigenvalue
+    Exact (CasADi's forward derivative of the same compiled function; for an assembled model each element's,
+    scatter-added: :meth:`linexport.assembly._Assembled.first_order_derivative`): used for the eigenvalue
     sensitivities through the equilibrium (:mod:`linexport.study.sensitivity`), where dq and dλ come from
     the implicit function theorem and dp is a unit parameter direction.
     """
+    graph = _graph(mech, qd)
+    p = mech.parameter_values
+    if graph.assembly is not None:  # by element, scatter-added: no derivative of the global graph
+        zero = np.zeros
+        return FirstOrderTerms(*graph.assembly.first_order_derivative(
+            (q, qd, u, p, t, lam), (dq, zero(np.size(qd)), zero(np.size(u)), dp, zero(1), dlam)))
     ev = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"), qd)
     key = ("first_order", "forward")
-    functions = _graph(mech, qd).functions
+    functions = graph.functions
     if key not in functions:
         functions[key] = ev.fun.forward(1)
     fwd = functions[key]
-    p = mech.parameter_values
     args = [q, qd, u, p, t, lam]
     nominal = ev.fun.call(args)
     zero = [np.zeros(np.size(a)) for a in args]

@@ -26,6 +26,9 @@ CASES = [
     ("fourbar_N4", lambda d: fourbar.build(N=4, derivatives=d, c=0.7)),
     ("pendulum_np2", lambda d: flexible_pendulum.build(n_p=2, derivatives=d, beta=1e-3, c_joint=5.0)),
     ("pendulum_np7", lambda d: flexible_pendulum.build(n_p=7, derivatives=d)),
+    # n = 132 >= 64: the global graph's Jacobians split off their dense lines (terms.jacobian), whose column
+    # colouring of the rest once coloured rows instead (f_q off by 3.5e7 where the pattern is not symmetric)
+    ("pendulum_np20", lambda d: flexible_pendulum.build(n_p=20, derivatives=d)),
 ]
 
 
@@ -59,6 +62,32 @@ def test_assembled_terms_equal_the_global_graph_at_a_moving_state(name, make):
 
 
 @pytest.mark.parametrize("name, make", CASES, ids=[c[0] for c in CASES])
+def test_the_assembled_directional_derivative_is_the_graph_one_and_the_finite_difference(name, make):
+    """The terms' derivative along (dq, dp, dλ): element by element and scatter-added (elements), CasADi's
+    forward mode of the global graph (graph), and central differences of the terms along dq and dλ, which
+    agree with them to O(h²) + rounding/h: h = 1e-6 (relative to q), tolerance 1e-6 of the derivative's
+    largest entry plus 1e3 eps of the terms' over h."""
+    a, b = make("graph"), make("elements")
+    rng = np.random.default_rng(5)
+    q = a.q_guess + 0.05 * rng.standard_normal(a.n)
+    zero, u = np.zeros(a.n), np.array([0.4])
+    lam, dq, dlam = rng.standard_normal(a.m), rng.standard_normal(a.n), rng.standard_normal(a.m)
+    dp = rng.standard_normal(a.parameter_values.size) * a.parameter_values
+    Da, Db = (terms.first_order_terms_derivative(m, q, zero, u, 0.0, lam, dq, dp, dlam) for m in (a, b))
+    for field in Da.__dataclass_fields__:
+        assert_close(getattr(Da, field), getattr(Db, field), f"{name}: d{field}")
+    h = 1e-6 * (1.0 + np.max(np.abs(q))) / np.max(np.abs(dq))
+    plus, minus = (terms.first_order_terms(b, q + sgn * h * dq, zero, u, 0.0, lam + sgn * h * dlam) for sgn in (1, -1))
+    D = terms.first_order_terms_derivative(b, q, zero, u, 0.0, lam, dq, 0 * dp, dlam)
+    for field in D.__dataclass_fields__:
+        fd = (dense(getattr(plus, field)) - dense(getattr(minus, field))) / (2 * h)
+        x = dense(getattr(D, field))
+        rounding = 1e3 * np.finfo(float).eps * np.max(np.abs(dense(getattr(plus, field))), initial=0.0) / h
+        assert np.max(np.abs(x - fd), initial=0.0) <= 1e-6 * np.max(np.abs(fd), initial=0.0) + rounding, \
+            f"{name}: d{field} against finite differences"
+
+
+@pytest.mark.parametrize("name, make", CASES, ids=[c[0] for c in CASES])
 def test_the_at_rest_variant_equals_the_general_terms_at_rest(name, make):
     """At q̇ = 0 the assembled model evaluates its at-rest variant (the velocity terms left out before
     compilation): the same values as the general element terms there."""
@@ -73,6 +102,7 @@ def test_the_at_rest_variant_equals_the_general_terms_at_rest(name, make):
 
 
 @pytest.mark.uses_bounds
+@pytest.mark.filterwarnings("ignore::linexport.AccuracyWarning")  # UCS's penalty error at n_p = 20: its bound says it
 @pytest.mark.parametrize("method", ["mcs", "rcs", "ucs"])
 @pytest.mark.parametrize("name, make", CASES[::2], ids=[c[0] for c in CASES[::2]])
 def test_assembled_and_global_linearizations_agree_within_their_bounds(name, make, method):

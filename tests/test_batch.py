@@ -4,7 +4,6 @@ References: the four-bar's closed form (tests/closed_forms.py, mpmath) at every 
 single-point path, which the batch must agree with within the two results' own bounds (not bitwise:
 another eigen-solver on the same terms, undamped Newton steps)."""
 
-import math
 
 import numpy as np
 import pytest

@@ -9,9 +9,7 @@ equilibrium, the response to a small step is compared with the UCS linearization
 independent integration): their difference must fall as the step squared.
 """
 
-import json
 import warnings
-import zipfile
 
 import control as ct
 import numpy as np

@@ -89,7 +89,7 @@ def test_bench_small(tmp_path):
     write_csv(res, tmp_path / "bench.csv")
     lines = (tmp_path / "bench.csv").read_text().splitlines()
     assert lines[0].startswith("N,case,kind") and len(lines) == 1 + len(res["accuracy"])
-    files = plot_bench(res, tmp_path)
+    plot_bench(res, tmp_path)
     assert all((tmp_path / f).stat().st_size > 1000 for f in ("bench_pareto.png", "bench_scaling.png"))
 
 

@@ -22,7 +22,7 @@ from ..eigen import EIGH_SPREAD_MAX, eigenpairs, is_symmetric_undamped, symmetri
 from ..equilibrium import OperatingPoint, static_equilibrium
 from ..errors import AccuracyWarning, LinexportWarning, MethodError, note
 from ..model import Mechanism
-from .bounds import BOUND_WARN, DIRECTIONAL_STEP, PROPAGATION_SAFETY, accuracy_notes, eigenvalue_bounds
+from .bounds import BOUND_WARN, accuracy_notes, eigenvalue_bounds
 from .mcs import MCS, MCSOptions
 from .method import Method, MethodOptions, MethodTerms, get_method, methods, register_method, unregister_method
 from .rcs import RCS, RCSOptions
@@ -153,7 +153,8 @@ def linearize(
                               "is not one, or its M is not positive definite: use solver='auto'")
         if spec is None:
             # with bounds, one solution gives the eigenvalues and both eigenvectors (the bounds need them)
-            spec = eigenpairs(A, E, cls, k, sigma, right=bounds or vectors, left=bounds or vectors, solver=solver)
+            spec = eigenpairs(A, E, cls, k, sigma, right=bounds or vectors, left=bounds or vectors, solver=solver,
+                              left_of=meth.left_of(terms) if bounds or vectors else None)
         times["eigen"] = time.perf_counter() - t1
         notes.extend(spec.notes)
         if spec.separation < SEPARATION_MIN:

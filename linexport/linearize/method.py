@@ -32,7 +32,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from ..eigen import DENSE_EIG_MAX, Classifier
+from ..eigen import DENSE_EIG_MAX, Classifier, second_order_left
 from ..equilibrium import OperatingPoint
 from ..errors import MethodError, Note
 from ..matrices import first_order_pencil, to_dense
@@ -208,6 +208,11 @@ class Method:
     def pencil(self, terms: MethodTerms) -> tuple[sp.csc_array, sp.csc_array, sp.csc_array]:
         """(E, A, B) with E ẋ = A x + B u: E = diag(I, M), A = [[0, I], [−K, −C]], B = [0; F]."""
         return first_order_pencil(terms.M, terms.C, terms.K, terms.F)
+
+    def left_of(self, terms: MethodTerms):
+        """(s, V) ↦ left eigenvectors of :meth:`pencil` from its right ones, None where its structure does not
+        give them (:func:`~linexport.eigen.second_order_left`: symmetric M, C, K)."""
+        return second_order_left(terms.M, terms.C, terms.K)
 
     def state_names(self, terms: MethodTerms) -> tuple[str, ...]:
         """Names of the first-order states: x and ẋ (``<x>_dot``)."""

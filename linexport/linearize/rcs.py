@@ -29,7 +29,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from ..eigen import DENSE_EIG_MAX, Classifier
+from ..eigen import DENSE_EIG_MAX, Classifier, second_order_left
 from ..errors import ConvergenceError, FallbackWarning, MethodError, note
 from ..matrices import first_order_pencil, to_dense, to_matrix, use_dense
 from ..terms import (eigen_gradients, first_order_directions, first_order_terms, mass_acceleration_jacobian,
@@ -131,6 +131,9 @@ class RCS(Method):
     def pencil(self, terms):
         """The descriptor of Eq. 9: E = diag(I, M, 0), A = [[0, I, 0], [−K, −C, −Φ_qᵀ], [−Φ_q, 0, 0]]."""
         return first_order_pencil(terms.M, terms.C, terms.K, terms.F, terms.Phi_q)
+
+    def left_of(self, terms):
+        return second_order_left(terms.M, terms.C, terms.K, constrained=True)
 
     def state_names(self, terms):
         return (*super().state_names(terms), *(f"lambda{i}" for i in terms.constraint_rows))

@@ -46,7 +46,7 @@ def named_statespace(A, B, C, D, states, inputs, outputs):
     import control as ct
 
     if len(outputs) == 0:
-        raise MethodError(f"a StateSpace needs at least one output; this model has none (add them to the "
+        raise MethodError("a StateSpace needs at least one output; this model has none (add them to the "
                           "mechanism, e.g. Mechanism.with_outputs)")
     if len(inputs) == 0 and len(outputs) == 1:
         raise MethodError(f"a StateSpace without inputs needs two or more outputs (python-control 0.10 reads a "
