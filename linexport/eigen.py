@@ -474,8 +474,7 @@ def _factor(A, E, sigma: complex):
                                "choose another shift (sigma=...)") from None
 
 
-def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False, factor=None, adjoint: bool = False,
-             v0: np.ndarray | None = None):
+def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False, factor=None, adjoint: bool = False):
     """nev eigenpairs of (A, E) nearest sigma by ARPACK on (A − σE)⁻¹E; non-finite ones dropped.
 
     Returns (s, V, complete, factor).  With ``partial``, an ARPACK that does not converge for all nev (a
@@ -486,8 +485,7 @@ def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False, factor=None,
     ``factor`` is the (SuperLU, shifted matrix) pair of A − σE from an earlier call (not factored again);
     with ``adjoint`` the operator is (A − σE)⁻ᴴEᴴ, solved with that same LU (its transposed solve), whose
     eigenvectors are the pencil's left eigenvectors w (wᴴA = s wᴴE) with eigenvalues 1/(s̄ − σ̄); the
-    returned s are the pencil's eigenvalues in both cases.  ``v0``: ARPACK's start (default a fixed
-    vector of ones); one near the wanted invariant subspace saves iterations, any gives the same pairs."""
+    returned s are the pencil's eigenvalues in both cases."""
     lu, shifted = _factor(A, E, sigma) if factor is None else factor
     dtype = complex if np.iscomplexobj(shifted.data) else float
     N = A.shape[0]
@@ -498,9 +496,7 @@ def _arnoldi(A, E, nev: int, sigma: complex, partial: bool = False, factor=None,
                                  dtype=dtype)
     else:
         op = spla.LinearOperator(A.shape, matvec=lambda x: lu.solve(np.asarray(E @ x, dtype=dtype)), dtype=dtype)
-    if v0 is None:
-        v0 = np.ones(N, dtype=dtype) / np.sqrt(N)  # a fixed start: the same eigenpairs on every run
-    v0 = np.asarray(v0, dtype=dtype)
+    v0 = np.ones(N, dtype=dtype) / np.sqrt(N)  # a fixed start: the same eigenpairs on every run
     ncv = min(N, max(2 * nev + 1, 30))
     complete = True
     while True:
@@ -556,7 +552,7 @@ def _left_by_inverse_iteration(As, Es, s):
     return out
 
 
-def _left_from_factor(As, Es, s, nev, sigma, factor, start=None):
+def _left_from_factor(As, Es, s, nev, sigma, factor):
     """Left eigenvectors of (As, Es) for the eigenvalues s, from the right solution's own factorization.
 
     ARPACK on (A − σE)⁻ᴴEᴴ with the LU of A − σE made for the right eigenvectors (its transposed solve, no
@@ -564,12 +560,11 @@ def _left_from_factor(As, Es, s, nev, sigma, factor, start=None):
     nearest, which must be unambiguous (nearer than half the distance to the next: an ill-conditioned
     eigenvalue of a fine mesh may differ in its fourth digit between the two solutions, and the bounds check
     the vector in the pencil).  Eigenvalues without an unambiguous partner (all of them if ARPACK fails)
-    take inverse iteration (:func:`_left_by_inverse_iteration`), exact too but one LU each.  ``start``:
-    ARPACK's start vector (:func:`_left_vectors`).
+    take inverse iteration (:func:`_left_by_inverse_iteration`), exact too but one LU each.
     """
     out = np.empty((As.shape[0], s.size), dtype=complex)
     try:
-        sl, W, _, _ = _arnoldi(As, Es, nev, sigma, factor=factor, adjoint=True, v0=start)
+        sl, W, _, _ = _arnoldi(As, Es, nev, sigma, factor=factor, adjoint=True)
     except ConvergenceError:
         sl = W = None
     missing = []
@@ -591,9 +586,10 @@ def _left_from_factor(As, Es, s, nev, sigma, factor, start=None):
 
 #: A left eigenvector from :func:`second_order_left` is kept where its backward error in the equilibrated
 #: pencil is within this factor of its right vector's (or of eps).  Its residual is the right one's through
-#: M and C (:func:`second_order_left`); measured on the pendulum at n_p = 2000: RCS 6 to 100 times the
-#: right one's, UCS 0.2 to 1 times.  An error of w enters the error bounds only beside the right residual
-#: (second order), so this guards against a pencil that is not the symmetric second-order one.
+#: M and C (:func:`second_order_left`); measured on the pendulum's 8 lowest modes at n_p = 2000: RCS 6 to 30
+#: times the right one's, UCS 2 to 80 times (kept); at n_p = 10,000 UCS 1e6 to 1e9 times, where its penalty
+#: damping in C amplifies the right residual (the adjoint solution serves).  An error of w enters the error
+#: bounds only beside the right residual (second order): the test guards the structure, not digits.
 LEFT_RESIDUAL_FACTOR = 1e3
 
 
@@ -616,14 +612,7 @@ def _left_vectors(As, Es, spec: Spectrum, r, c, nev, sigma, factor, left_of) -> 
         W[:, ok] = Z[:, ok]
         todo = np.flatnonzero(~ok)
     if todo.size:
-        # approximate left vectors (the structure's, failing the residual test only through rounding: UCS's
-        # at n_p = 10,000 by 1e-9 to 1e-4) start ARPACK near the subspace it seeks: 41 iterations instead of 83
-        start = None
-        if Z is not None:
-            start = np.sum(Z[:, todo] / np.abs(Z[:, todo]).max(axis=0), axis=1)
-            start = start.real if not np.iscomplexobj(As.data) else start
-            start = start / np.linalg.norm(start) if np.linalg.norm(start) > 0 else None
-        W[:, todo] = _left_from_factor(As, Es, s[todo], nev, sigma, factor, start)
+        W[:, todo] = _left_from_factor(As, Es, s[todo], nev, sigma, factor)
     return W
 
 
