@@ -290,9 +290,12 @@ FILL_RETRY = 20.0
 #: candidate (SuperLU's ``diag_pivot_thresh``; the matching has put large entries on the diagonal).
 DIAG_PIVOT_THRESH = 0.1
 
-#: A row or column with more than this many times the median count of non-zeros (and at least
-#: :data:`DENSE_LINE_MIN`) makes A an arrow matrix, factored from a matched row order first.
-DENSE_LINE_FACTOR = 8.0
+#: A row or column with more than DENSE_LINE_FACTOR √n non-zeros (and at least :data:`DENSE_LINE_MIN`) is
+#: dense — AMD's criterion (Amestoy, Davis & Duff 2004) — and makes A an arrow matrix, factored from a
+#: matched row order first.  Measured: the pendulum's frame lines at n_p = 10,000 hold 30,000 entries
+#: (10 √n = 3500), the truss boom's busiest at 50 × 10 × 20 cells a few hundred (10 √n = 3350), where COLAMD
+#: fills 0.8 M entries in 0.04 s and the matched LU, tried there with a lower threshold, 8.5 M in 3 s.
+DENSE_LINE_FACTOR = 10.0
 DENSE_LINE_MIN = 64
 
 #: :func:`sparse_lu` keeps a :class:`MatchedLU` whose backward error on a random probe (both ways) is at most
@@ -365,9 +368,7 @@ def matched_rows(A: sp.csc_array) -> np.ndarray | None:
 
 def _dense(counts: np.ndarray) -> np.ndarray:
     """Which lines, by their non-zero counts, are dense (:data:`DENSE_LINE_FACTOR`, :data:`DENSE_LINE_MIN`)."""
-    if not np.any(counts):
-        return np.zeros(counts.shape, bool)
-    return counts > max(DENSE_LINE_MIN, DENSE_LINE_FACTOR * np.median(counts[counts > 0]))
+    return counts > max(DENSE_LINE_MIN, DENSE_LINE_FACTOR * np.sqrt(counts.size))
 
 
 def symmetric_order(B: sp.csc_array) -> np.ndarray:
