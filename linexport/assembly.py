@@ -179,13 +179,32 @@ def _nonzeros(X, count: int, pattern: ca.Sparsity):
     return ca.vec(X.nz[:]) if X.nnz() else type(X)(0, 1)
 
 
-def _numeric_nonzeros(X: ca.DM, count: int, pattern: ca.Sparsity) -> np.ndarray:
-    """A mapped numeric output's non-zeros in ``pattern`` order, instance after instance (the numeric twin
-    of :func:`_nonzeros`; CasADi may return a numeric output densified, so it is projected first)."""
-    full = ca.repmat(pattern, 1, count)
-    if X.sparsity() != full:
-        X = ca.project(X, full)
-    return np.array(X.nonzeros(), dtype=float)
+class _Buffers:
+    """A CasADi Function evaluated into preallocated arrays (``Function.buffer``): ``evaluate(*args)`` with
+    each argument's non-zeros, the outputs' non-zeros in ``res``, overwritten by every call."""
+
+    def __init__(self, fun: ca.Function):
+        self.fun = fun
+        self._buffer, self._eval = fun.buffer()
+        self.nnz_in = [fun.nnz_in(i) for i in range(fun.n_in())]
+        self._args = [np.zeros(k) for k in self.nnz_in]
+        self.res = [np.zeros(fun.nnz_out(j)) for j in range(fun.n_out())]
+        for i, a in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(a))
+        for j, r in enumerate(self.res):
+            self._buffer.set_res(j, memoryview(r))
+
+    def evaluate(self, *args) -> None:
+        for buf, a in zip(self._args, args):
+            buf[:] = a
+        self._eval()
+
+
+def _tiled(a: np.ndarray, size: int) -> np.ndarray:
+    """An input of a mapped function as its buffer wants it: ``a`` (already instance-major) where it has
+    every instance's values, repeated for each instance where it is shared (u, p, t)."""
+    a = np.ravel(a)
+    return a if a.size == size else np.tile(a, size // max(a.size, 1))
 
 
 def _element_entries(pattern: ca.Sparsity, at_rows: np.ndarray, at_cols: np.ndarray | None, col_offset=None):
@@ -324,54 +343,72 @@ class _Assembled:
     def first_order_derivative(self, values: Sequence[np.ndarray], seeds: Sequence[np.ndarray]) -> tuple:
         """The directional derivative of :meth:`first_order`'s eight terms at numeric ``values`` (q, q̇, u, p,
         t, λ) along ``seeds`` (the same six), as numbers: each element group's forward derivative (CasADi's
-        ``forward(1)`` of its own SX function, mapped) scatter-added into the terms' global patterns —
-        never a derivative of the global graph (on the pendulum at n_p = 10,000, CasADi's forward of the
-        assembled graph took 0.62 s to build).  Returns (M, f, f_q, f_q̇, f_u, Φ, Φ_q, H) as ``csc_array``
-        and 1-D arrays."""
-        n, m, nu = self.n, self.m, self.nu
+        ``forward(1)`` of its own SX function, mapped, evaluated into buffers) scatter-added into the terms'
+        global patterns — never a derivative of the global graph (on the pendulum at n_p = 10,000, CasADi's
+        forward of the assembled graph took 0.62 s to build; this takes 0.24 s the first time, 0.11 s after).
+        Returns (M, f, f_q, f_q̇, f_u, Φ, Φ_q, H) as ``csc_array`` and 1-D arrays."""
         q, qd, u, p, t, lam = (np.ravel(np.asarray(v, dtype=float)) for v in values)
         dq, dqd, du, dp, dt, dlam = (np.ravel(np.asarray(v, dtype=float)) for v in seeds)
+        plan = self._derivative.get("forward plan")
+        if plan is None:
+            plan = self._derivative["forward plan"] = self._forward_plan()
+        groups, entries, shapes = plan
+        values = {k: [] for k in shapes}
+        for g, mapped, forward, names, r0 in groups:
+            if g.kind == "body":
+                args, dargs = [q[g.at], qd[g.at], u, p, t], [dq[g.at], dqd[g.at], du, dp, dt]
+            else:
+                block = slice(r0, r0 + g.count * g.function.numel_out(0))
+                args, dargs = [q[g.at], p, t, lam[block]], [dq[g.at], dp, dt, dlam[block]]
+            C = g.data.T.ravel(order="F")  # per instance, instance-major as the inputs
+            args.insert(5 if g.kind == "body" else 3, C)
+            dargs.insert(5 if g.kind == "body" else 3, np.zeros(C.size))
+            flat = [_tiled(a, mapped.nnz_in[i]) for i, a in enumerate(args)]
+            mapped.evaluate(*flat)
+            k = len(flat)  # the forward function's nominal outputs: CasADi leaves the unused ones empty
+            nominal = [res if forward.nnz_in[k + j] else res[:0] for j, res in enumerate(mapped.res)]
+            forward.evaluate(*flat, *nominal, *(_tiled(d, mapped.nnz_in[i]) for i, d in enumerate(dargs)))
+            for name, res in zip(names, forward.res):
+                values[name].append(res)
+        out = []
+        for name, shape in shapes.items():
+            rr, cc = entries[name]
+            v = np.concatenate(values[name]) if values[name] else np.zeros(0)
+            X = sp.csc_array((v, (rr, cc)), shape=shape)  # duplicates added
+            out.append(X.toarray().ravel() if name in ("f", "phi") else X)
+        return tuple(out)
+
+    def _forward_plan(self):
+        """Per element group: its mapped terms and their mapped forward derivative (evaluated into buffers),
+        the terms it feeds and its first multiplier row; per term: the global (rows, columns) of the groups'
+        entries, instance-major in pattern order, and the term's shape."""
+        n, m, nu = self.n, self.m, self.nu
         shapes = {"M": (n, n), "f": (n, 1), "f_q": (n, n), "f_qd": (n, n), "f_u": (n, nu), "phi": (m, 1),
                   "phi_q": (m, n), "H": (n, n)}
-        parts = {k: ([], [], []) for k in shapes}
+        entries = {k: ([], []) for k in shapes}
         rows = dict((id(g), r) for g, r in self.constraint_rows())
+        groups = []
         for g in self.groups:
             if g.kind == "output":
                 continue
             D = self._derivatives(g)
-            key = (id(g), "forward")
-            if key not in self._derivative:
-                self._derivative[key] = (D.map(g.count, "serial"), D.forward(1).map(g.count, "serial"))
-            mapped, forward = self._derivative[key]
-            at, C = g.at.T, (g.data.T if g.data.size else np.zeros((0, g.count)))
+            mapped, forward = D.map(g.count, "serial"), D.forward(1).map(g.count, "serial")
             if g.kind == "body":
-                args = [q[at], qd[at], u, p, t, C]
-                dargs = [dq[at], dqd[at], du, dp, dt, np.zeros(C.shape)]
-                names, cols = ("M", "f", "f_q", "f_qd", "f_u"), (g.at, None, g.at, g.at, None)
-                own = g.at
+                names, cols, r0, own = ("M", "f", "f_q", "f_qd", "f_u"), (g.at, None, g.at, g.at, None), 0, g.at
             else:
                 r0, r = rows[id(g)], g.function.numel_out(0)
-                block = slice(r0, r0 + r * g.count)
-                args = [q[at], p, t, C, lam[block].reshape(g.count, r).T]
-                dargs = [dq[at], dp, dt, np.zeros(C.shape), dlam[block].reshape(g.count, r).T]
                 names, cols = ("phi", "phi_q", "H"), (None, g.at, g.at)
                 own = r0 + np.arange(g.count * r, dtype=np.int64).reshape(g.count, r)
-            nominal = mapped.call(args)
-            out = forward.call([*args, *nominal, *dargs])
-            for name, X, at_cols in zip(names, out, cols):
-                pattern = D.sparsity_out(name if g.kind == "body" or name != "phi" else 0)
-                at_rows = own if name in ("phi", "phi_q") else g.at
-                rr, cc = _element_entries(pattern, at_rows, at_cols, 0)
-                target = parts[name]
-                target[0].append(rr.ravel())
-                target[1].append(cc.ravel())
-                target[2].append(_numeric_nonzeros(X, g.count, pattern))
-        out = []
-        for name, shape in shapes.items():
-            r, c, v = (np.concatenate(x) if x else np.zeros(0) for x in parts[name])
-            X = sp.csc_array((v, (r.astype(np.int64), c.astype(np.int64))), shape=shape)
-            out.append(X.toarray().ravel() if name in ("f", "phi") else X)
-        return tuple(out)
+            for j, (name, at_cols) in enumerate(zip(names, cols)):
+                pattern = D.sparsity_out(j)
+                if forward.sparsity_out(j) != ca.repmat(pattern, 1, g.count):
+                    raise ModelError("internal: a mapped element derivative lost its pattern")
+                rr, cc = _element_entries(pattern, own if name in ("phi", "phi_q") else g.at, at_cols, 0)
+                entries[name][0].append(rr.ravel())
+                entries[name][1].append(cc.ravel())
+            groups.append((g, _Buffers(mapped), _Buffers(forward), names, r0))
+        entries = {k: tuple(np.concatenate(x) if x else np.zeros(0, np.int64) for x in v) for k, v in entries.items()}
+        return tuple(groups), entries, shapes
 
     def constraint_rates(self, q, qd, p, t):
         """Φ, Φ̇ = Φ_q q̇ + Φ_t and γ = −(Φ̇_q q̇ + Φ̇_t), each constraint element's own, stacked."""

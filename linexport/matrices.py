@@ -248,24 +248,39 @@ def equilibrate(J, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
         return np.where(noise, 1.0, np.exp2(-np.round(0.5 * np.log2(np.where(largest > 0, largest, 1.0)))))
 
     if sp.issparse(J) and not use_dense(J.shape[0]):
-        A = abs(sp.csc_array(J))
-
-        def maxima(axis):
-            return np.asarray(A.max(axis=axis).toarray(), dtype=float).ravel()
-
-        r, c = np.ones(A.shape[0]), np.ones(A.shape[1])
+        A = sp.csc_array(J)
+        nr, nc = A.shape
+        r, c = np.ones(nr), np.ones(nc)
         if A.nnz == 0:
             return r, c
-        floor = np.finfo(float).eps * float(A.max())
+        # on the non-zeros' moduli directly (no sparse matrix per sweep: 30 ms instead of 52 for the
+        # pendulum's Newton matrix at n_p = 10,000); the products by powers of two are exact, so the maxima,
+        # and the scalings, are those of the rescaled matrices
+        data, rows = np.abs(A.data), A.indices
+        cols = np.repeat(np.arange(nc), np.diff(A.indptr))
+        # the non-zeros in row order: CSR's conversion of their own positions (a C loop; argsort is slower)
+        by_row = sp.csc_array((np.arange(A.nnz, dtype=float), rows, A.indptr), shape=A.shape).tocsr().data.astype(np.intp)
+        col_count, row_count = np.diff(A.indptr), np.bincount(rows, minlength=nr)
+        col_start = A.indptr[:-1][col_count > 0]
+        row_start = np.concatenate([[0], np.cumsum(row_count)[:-1]])[row_count > 0]
+
+        def maxima(d):  # (row maxima, column maxima), 0 for empty lines
+            mr, mc = np.zeros(nr), np.zeros(nc)
+            mr[row_count > 0] = np.maximum.reduceat(d[by_row], row_start)
+            mc[col_count > 0] = np.maximum.reduceat(d, col_start)
+            return mr, mc
+
+        largest_r, largest_c = maxima(data)
+        floor = np.finfo(float).eps * float(largest_c.max())
         # rows and columns that are rounding noise of the original matrix stay unscaled in every sweep
         # (rescaled, noise of 1e-11 beside 1e8 would become O(1) and hide a singular direction)
-        noise_r, noise_c = maxima(1) <= floor, maxima(0) <= floor
+        noise_r, noise_c = largest_r <= floor, largest_c <= floor
         for _ in range(iterations):
-            dr, dc = halving(maxima(1), noise_r), halving(maxima(0), noise_c)
+            dr, dc = halving(largest_r, noise_r), halving(largest_c, noise_c)
             if np.all(dr == 1.0) and np.all(dc == 1.0):
                 break
-            A = sp.csc_array(sp.diags_array(dr) @ A @ sp.diags_array(dc))
             r, c = r * dr, c * dc
+            largest_r, largest_c = maxima(data * r[rows] * c[cols])
         return r, c
     A = np.abs(np.asarray(to_dense(J), dtype=float))
     r, c = np.ones(A.shape[:-1]), np.ones(A.shape[:-2] + A.shape[-1:])

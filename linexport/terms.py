@@ -100,8 +100,13 @@ class Evaluator:
             out.append(d.reshape(shape))
         return out
 
+    @property
+    def nonzeros(self) -> list[np.ndarray]:
+        """The output buffers: each output's non-zeros in its sparsity's order, overwritten by every call."""
+        return self._res
+
     def evaluate(self, *args) -> None:
-        """Evaluate into the buffers only (their raw non-zeros, ``_res``, for a caller that reads them)."""
+        """Evaluate into the buffers only (:attr:`nonzeros`, for a caller that reads them)."""
         for buf, a in zip(self._args, args):
             buf[:] = np.ravel(a)
         self._eval()
@@ -396,7 +401,7 @@ def first_order_directions(mech: Mechanism, q, qd, u, t, lam, directions, *, pen
     args = [q, qd, u, mech.parameter_values, t, lam]
     if any(fwd.reads):
         ev.evaluate(*args)
-    nominal = [r if reads else np.zeros(0) for r, reads in zip(ev._res, fwd.reads)]
+    nominal = [r if reads else np.zeros(0) for r, reads in zip(ev.nonzeros, fwd.reads)]
     seeds = [np.zeros(np.size(a) * DIRECTIONS_PER_CALL) for a in args]
     names = ev.fun.name_out()[:8]
     parts = {name: [] for name in names}
@@ -727,7 +732,7 @@ def first_order_directions_batch(mech: Mechanism, Q, QD, U, P, T, LAM, D) -> dic
         xs = [_padded(x.reshape(B, -1), a, b, w) for x in args]
         if any(fwd.reads):
             nom.evaluate(*xs)
-        nominal = [r if reads else np.zeros(0) for r, reads in zip(nom._res, fwd.reads)]
+        nominal = [r if reads else np.zeros(0) for r, reads in zip(nom.nonzeros, fwd.reads)]
         Dp = _padded(D, a, b, w)
         for start in range(0, J, DIRECTIONS_PER_CALL):
             chunk = Dp[:, start:start + DIRECTIONS_PER_CALL]
