@@ -33,6 +33,7 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
 
+from .display import format_value
 from .equilibrium import static_equilibrium
 from .errors import LinexportError
 from .linearize import METHODS, linearize
@@ -424,8 +425,12 @@ def format_bench(res: dict) -> str:
             f"{'peak MB':>8}  s1 ± bound (MCS / RCS / UCS)"]
     for c in res["scaling"]:
         ms = c["methods"]
-        cells = " ".join(f"{ms[k]['seconds']:7.3f}" if "solver" in ms[k] else f"{'fail':>7}" for k in METHODS)
-        s1 = " / ".join(f"{ms[k]['s1']:.6f}±{ms[k]['bound_s1']:.0e}" if "solver" in ms[k] else "—" for k in METHODS)
+        cells = " ".join(f"{ms[k]['seconds']:7.3f}" if "solver" in ms[k] else
+                         f"{'skipped' if str(ms[k].get('error_message', '')).startswith('skipped') else 'fail':>7}"
+                         for k in METHODS)
+        # s1 with the digits its bound supports, no more
+        s1 = " / ".join(f"{format_value(ms[k]['s1'], ms[k]['bound_s1'], 10)}±{ms[k]['bound_s1']:.0e}"
+                        if "solver" in ms[k] else "—" for k in METHODS)
         out.append(f"{c['model']:<18} {c['size']:>8} {c['n']:>6} {c['build_s']:7.3f} {c['equilibrium_s']:7.3f} "
                    f"{cells} {c['peak_rss_mb']:8.0f}  {s1}")
     for f in res.get("scaling_failed", []):
