@@ -200,6 +200,90 @@ class _Buffers:
         self._eval()
 
 
+class _Step:
+    """One element group in a :class:`_NumericPlan`: its mapped terms (buffers), their mapped forward
+    derivative (made on first use), the global terms its outputs feed and its first multiplier row."""
+
+    def __init__(self, group: _Group, D: ca.Function, names: tuple[str, ...], row: int):
+        self.group, self.D, self.names, self.row = group, D, names, row
+        self.mapped = _Buffers(D.map(group.count, "serial"))
+        self._forward = None
+
+    def forward(self) -> _Buffers:
+        if self._forward is None:
+            self._forward = _Buffers(self.D.forward(1).map(self.group.count, "serial"))
+        return self._forward
+
+    def arguments(self, q, qd, u, p, t, lam, data: bool = True) -> list[np.ndarray]:
+        """The mapped function's inputs as its buffers take them (instance-major, shared ones repeated); the
+        element data, or (``data`` False: seeds) zeros in its place."""
+        g = self.group
+        C = g.data.T.ravel(order="F") if data else np.zeros(g.data.size)
+        if g.kind == "body":
+            args = [q[g.at], qd[g.at], u, p, t, C]
+        else:
+            args = [q[g.at], p, t, C, lam[self.row:self.row + g.count * g.function.numel_out(0)]]
+        return [_tiled(a, self.mapped.nnz_in[i]) for i, a in enumerate(args)]
+
+
+class _NumericPlan:
+    """Numbers for an assembly's first-order terms without a global graph: per element group a
+    :class:`_Step`, per term the 0/1 matrix adding the groups' entries (instance-major, pattern order) into
+    its global pattern (CSC: rows, column pointers)."""
+
+    SHAPES = ("M", "f", "f_q", "f_qd", "f_u", "phi", "phi_q", "H")
+
+    def __init__(self, assembled: "_Assembled"):
+        n, m, nu = assembled.n, assembled.m, assembled.nu
+        self.shapes = dict(zip(self.SHAPES, ((n, n), (n, 1), (n, n), (n, n), (n, nu), (m, 1), (m, n), (n, n))))
+        entries = {k: ([], []) for k in self.SHAPES}
+        rows = dict((id(g), r) for g, r in assembled.constraint_rows())
+        steps = []
+        for g in assembled.groups:
+            if g.kind == "output":
+                continue
+            D = assembled._derivatives(g)
+            if g.kind == "body":
+                names, cols, r0, own = ("M", "f", "f_q", "f_qd", "f_u"), (g.at, None, g.at, g.at, None), 0, g.at
+            else:
+                r0, r = rows[id(g)], g.function.numel_out(0)
+                names, cols = ("phi", "phi_q", "H"), (None, g.at, g.at)
+                own = r0 + np.arange(g.count * r, dtype=np.int64).reshape(g.count, r)
+            step = _Step(g, D, names, r0)
+            for j, (name, at_cols) in enumerate(zip(names, cols)):
+                pattern = D.sparsity_out(j)
+                if step.mapped.fun.sparsity_out(j) != ca.repmat(pattern, 1, g.count):
+                    raise ModelError("internal: a mapped element output lost its pattern")
+                rr, cc = _element_entries(pattern, own if name in ("phi", "phi_q") else g.at, at_cols, 0)
+                entries[name][0].append(rr.ravel())
+                entries[name][1].append(cc.ravel())
+            steps.append(step)
+        self.groups = tuple(steps)
+        self.scatter = {}
+        for name, shape in self.shapes.items():
+            rr, cc = (np.concatenate(x) if x else np.zeros(0, np.int64) for x in entries[name])
+            keys = cc.astype(np.int64) * shape[0] + rr
+            unique, inverse = np.unique(keys, return_inverse=True)
+            S = sp.csr_array((np.ones(keys.size), (inverse, np.arange(keys.size))), shape=(unique.size, keys.size))
+            cols_u, rows_u = np.divmod(unique, shape[0])
+            self.scatter[name] = (S, rows_u.astype(np.int32), np.searchsorted(cols_u, np.arange(shape[1] + 1)).astype(np.int32))
+
+    def assemble(self, results: list[list[np.ndarray]]) -> tuple:
+        """The eight global terms from each step's output buffers (in its ``names`` order): csc_array, and
+        1-D arrays for f and Φ.  Fresh arrays, never views of the buffers."""
+        values = {k: [] for k in self.SHAPES}
+        for step, res in zip(self.groups, results):
+            for name, r in zip(step.names, res):
+                values[name].append(r)
+        out = []
+        for name in self.SHAPES:
+            S, indices, indptr = self.scatter[name]
+            v = S @ np.concatenate(values[name]) if values[name] else np.zeros(0)
+            X = sp.csc_array((v, indices.copy(), indptr.copy()), shape=self.shapes[name])
+            out.append(X.toarray().ravel() if name in ("f", "phi") else X)
+        return tuple(out)
+
+
 def _tiled(a: np.ndarray, size: int) -> np.ndarray:
     """An input of a mapped function as its buffer wants it: ``a`` (already instance-major) where it has
     every instance's values, repeated for each instance where it is shared (u, p, t)."""
@@ -340,75 +424,55 @@ class _Assembled:
         return (mats["M"].build(), ca.densify(f), mats["f_q"].build(), mats["f_qd"].build(), mats["f_u"].build(),
                 phi, mats["phi_q"].build(), mats["H"].build())
 
+    def first_order_values(self, values: Sequence[np.ndarray], k: np.ndarray | None = None) -> tuple:
+        """:meth:`first_order`'s eight terms at numeric ``values`` (q, q̇, u, p, t, λ), as numbers: each element
+        group's terms (its own SX function, mapped, evaluated into buffers) scatter-added into the global
+        patterns by a constant 0/1 matrix — the large models' path, where the global MX function of
+        :meth:`first_order` cost 1.2 s to build and 33 ms per call for the pendulum at n_p = 10,000
+        (this: 0.49 s for the plan, once, and 31 ms per call, 20 of them the elements' own evaluation).  With ``k`` (penalty gains) λ = k ∘ Φ(q) is taken instead of the
+        values' λ (the penalty terms, Eq. 15 at rest), and returned after the terms.  Returns (M, f, f_q,
+        f_q̇, f_u, Φ, Φ_q, H) as ``csc_array`` and 1-D arrays."""
+        q, qd, u, p, t, lam = (np.ravel(np.asarray(v, dtype=float)) for v in values)
+        plan = self._plan()
+        if k is not None:  # Φ first (constraint groups only, their H unused), then λ = kΦ
+            parts = []
+            for step in plan.groups:
+                if step.group.kind == "constraint":
+                    step.mapped.evaluate(*step.arguments(q, qd, u, p, t, np.zeros(self.m)))
+                    parts.append(step.mapped.res[0])
+            lam = np.asarray(k, dtype=float) * (np.concatenate(parts) if parts else np.zeros(0))
+        for step in plan.groups:
+            step.mapped.evaluate(*step.arguments(q, qd, u, p, t, lam))
+        out = plan.assemble([step.mapped.res for step in plan.groups])
+        return (*out, lam) if k is not None else out
+
     def first_order_derivative(self, values: Sequence[np.ndarray], seeds: Sequence[np.ndarray]) -> tuple:
         """The directional derivative of :meth:`first_order`'s eight terms at numeric ``values`` (q, q̇, u, p,
         t, λ) along ``seeds`` (the same six), as numbers: each element group's forward derivative (CasADi's
-        ``forward(1)`` of its own SX function, mapped, evaluated into buffers) scatter-added into the terms'
-        global patterns — never a derivative of the global graph (on the pendulum at n_p = 10,000, CasADi's
-        forward of the assembled graph took 0.62 s to build; this takes 0.24 s the first time, 0.11 s after).
-        Returns (M, f, f_q, f_q̇, f_u, Φ, Φ_q, H) as ``csc_array`` and 1-D arrays."""
+        ``forward(1)`` of its own SX function, mapped, evaluated into buffers) scatter-added as in
+        :meth:`first_order_values` — never a derivative of the global graph (on the pendulum at
+        n_p = 10,000, CasADi's forward of the assembled graph took 0.62 s to build)."""
         q, qd, u, p, t, lam = (np.ravel(np.asarray(v, dtype=float)) for v in values)
         dq, dqd, du, dp, dt, dlam = (np.ravel(np.asarray(v, dtype=float)) for v in seeds)
-        plan = self._derivative.get("forward plan")
-        if plan is None:
-            plan = self._derivative["forward plan"] = self._forward_plan()
-        groups, entries, shapes = plan
-        values = {k: [] for k in shapes}
-        for g, mapped, forward, names, r0 in groups:
-            if g.kind == "body":
-                args, dargs = [q[g.at], qd[g.at], u, p, t], [dq[g.at], dqd[g.at], du, dp, dt]
-            else:
-                block = slice(r0, r0 + g.count * g.function.numel_out(0))
-                args, dargs = [q[g.at], p, t, lam[block]], [dq[g.at], dp, dt, dlam[block]]
-            C = g.data.T.ravel(order="F")  # per instance, instance-major as the inputs
-            args.insert(5 if g.kind == "body" else 3, C)
-            dargs.insert(5 if g.kind == "body" else 3, np.zeros(C.size))
-            flat = [_tiled(a, mapped.nnz_in[i]) for i, a in enumerate(args)]
-            mapped.evaluate(*flat)
+        plan = self._plan()
+        results = []
+        for step in plan.groups:
+            flat = step.arguments(q, qd, u, p, t, lam)
+            step.mapped.evaluate(*flat)
+            forward = step.forward()
             k = len(flat)  # the forward function's nominal outputs: CasADi leaves the unused ones empty
-            nominal = [res if forward.nnz_in[k + j] else res[:0] for j, res in enumerate(mapped.res)]
-            forward.evaluate(*flat, *nominal, *(_tiled(d, mapped.nnz_in[i]) for i, d in enumerate(dargs)))
-            for name, res in zip(names, forward.res):
-                values[name].append(res)
-        out = []
-        for name, shape in shapes.items():
-            rr, cc = entries[name]
-            v = np.concatenate(values[name]) if values[name] else np.zeros(0)
-            X = sp.csc_array((v, (rr, cc)), shape=shape)  # duplicates added
-            out.append(X.toarray().ravel() if name in ("f", "phi") else X)
-        return tuple(out)
+            nominal = [res if forward.nnz_in[k + j] else res[:0] for j, res in enumerate(step.mapped.res)]
+            seeds_flat = step.arguments(dq, dqd, du, dp, dt, dlam, data=False)
+            forward.evaluate(*flat, *nominal, *seeds_flat)
+            results.append(forward.res)
+        return plan.assemble(results)
 
-    def _forward_plan(self):
-        """Per element group: its mapped terms and their mapped forward derivative (evaluated into buffers),
-        the terms it feeds and its first multiplier row; per term: the global (rows, columns) of the groups'
-        entries, instance-major in pattern order, and the term's shape."""
-        n, m, nu = self.n, self.m, self.nu
-        shapes = {"M": (n, n), "f": (n, 1), "f_q": (n, n), "f_qd": (n, n), "f_u": (n, nu), "phi": (m, 1),
-                  "phi_q": (m, n), "H": (n, n)}
-        entries = {k: ([], []) for k in shapes}
-        rows = dict((id(g), r) for g, r in self.constraint_rows())
-        groups = []
-        for g in self.groups:
-            if g.kind == "output":
-                continue
-            D = self._derivatives(g)
-            mapped, forward = D.map(g.count, "serial"), D.forward(1).map(g.count, "serial")
-            if g.kind == "body":
-                names, cols, r0, own = ("M", "f", "f_q", "f_qd", "f_u"), (g.at, None, g.at, g.at, None), 0, g.at
-            else:
-                r0, r = rows[id(g)], g.function.numel_out(0)
-                names, cols = ("phi", "phi_q", "H"), (None, g.at, g.at)
-                own = r0 + np.arange(g.count * r, dtype=np.int64).reshape(g.count, r)
-            for j, (name, at_cols) in enumerate(zip(names, cols)):
-                pattern = D.sparsity_out(j)
-                if forward.sparsity_out(j) != ca.repmat(pattern, 1, g.count):
-                    raise ModelError("internal: a mapped element derivative lost its pattern")
-                rr, cc = _element_entries(pattern, own if name in ("phi", "phi_q") else g.at, at_cols, 0)
-                entries[name][0].append(rr.ravel())
-                entries[name][1].append(cc.ravel())
-            groups.append((g, _Buffers(mapped), _Buffers(forward), names, r0))
-        entries = {k: tuple(np.concatenate(x) if x else np.zeros(0, np.int64) for x in v) for k, v in entries.items()}
-        return tuple(groups), entries, shapes
+    def _plan(self) -> "_NumericPlan":
+        """The numeric evaluation plan (:class:`_NumericPlan`), made once per assembly."""
+        plan = self._derivative.get("numeric plan")
+        if plan is None:
+            plan = self._derivative["numeric plan"] = _NumericPlan(self)
+        return plan
 
     def constraint_rates(self, q, qd, p, t):
         """Φ, Φ̇ = Φ_q q̇ + Φ_t and γ = −(Φ̇_q q̇ + Φ̇_t), each constraint element's own, stacked."""

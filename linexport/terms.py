@@ -304,9 +304,20 @@ def first_order_terms(mech: Mechanism, q, qd, u, t, lam, *, dense: bool = False)
     With ``dense`` the matrices are dense arrays (the small-model path of
     :mod:`linexport.matrices`: no scipy.sparse object, 10x less overhead).
     """
+    graph = _graph(mech, qd)
+    if _numeric_assembly(graph) and not dense:  # a large assembled model: element by element, in numbers
+        return FirstOrderTerms(*graph.assembly.first_order_values((q, qd, u, mech.parameter_values, t, lam)))
     fun = _cached(mech, ("first_order",), _build_first_order, ("f", "Phi"), qd)
     args = (q, qd, u, mech.parameter_values, t, lam)
     return FirstOrderTerms(*(fun.dense_terms(*args) if dense else fun(*args)))
+
+
+def _numeric_assembly(graph) -> bool:
+    """Whether the first-order and penalty terms of this graph are evaluated element by element in numbers
+    (:meth:`linexport.assembly._Assembled.first_order_values`): an assembled model above the size whose
+    elements are inlined into one SX graph (large models, MX maps); small ones keep the compiled SX
+    function, whose call costs microseconds."""
+    return graph.assembly is not None and graph.sym is ca.MX
 
 
 def _dm_to(x, vector: bool):
@@ -431,6 +442,11 @@ def penalty_first_order_terms(mech: Mechanism, q, qd, u, t, k, *, dense: bool = 
     rest) and the static UCS linearization (Eq. 18), which would otherwise
     need one call for Φ and a second for H(λ).  ``dense`` as for :func:`first_order_terms`.
     """
+    graph = _graph(mech, qd)
+    if _numeric_assembly(graph) and not dense:
+        *out, lam = graph.assembly.first_order_values((q, qd, u, mech.parameter_values, t, np.zeros(mech.m)),
+                                                      k=np.broadcast_to(np.asarray(k, dtype=float), (mech.m,)))
+        return FirstOrderTerms(*out), lam
     fun = _cached(mech, ("penalty_first_order",), _build_penalty_first_order, ("f", "Phi", "lam"), qd)
     args = (q, qd, u, mech.parameter_values, t, k)
     *out, lam = fun.dense_terms(*args) if dense else fun(*args)

@@ -29,6 +29,9 @@ CASES = [
     # n = 132 >= 64: the global graph's Jacobians split off their dense lines (terms.jacobian), whose column
     # colouring of the rest once coloured rows instead (f_q off by 3.5e7 where the pattern is not symmetric)
     ("pendulum_np20", lambda d: flexible_pendulum.build(n_p=20, derivatives=d)),
+    # n = 912 > 800: a large assembled model (MX maps), whose terms are evaluated element by element in
+    # numbers and scatter-added (assembly._NumericPlan), not by a compiled global function
+    ("pendulum_np150", lambda d: flexible_pendulum.build(n_p=150, derivatives=d)),
 ]
 
 
@@ -88,17 +91,34 @@ def test_the_assembled_directional_derivative_is_the_graph_one_and_the_finite_di
 
 
 @pytest.mark.parametrize("name, make", CASES, ids=[c[0] for c in CASES])
+def test_the_assembled_penalty_terms_equal_the_global_graph(name, make):
+    """The penalty terms (H at λ = k ∘ Φ(q), Eq. 15 at rest) and their multipliers, both ways."""
+    a, b = make("graph"), make("elements")
+    rng = np.random.default_rng(4)
+    q, zero, u = a.q_guess + 0.05 * rng.standard_normal(a.n), np.zeros(a.n), np.array([0.4])
+    k = 10.0 ** rng.uniform(2, 6, a.m)
+    (Ta, la), (Tb, lb) = (terms.penalty_first_order_terms(m, q, zero, u, 0.0, k) for m in (a, b))
+    assert_close(la, lb, f"{name}: penalty multipliers")
+    for field in Ta.__dataclass_fields__:
+        assert_close(getattr(Ta, field), getattr(Tb, field), f"{name}: penalty {field}")
+
+
+@pytest.mark.parametrize("name, make", CASES, ids=[c[0] for c in CASES])
 def test_the_at_rest_variant_equals_the_general_terms_at_rest(name, make):
     """At q̇ = 0 the assembled model evaluates its at-rest variant (the velocity terms left out before
-    compilation): the same values as the general element terms there."""
+    compilation), compiled (dense) or element by element in numbers (sparse, MX-mapped models): the same
+    values as the general element terms compiled into one function there."""
     mech = make("elements")
     q, zero, lam = mech.q_guess, np.zeros(mech.n), np.linspace(-1, 1, mech.m)
-    rest = terms.first_order_terms(mech, q, zero, [0.0], 0.0, lam)
-    assert ("first_order",) in mech.graph.at_rest().functions
     general = terms.Evaluator(terms._build_first_order(mech.graph), ("f", "Phi"))(
         q, zero, [0.0], mech.parameter_values, 0.0, lam)
-    for field, g in zip(rest.__dataclass_fields__, general):
-        assert_close(getattr(rest, field), g, f"{name}: {field}")
+    for dense in (True, False):
+        rest = terms.first_order_terms(mech, q, zero, [0.0], 0.0, lam, dense=dense)
+        for field, g in zip(rest.__dataclass_fields__, general):
+            assert_close(getattr(rest, field), g, f"{name}: {field} (dense {dense})")
+    at_rest = mech.graph.at_rest()
+    assert ("first_order",) in at_rest.functions
+    assert terms._numeric_assembly(at_rest) == ("numeric plan" in at_rest.assembly._derivative)
 
 
 @pytest.mark.uses_bounds
