@@ -563,8 +563,8 @@ def static_equilibrium(
         return res, J
 
     lam0 = min_norm_multipliers(T0.phi_q, T0.f, rank_tol)
-    fscale, cscale = equation_scales(T0, q0, lam0)
-    lam0, cscale = lam0[rows] if rows.size < m else lam0, cscale[rows]
+    fscale, cscale_all = equation_scales(T0, q0, lam0)
+    lam0, cscale = lam0[rows] if rows.size < m else lam0, cscale_all[rows]
     qscale = np.linalg.norm(q0, np.inf) or 1.0
     what = f"static equilibrium of {mech.name!r}"
     try:
@@ -587,6 +587,7 @@ def static_equilibrium(
         F = factorize(J, rank_tol * 1e-3, like=F)  # else the one above serves (a factorization is 10 s at n = 60,000)
     q = x[:n]
     T = terms(q, np.zeros(m))
+    _check_left_out(T, q, np.setdiff1d(np.arange(m), rows), cscale_all, tol, what)
     lam = min_norm_multipliers(T.phi_q, T.f, rank_tol)
     unbalanced = float(np.linalg.norm(T.f - T.phi_q.T @ lam, np.inf))
     if unbalanced > UNBALANCED_MAX * float(np.max(fscale)):
@@ -606,6 +607,26 @@ def static_equilibrium(
                 "linearize about a moving state from lx.operating_point instead")
     return _at_rest(mech, "constrained", q, uu, t, lam, T, iterations, start, tol, max_iter, rank_tol,
                     correction=correction, uncertainty=uncertainty, notes=_conditioning_notes(F, what))
+
+
+def _check_left_out(T, q: np.ndarray, left_out: np.ndarray, cscale: np.ndarray, tol: float, what: str) -> None:
+    """ConvergenceError unless the constraints left out of Newton's system (dependent on the others at the
+    guess) hold where the others do: |Φ_i| within tol · scale_i plus its rounding floor.  Dependent
+    Jacobian rows do not make consistent equations: Φ = (x² + y² − 1, x² + y² − 4) has one row's
+    Jacobian twice and no solution, and was returned with |Φ₂| = 3 as an equilibrium."""
+    if not left_out.size:
+        return
+    G = to_dense(T.phi_q)[left_out] if isinstance(T.phi_q, np.ndarray) else to_csc(T.phi_q)[left_out]
+    floor = rounding_floor(G, q)
+    excess = np.abs(T.phi[left_out]) / (tol * cscale[left_out] + floor)
+    if np.any(excess > 1.0):
+        worst = int(left_out[np.argmax(excess)])
+        raise ConvergenceError(
+            f"{what}: constraint rows {left_out[excess > 1.0].tolist()} depend on the others at the initial guess "
+            f"(their Jacobian rows are combinations of theirs) and were left out of Newton's system, but they do not "
+            f"hold where the others do: |Phi[{worst}]| = {abs(T.phi[worst]):.3g}, {float(np.max(excess)):.3g} times "
+            "the tolerance. The constraints contradict each other (no configuration satisfies them all), or the guess "
+            "is a singular configuration of consistent ones (try another guess)")
 
 
 def penalty_equilibrium(

@@ -195,6 +195,17 @@ MORE_CASES = [
      "mass matrix is singular"),
     ("unsatisfiable constraint", lambda m, op, lin: lx.static_equilibrium(
         _mechanism(phi=lambda q: [q[0] ** 2 + 1])), lx.ConvergenceError, "static equilibrium"),
+    # two circles with one Jacobian row: the second was left out of Newton's system as dependent and never
+    # checked, and q = (0, -1) came back with |Phi_2| = 3 as an equilibrium (issue 22)
+    ("contradicting constraints", lambda m, op, lin: lx.static_equilibrium(
+        _mechanism(phi=lambda q: [q[0] ** 2 + q[1] ** 2 - 1, q[0] ** 2 + q[1] ** 2 - 4])), lx.ConvergenceError,
+     "contradict each other"),
+    ("export to None", lambda m, op, lin: lx.export(lin.to_statespace(), None), lx.ExportError,
+     "expected a file name"),
+    ("export to a number", lambda m, op, lin: lx.export(lin.to_statespace(), 123), lx.ExportError,
+     "received int"),
+    ("FMU to None", lambda m, op, lin: lx.export_fmu(lin.to_statespace(["phi"]), None), lx.ExportError,
+     "expected a file name"),
     ("penalty alpha", lambda m, op, lin: lx.penalty_equilibrium(m, op, alpha=-1.0, omega=10.0),
      lx.OperatingPointError, "positive"),
     ("operating point size", lambda m, op, lin: lx.operating_point(m, [0.0, 1.0]), lx.OperatingPointError,

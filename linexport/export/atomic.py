@@ -107,6 +107,15 @@ def check_writable(option: str, target: str | None, folder: bool) -> None:
         raise ExportError(f"{option} {target}: {place} is not writable; expected a writable location")
 
 
+def file_path(path, what: str) -> pathlib.Path:
+    """``path`` as a Path, or an ExportError naming ``what`` where it is no file name (None, a number)."""
+    from ..errors import ExportError
+
+    if not isinstance(path, (str, os.PathLike)):
+        raise ExportError(f"{what}: expected a file name (str or path-like), received {type(path).__name__}")
+    return pathlib.Path(path)
+
+
 def write_atomically(path, data: bytes, what: str) -> None:
     """Write ``data`` to ``path`` with :func:`atomic_target`; an OSError becomes an ExportError naming ``what``."""
     from ..errors import ExportError

@@ -25,7 +25,6 @@ is only replaced with ``overwrite=True``.  ``.npz`` files are read with
 from __future__ import annotations
 
 import json
-import os
 import pathlib
 import zipfile
 
@@ -33,7 +32,7 @@ import numpy as np
 import scipy.io
 
 from ..errors import ExportError, LinexportError, MethodError
-from .atomic import atomic_target
+from .atomic import atomic_target, file_path
 from ..systems import DescriptorSystem, descriptor
 from ..version import __version__
 
@@ -126,7 +125,7 @@ def export(system, path, *, overwrite: bool = False, outputs=None, reduction: st
     outputs, reduction
         For a Linearization: as :meth:`~linexport.Linearization.to_statespace`.
     """
-    path = pathlib.Path(path)
+    path = file_path(path, "export")
     suffix = path.suffix.lower()
     if suffix == ".fmu":
         from .fmi import export_fmu
@@ -174,7 +173,7 @@ def _name_list(x) -> list[str]:
 def read_notes(path) -> list[dict]:
     """The notes a linexport export carries (``.mat``/``.npz``: its ``notes`` field; ``.fmu``: its
     annotation's), without building the system it holds."""
-    path = pathlib.Path(path)
+    path = file_path(path, "read_notes")
     if path.suffix.lower() == ".fmu":
         from .fmi import read_annotation
 
@@ -194,9 +193,7 @@ def load(path):
     """Read a linexport export back: a control.StateSpace (with ``linexport_metadata``) or a DescriptorSystem."""
     import control as ct
 
-    if not isinstance(path, (str, os.PathLike)):
-        raise ExportError(f"load: expected a file name, received {type(path).__name__}")
-    path = pathlib.Path(path)
+    path = file_path(path, "load")
     if not path.is_file():
         raise ExportError(f"load: no such file {path}")
     try:

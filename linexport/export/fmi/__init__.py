@@ -26,6 +26,7 @@ import pathlib
 import numpy as np
 
 from ...errors import ExportError
+from ..atomic import file_path
 from ._build import write_fmu
 from ._description import FMI_VERSIONS, FMU_KINDS
 from ._model import linear_model, nonlinear_model, sanitize_identifier, state_names
@@ -45,7 +46,7 @@ def _check_options(fmi_version, kind) -> tuple[int, str]:
 def _check_target(path, overwrite) -> pathlib.Path:
     from ._build import compiler
 
-    path = pathlib.Path(path).absolute()
+    path = file_path(path, "FMU export").absolute()
     if path.suffix.lower() != ".fmu":
         raise ExportError(f"FMU export: expected a .fmu file name, received {path.name!r}")
     if path.exists() and not overwrite:
