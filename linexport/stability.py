@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .display import format_eigenvalue
 from .errors import MethodError
 
 __all__ = ["KINDS", "UNSTABLE_TOL", "Verdict", "stability_kinds", "stability_verdict"]
@@ -93,10 +94,13 @@ def stability_verdict(eigenvalues, bounds=None) -> Verdict:
     kind = max(kinds, key=KINDS.index)
     pick = max((i for i, k in enumerate(kinds) if k == kind), key=lambda i: s[i].real)
     z = complex(s[pick])
+    # with the digits its bound supports (six significant ones where no bound is given)
+    shown = (format_eigenvalue(z, float(b[pick])) if bounds is not None and np.isfinite(b[pick]) and b[pick] > 0
+             else f"{z.real:+.6g}{z.imag:+.6g}i")
     if kind == "unstable":
-        reason = f"eigenvalue {z.real:+.6g}{z.imag:+.6g}i has a positive real part"
+        reason = f"eigenvalue {shown} has a positive real part"
     elif kind == "marginally stable" and np.isinf(b[pick]):  # its margin is its bound
-        reason = f"eigenvalue {z.real:+.6g}{z.imag:+.6g}i has an infinite error bound: the sign of its real part is open"
+        reason = f"eigenvalue {format_eigenvalue(z, np.inf)} has an infinite error bound: the sign of its real part is open"
     elif kind == "marginally stable":
         reason = "eigenvalues on the imaginary axis, within their error bounds: undamped"
     else:

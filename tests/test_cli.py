@@ -91,7 +91,7 @@ def test_text_output_shows_equilibrium_and_stability(capsys):
                        "--method", "rcs")
     assert code == 0
     assert "q0: xB0=-1, yB0=0, xB1=0, yB1=0, phi=3.14159" in out
-    assert "unstable (eigenvalue +4.42945+0i has a positive real part)" in out
+    assert "unstable (eigenvalue +4.42945+0.00000i has a positive real part)" in out
     code, out, _ = run(capsys, "linearize", "fourbar", "-p", "N=5", "-p", "c=1", "--method", "mcs")
     assert "stable (every eigenvalue in the left half-plane)" in out
 

@@ -133,11 +133,9 @@ def test_andrews_A03_equilibrium_without_the_drive():
     (s_m, b_m, _), (s_r, b_r, _) = eig(mech, op, "mcs"), eig(mech, op, "rcs")
     assert s_m.size == 2 and np.all(np.abs(s_m.imag) < 1e-9) and s_m.real.max() > 400  # a real pair: unstable
     assert np.all(np.abs(s_m - s_r) <= b_m + b_r)
-    # the default penalty is too soft for this millimetre-scale mechanism (a clear error says so)
-    with pytest.raises(lx.ConvergenceError, match="raise alpha"):
-        lx.linearize(mech, op, "ucs")
-    alpha = lx.UCSOptions().resolved(mech, op).alpha * 1e4
-    lin = lx.linearize(mech, op, "ucs", alpha=alpha)
+    # the automatic penalty beats the unstable equilibrium's negative stiffness along the constraints (the
+    # mass rule alone was softer than it, and the penalty equilibrium left the branch: issue 22)
+    lin = lx.linearize(mech, op, "ucs")
     s_u = np.sort(lin.eigenvalues().real)
     assert np.all(np.abs(s_u - np.sort(s_m.real)) <= np.sort(lin.eigenvalue_bounds) + b_m)
 

@@ -33,7 +33,7 @@ import scipy.sparse as sp
 from ..eigen import Classifier
 from ..equilibrium import penalty_equilibrium, static_equilibrium
 from ..errors import AccuracyWarning, MethodError, note
-from ..matrices import factorize, gram, solve, to_dense, to_matrix, use_dense
+from ..matrices import factorize, gram, solve, to_csc, to_dense, to_matrix, use_dense
 from ..model import Mechanism
 from ..terms import (eigen_gradients, first_order_directions, first_order_terms, first_order_terms_derivative,
                      penalty_first_order_terms,
@@ -47,6 +47,9 @@ __all__ = ["PenaltyMatrices", "UCS", "UCSOptions", "penalty_ode"]
 PENALTY_MASS_RATIO_MAX = 1e12
 #: alpha="auto" makes the penalty mass this many times the mechanism's (measured best, see UCSOptions.resolved).
 ALPHA_RATIO = 1e7
+#: alpha="auto" makes the penalty stiffness along a constraint normal at least this many times the
+#: mechanism's negative stiffness there (an unstable equilibrium; see UCSOptions.resolved).
+NEGATIVE_STIFFNESS_RATIO = 1e4
 #: Largest penalty factor accepted: beyond it the penalty terms leave double precision's useful range.
 ALPHA_MAX = 1e15
 #: The penalty error bound is this multiple of |s(α) − s(2α)| (2 in the 1/α regime; measured: the pendulum at
@@ -109,7 +112,13 @@ class UCSOptions(MethodOptions):
 
         α = ALPHA_RATIO · max|M| / max|Φ_q|²: the penalty mass Φ_qᵀΞΦ_q is then ALPHA_RATIO times the
         mechanism's.  Measured (the best decade of a sweep): 1e7 on the four-bar (N = 1, 5) in metres and in
-        millimetres and on the flexible pendulum alike.
+        millimetres and on the flexible pendulum alike.  Where the equilibrium is unstable along a constraint
+        normal (κ_i = ∇Φ_i K ∇Φ_iᵀ < 0, K = H − f_q), α is raised until the penalty stiffness there,
+        α ω² |∇Φ_i|⁴, is :data:`NEGATIVE_STIFFNESS_RATIO` times −κ_i: softer, the penalty equilibrium leaves
+        the constrained one's branch.  Measured: Andrews' squeezer (millimetres) has κ/(α ω² |∇Φ|⁴) = 1/0.87
+        at the mass rule's α = 4.7e5 and fails at α = 5.5e7 (ratio 100), converges at 5.5e8 (1000) and
+        5.5e9 (10,000: s = ±477.94 against RCS's ±477.91, bound 0.055); every other gallery model has
+        its negative ratios above 5e8 or none, so the rule leaves it alone.
         """
         if self.alpha != "auto":
             return self
@@ -119,6 +128,14 @@ class UCSOptions(MethodOptions):
         T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
         g = float(abs(T.phi_q).max()) if mech.m else 0.0
         alpha = ALPHA_RATIO * float(abs(T.M).max()) / g**2 if g > 0 else 1.0
+        if mech.m:  # the mechanism's stiffness along each constraint normal: negative ones the penalty must beat
+            G = to_csc(T.phi_q)
+            kappa = np.asarray((G @ to_csc(T.H - T.f_q)).multiply(G).sum(axis=1)).ravel()  # ∇Φ_i K ∇Φ_iᵀ
+            normal = np.asarray(G.multiply(G).sum(axis=1)).ravel() ** 2  # |∇Φ_i|⁴
+            soft = (kappa < 0) & (normal > 0)
+            if np.any(soft):
+                need = NEGATIVE_STIFFNESS_RATIO * float(np.max(-kappa[soft] / normal[soft])) / self.omega ** 2
+                alpha = max(alpha, need)
         return dataclasses.replace(self, alpha=float(min(max(alpha, 1e-300), ALPHA_MAX)))
 
     def matrices(self, m: int) -> PenaltyMatrices:
