@@ -95,6 +95,29 @@ def test_critical_stiffness_of_the_fourbar_matches_the_closed_form():
     assert cp.d_eigenvalue.real < 0  # stiffer is more stable
 
 
+@pytest.mark.parametrize("N", [1, 3, 8])
+def test_undamped_divergence_of_the_fourbar_matches_the_closed_form(N):
+    """Without damping the upright linkage's eigenvalues sit on the imaginary axis until the stiffness drops
+    below k_c = g (3N + 1) / N, where s² passes 0 (issue 22: refused before, "add damping"); its own
+    uncertainty covers the closed form."""
+    kc = 9.81 * (3 * N + 1) / N
+    cp = lx.critical(fourbar.build(N=N, c=0.0), "k", (0.6 * kc, 1.5 * kc), guess=fourbar.configuration(N, math.pi / 2))
+    assert cp.kind == "divergence"
+    assert abs(cp.value - kc) <= cp.uncertainty < 1e-9
+    assert (cp.below, cp.above) == ("unstable", "marginally stable")
+
+
+def test_undamped_flutter_of_zieglers_pendulum_is_the_closed_form():
+    """Ziegler's undamped follower-force pendulum flutters where its two imaginary pairs coalesce, at
+    P = (7/2 − √2) k/l (Ziegler 1952; k = l = 1 here): the crossing of (μ₁ − μ₂)², μ = s²."""
+    cp = lx.critical(ziegler.build(c=0.0), "P", (0.5, 3.0))
+    assert cp.kind == "flutter" and cp.frequency > 0.1
+    assert abs(cp.value - (3.5 - math.sqrt(2))) <= cp.uncertainty < 1e-9
+    assert (cp.below, cp.above) == ("marginally stable", "unstable")
+    with pytest.raises(lx.MethodError, match="no divergence"):
+        lx.critical(ziegler.build(c=0.0), "P", (0.5, 1.5))
+
+
 def _ziegler_reference(P, c=0.05, k=1.0):
     M = np.array([[3.0, 1.0], [1.0, 1.0]])
     Ks, C = k * np.array([[2.0, -1.0], [-1.0, 1.0]]), c * np.array([[2.0, -1.0], [-1.0, 1.0]])
@@ -282,11 +305,10 @@ def test_sensitivity_refuses_an_equilibrium_of_other_parameters():
 def test_critical_refuses_what_rounding_decides_and_jumps():
     from linexport.models import cartpole, slider_crank
 
-    # the free cart's zero and an undamped pair sit on the axis: no sign to trust
+    # the free cart's zero sits on the axis at both ends: no sign to trust (an undamped divergence or flutter
+    # is found: test_undamped_divergence_of_the_fourbar_matches_the_closed_form)
     with pytest.raises(lx.MethodError, match="on the imaginary axis within rounding"):
         lx.critical(cartpole.build(b=0.3), "b", (0.5, 3.0), guess={"T_x": 0.0, "T_y": -0.5})
-    with pytest.raises(lx.MethodError, match="on the imaginary axis within rounding"):
-        lx.critical(fourbar.build(N=5), "k", (20.0, 40.0), guess=UPRIGHT5)
     # a branch jump is a sign change without a crossing
     with pytest.raises(lx.ConvergenceError, match="discontinuity"):
         lx.critical(slider_crank.build(c=5.0), "x0", (0.4, 0.9))

@@ -5,10 +5,15 @@ with the exact derivative g'(p) = Re ds/dp of the rightmost eigenvalue (:func:`.
 equilibrium), safeguarded: a step that leaves the current bracket is replaced by bisection, and the bracket
 shrinks around the sign change at every step.  The equilibrium is continued from one iterate to the next.
 Both a divergence (a real eigenvalue through 0: the four-bar's critical stiffness) and a flutter (a complex
-pair through the imaginary axis) are crossings of g; an undamped pair that sits on the axis is not one
-(give the model a little damping).  Each end of the bracket is judged by :func:`linexport.stability_verdict`
-(rounding alone): one end stable and the other unstable, or no crossing is bracketed.  Frequencies are in
-rad/s, as everywhere in linexport.
+pair through the imaginary axis) are crossings of g.  An undamped system's eigenvalues sit on the imaginary
+axis until it loses stability, so Re s does not change sign smoothly there: where an end of the bracket is
+marginally stable, the crossing is that of μ = s² instead — a divergence where max Re μ passes 0 (an
+imaginary pair ±iω meets at 0 and parts along the real axis; μ = −ω² moves smoothly), a flutter where two
+imaginary pairs coalesce and part as a complex quadruple (−min Re (μ_i − μ_j)² passes 0, linearly in the
+parameter, where μ has a square-root branch point) — with the exact derivatives dμ = 2 s ds.  Each end of
+the bracket is judged by :func:`linexport.stability_verdict` (rounding alone): one end stable (or
+marginally, undamped) and the other unstable, or no crossing is bracketed.  Frequencies are in rad/s, as
+everywhere in linexport.
 """
 
 from __future__ import annotations
@@ -98,8 +103,8 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
     Raises
     ------
     MethodError
-        If both ends of the bracket have the same verdict (max Re s of the same sign), or an end is
-        marginally stable (its sign is rounding).
+        If both ends of the bracket have the same verdict (max Re s of the same sign), or, undamped, neither
+        a divergence nor a flutter is bracketed.
     ConvergenceError
         If it does not converge within ``max_iter`` steps, or an equilibrium is not found.
     """
@@ -125,52 +130,127 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
         if not fixed:
             q_last = np.asarray(op.q)
         S = sensitivity(m, op, (parameter,))
-        k = int(np.argmax(S.eigenvalues.real))
         scale = max(scale, float(np.max(np.abs(S.eigenvalues), initial=0.0)))
-        return S.eigenvalues[k], S.d_eigenvalues[k, 0], op, S.eigenvalues
+        return S, op
 
-    sa, _, _, spectrum_a = evaluate(a)
-    sb, dsb, opb, spectrum_b = evaluate(b)
-    ga, gb = sa.real, sb.real
-    verdicts = {}
-    for end, spectrum in ((a, spectrum_a), (b, spectrum_b)):
-        verdict = stability_verdict(spectrum)
-        if verdict.kind == "marginally stable":
-            z = verdict.eigenvalue
-            raise MethodError(f"critical: at {parameter} = {end:g} the equilibrium is marginally stable: the rightmost "
-                              f"eigenvalue {z.real:.3g}{z.imag:+.3g}i is on the imaginary axis within rounding (a free "
-                              "coordinate's zero, or an undamped mode), and its sign decides nothing; add damping, or "
-                              "bracket a point where it is clearly off the axis")
-        verdicts[end] = verdict.kind
-    if verdicts[a] == verdicts[b]:
-        raise MethodError(f"critical: max Re s is {ga:.6g} at {parameter} = {a:g} and {gb:.6g} at {b:g}, of the "
-                          f"same sign (both {verdicts[a]}): no crossing bracketed")
-    lo, hi, glo = a, b, ga
-    p, s, ds, op = b, sb, dsb, opb
+    Sa, _ = evaluate(a)
+    Sb, opb = evaluate(b)
+    verdicts = {a: stability_verdict(Sa.eigenvalues).kind, b: stability_verdict(Sb.eigenvalues).kind}
+    if "marginally stable" in verdicts.values():
+        # undamped: the eigenvalues sit on the imaginary axis until a divergence (s² through 0) or a flutter
+        # (two imaginary pairs coalesce), so their real parts change sign at neither smoothly
+        def decided(ind):  # a sign change of the indicator beyond its rounding at both ends
+            ga, gb = ind(Sa, scale)[0], ind(Sb, scale)[0]
+            floor = BOUND_ULPS * np.finfo(float).eps * ind.unit(scale)
+            return min(abs(ga), abs(gb)) > floor and np.sign(ga) != np.sign(gb)
+
+        chosen = [ind for ind in (_divergence, _flutter) if decided(ind)]
+        if not chosen or verdicts[a] == verdicts[b]:
+            raise MethodError(
+                f"critical: at {parameter} = {a:g} the equilibrium is {verdicts[a]}, at {b:g} {verdicts[b]}: no "
+                "divergence (an eigenvalue's square through 0) or flutter (two imaginary pairs coalescing) of an "
+                "undamped system is bracketed, or its sign is rounding (an eigenvalue on the imaginary axis within "
+                "rounding at an end: a free coordinate's zero); bracket a clear change, or add damping")
+        indicator = chosen[0]
+    else:
+        indicator = _rightmost
+        ga, gb = (indicator(S, scale)[0] for S in (Sa, Sb))
+        if verdicts[a] == verdicts[b]:
+            raise MethodError(f"critical: max Re s is {ga:.6g} at {parameter} = {a:g} and {gb:.6g} at {b:g}, of "
+                              f"the same sign (both {verdicts[a]}): no crossing bracketed")
+    glo = indicator(Sa, scale)[0]
+    lo, hi = a, b
+    p, op = b, opb
+    g, dg, z, dz = indicator(Sb, scale)
     for it in range(1, max_iter + 1):
-        slope = ds.real
-        step = -s.real / slope if slope != 0 and np.isfinite(slope) else math.inf
+        step = -g / dg if dg != 0 and np.isfinite(dg) else math.inf
         new = p + step
         if not (min(lo, hi) < new < max(lo, hi)):
             new = 0.5 * (lo + hi)  # Newton left the bracket: bisect
-        s, ds, op, _ = evaluate(new)
-        if np.sign(s.real) == np.sign(glo):
-            lo, glo = new, s.real
+        S, op = evaluate(new)
+        g_prev = g
+        g, dg, z, dz = indicator(S, scale)
+        if np.sign(g) == np.sign(glo):
+            lo, glo = new, g
         else:
             hi = new
-        done = abs(new - p) <= tol * max(1.0, abs(new)) or s.real == 0.0
+        done = abs(new - p) <= tol * max(1.0, abs(new)) or g == 0.0
         last_step, p = abs(new - p), new
         if done:
-            if abs(s.real) > CROSSING_TOL * scale:
+            unit = indicator.unit(scale)
+            if abs(g) > CROSSING_TOL * unit:
                 raise ConvergenceError(
-                    f"critical: max Re s jumps from one sign to the other between {parameter} = {min(lo, hi):.15g} "
-                    f"and {max(lo, hi):.15g} without passing 0 (Re s = {s.real:.3g} there): a discontinuity, e.g. "
-                    "the equilibrium jumping to another branch, not a crossing")
-            kind = "flutter" if abs(s.imag) > 1e3 * np.finfo(float).eps * max(abs(s), 1.0) else "divergence"
-            rounding = BOUND_ULPS * np.finfo(float).eps * scale
-            slope = abs(ds.real)
-            uncertainty = last_step + ((abs(s.real) + rounding) / slope if slope > 0 else math.inf)
-            return CriticalPoint(parameter, p, complex(s), abs(s.imag), complex(ds), (min(lo, hi), max(lo, hi)),
+                    f"critical: the crossing indicator jumps from one sign to the other between {parameter} = "
+                    f"{min(lo, hi):.15g} and {max(lo, hi):.15g} without passing 0 ({g:.3g} there): a "
+                    "discontinuity, e.g. the equilibrium jumping to another branch, not a crossing")
+            if indicator is _rightmost:
+                kind = "flutter" if abs(z.imag) > 1e3 * np.finfo(float).eps * max(abs(z), 1.0) else "divergence"
+            else:
+                kind = indicator.kind
+            rounding = BOUND_ULPS * np.finfo(float).eps * unit
+            slope = abs(dg)
+            step_term = 0.0 if g == 0.0 else last_step  # an exact zero ended it, not a small step
+            if slope > 0 and np.isfinite(slope):
+                uncertainty = step_term + (abs(g) + rounding) / slope
+            else:  # no derivative at the crossing (a coalescence, a zero pair: Jordan blocks): the slope of the
+                # secant through the last two iterates, else the sign change's bracket
+                secant = abs(g - g_prev) / last_step if last_step > 0 else 0.0
+                uncertainty = (step_term + (abs(g) + rounding) / secant if secant > 0 and np.isfinite(secant)
+                               else abs(hi - lo))
+            # and the value's own rounding: every iterate's equilibrium and spectrum are computed at a parameter
+            # known to an ulp, with errors of a few ulps of their own (measured: 1 to 3 ulps of k_c on the
+            # four-bar, N = 1 to 20, damped and undamped)
+            uncertainty += BOUND_ULPS * np.finfo(float).eps * abs(p)
+            return CriticalPoint(parameter, p, complex(z), abs(z.imag), complex(dz), (min(lo, hi), max(lo, hi)),
                                  it, kind, np.asarray(op.q), verdicts[min(a, b)], verdicts[max(a, b)],
                                  float(uncertainty))
     raise ConvergenceError(f"critical: {parameter} not converged in {max_iter} steps (bracket {lo:.15g}..{hi:.15g})")
+
+
+def _rightmost(S, scale: float):
+    """(Re s, Re ds/dp, s, ds/dp) of the rightmost eigenvalue: its real part crosses 0 at a damped crossing."""
+    k = int(np.argmax(S.eigenvalues.real))
+    return S.eigenvalues[k].real, S.d_eigenvalues[k, 0].real, S.eigenvalues[k], S.d_eigenvalues[k, 0]
+
+
+_rightmost.unit = lambda scale: scale
+
+
+def _squares(S, scale: float):
+    """μ = s² and dμ/dp = 2 s ds/dp, one per ± pair of an undamped spectrum (Im s > 0, or s real and ≥ 0),
+    with those s and ds/dp."""
+    s, ds = S.eigenvalues, S.d_eigenvalues[:, 0]
+    tiny = 1e3 * np.finfo(float).eps * max(scale, 1.0)
+    keep = (s.imag > tiny) | ((np.abs(s.imag) <= tiny) & (s.real >= 0))
+    s, ds = s[keep], ds[keep]
+    return s * s, 2 * s * ds, s, ds
+
+
+def _divergence(S, scale: float):
+    """(max Re μ, its Re dμ/dp, s, ds/dp) over μ = s²: an undamped mode's μ = −ω² < 0 passes 0 at a divergence
+    (its ±s meet at 0 and part along the real axis), smoothly where s itself does not."""
+    mu, dmu, s, ds = _squares(S, scale)
+    k = int(np.argmax(mu.real))
+    return mu[k].real, dmu[k].real, s[k], ds[k]
+
+
+_divergence.unit = lambda scale: scale ** 2
+_divergence.kind = "divergence"
+
+
+def _flutter(S, scale: float):
+    """(−min Re (μ_i − μ_j)², its derivative, s_i, ds_i/dp) over pairs of μ = s²: two real μ (imaginary pairs)
+    approach, meet and part as complex conjugates at an undamped flutter, where (μ_i − μ_j)² passes 0
+    linearly in the parameter (while μ itself has a square-root branch point)."""
+    mu, dmu, s, ds = _squares(S, scale)
+    if mu.size < 2:
+        return -math.inf, 0.0, s[0] if s.size else 0j, ds[0] if ds.size else 0j
+    i, j = np.triu_indices(mu.size, 1)
+    gap = (mu[i] - mu[j]) ** 2
+    k = int(np.argmin(gap.real))
+    dgap = 2 * (mu[i[k]] - mu[j[k]]) * (dmu[i[k]] - dmu[j[k]])
+    return -gap[k].real, -dgap.real, s[i[k]], ds[i[k]]
+
+
+_flutter.unit = lambda scale: scale ** 4
+_flutter.kind = "flutter"
