@@ -172,6 +172,7 @@ def test_assembly_refuses_an_output_twice():
         asm.output("x", y, [0, 1])
 
 
+@pytest.mark.uses_bounds
 def test_a_hand_assembled_pendulum_is_the_closed_form():
     """A point mass on a massless rod of length 1 (two coordinates and one length constraint): its element
     model hangs at (0, −1) with ω² = g, the closed form."""

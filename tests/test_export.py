@@ -129,6 +129,7 @@ def test_cli_export_errors(tmp_path, capsys):
     assert "positive number of modes" in capsys.readouterr().err
 
 
+@pytest.mark.uses_bounds
 @pytest.mark.parametrize("suffix", [".mat", ".npz"])
 def test_plants_without_inputs(tmp_path, suffix):
     """A Linearization is exported as to_statespace would realise it, also without inputs: Andrews' mechanism
