@@ -41,6 +41,7 @@ import scipy.sparse as sp
 from .errors import ModelError
 from .matrices import DENSE_MAX
 from .model import Mechanism, Parameter, mechanism
+from .terms import Evaluator
 
 __all__ = ["Assembly", "assembly"]
 
@@ -160,15 +161,21 @@ class _Scatter:
         nr, nc = self.shape
         if not self.rows:
             return self.sym(nr, nc)
-        rows, cols = np.concatenate(self.rows), np.concatenate(self.cols)
-        keys = cols.astype(np.int64) * nr + rows
-        unique, inverse = np.unique(keys, return_inverse=True)
-        S = sp.csc_array((np.ones(keys.size), (inverse, np.arange(keys.size))), shape=(unique.size, keys.size))
+        S, u_rows, colind = _scatter(np.concatenate(self.rows), np.concatenate(self.cols), self.shape)
+        S = sp.csc_array(S)
         S_dm = ca.DM(ca.Sparsity(S.shape[0], S.shape[1], S.indptr.tolist(), S.indices.tolist()), S.data.tolist())
         values = ca.mtimes(S_dm, ca.vertcat(*self.sources))
-        u_cols, u_rows = np.divmod(unique, nr)
-        colind = np.searchsorted(u_cols, np.arange(nc + 1)).tolist()
-        return self.sym(ca.Sparsity(nr, nc, colind, u_rows.tolist()), values)
+        return self.sym(ca.Sparsity(nr, nc, colind.tolist(), u_rows.tolist()), values)
+
+
+def _scatter(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]):
+    """For entries at (rows, cols) of a matrix of ``shape``, duplicates allowed: the 0/1 matrix S (CSR, nnz ×
+    entries) adding them into the union pattern, and that pattern's row indices and column pointers (CSC)."""
+    keys = cols.astype(np.int64) * shape[0] + rows
+    unique, inverse = np.unique(keys, return_inverse=True)
+    S = sp.csr_array((np.ones(keys.size), (inverse, np.arange(keys.size))), shape=(unique.size, keys.size))
+    u_cols, u_rows = np.divmod(unique, shape[0])
+    return S, u_rows.astype(np.int32), np.searchsorted(u_cols, np.arange(shape[1] + 1)).astype(np.int32)
 
 
 def _nonzeros(X, count: int, pattern: ca.Sparsity):
@@ -179,39 +186,18 @@ def _nonzeros(X, count: int, pattern: ca.Sparsity):
     return ca.vec(X.nz[:]) if X.nnz() else type(X)(0, 1)
 
 
-class _Buffers:
-    """A CasADi Function evaluated into preallocated arrays (``Function.buffer``): ``evaluate(*args)`` with
-    each argument's non-zeros, the outputs' non-zeros in ``res``, overwritten by every call."""
-
-    def __init__(self, fun: ca.Function):
-        self.fun = fun
-        self._buffer, self._eval = fun.buffer()
-        self.nnz_in = [fun.nnz_in(i) for i in range(fun.n_in())]
-        self._args = [np.zeros(k) for k in self.nnz_in]
-        self.res = [np.zeros(fun.nnz_out(j)) for j in range(fun.n_out())]
-        for i, a in enumerate(self._args):
-            self._buffer.set_arg(i, memoryview(a))
-        for j, r in enumerate(self.res):
-            self._buffer.set_res(j, memoryview(r))
-
-    def evaluate(self, *args) -> None:
-        for buf, a in zip(self._args, args):
-            buf[:] = a
-        self._eval()
-
-
 class _Step:
     """One element group in a :class:`_NumericPlan`: its mapped terms (buffers), their mapped forward
     derivative (made on first use), the global terms its outputs feed and its first multiplier row."""
 
     def __init__(self, group: _Group, D: ca.Function, names: tuple[str, ...], row: int):
         self.group, self.D, self.names, self.row = group, D, names, row
-        self.mapped = _Buffers(D.map(group.count, "serial"))
+        self.mapped = Evaluator(D.map(group.count, "serial"))
         self._forward = None
 
-    def forward(self) -> _Buffers:
+    def forward(self) -> Evaluator:
         if self._forward is None:
-            self._forward = _Buffers(self.D.forward(1).map(self.group.count, "serial"))
+            self._forward = Evaluator(self.D.forward(1).map(self.group.count, "serial"))
         return self._forward
 
     def arguments(self, q, qd, u, p, t, lam, data: bool = True) -> list[np.ndarray]:
@@ -262,11 +248,7 @@ class _NumericPlan:
         self.scatter = {}
         for name, shape in self.shapes.items():
             rr, cc = (np.concatenate(x) if x else np.zeros(0, np.int64) for x in entries[name])
-            keys = cc.astype(np.int64) * shape[0] + rr
-            unique, inverse = np.unique(keys, return_inverse=True)
-            S = sp.csr_array((np.ones(keys.size), (inverse, np.arange(keys.size))), shape=(unique.size, keys.size))
-            cols_u, rows_u = np.divmod(unique, shape[0])
-            self.scatter[name] = (S, rows_u.astype(np.int32), np.searchsorted(cols_u, np.arange(shape[1] + 1)).astype(np.int32))
+            self.scatter[name] = _scatter(rr, cc, shape)
 
     def assemble(self, results: list[list[np.ndarray]]) -> tuple:
         """The eight global terms from each step's output buffers (in its ``names`` order): csc_array, and
@@ -439,11 +421,11 @@ class _Assembled:
             for step in plan.groups:
                 if step.group.kind == "constraint":
                     step.mapped.evaluate(*step.arguments(q, qd, u, p, t, np.zeros(self.m)))
-                    parts.append(step.mapped.res[0])
+                    parts.append(step.mapped.nonzeros[0])
             lam = np.asarray(k, dtype=float) * (np.concatenate(parts) if parts else np.zeros(0))
         for step in plan.groups:
             step.mapped.evaluate(*step.arguments(q, qd, u, p, t, lam))
-        out = plan.assemble([step.mapped.res for step in plan.groups])
+        out = plan.assemble([step.mapped.nonzeros for step in plan.groups])
         return (*out, lam) if k is not None else out
 
     def first_order_derivative(self, values: Sequence[np.ndarray], seeds: Sequence[np.ndarray]) -> tuple:
@@ -461,10 +443,10 @@ class _Assembled:
             step.mapped.evaluate(*flat)
             forward = step.forward()
             k = len(flat)  # the forward function's nominal outputs: CasADi leaves the unused ones empty
-            nominal = [res if forward.nnz_in[k + j] else res[:0] for j, res in enumerate(step.mapped.res)]
+            nominal = [res if forward.nnz_in[k + j] else res[:0] for j, res in enumerate(step.mapped.nonzeros)]
             seeds_flat = step.arguments(dq, dqd, du, dp, dt, dlam, data=False)
             forward.evaluate(*flat, *nominal, *seeds_flat)
-            results.append(forward.res)
+            results.append(forward.nonzeros)
         return plan.assemble(results)
 
     def _plan(self) -> "_NumericPlan":

@@ -616,8 +616,7 @@ def _check_left_out(T, q: np.ndarray, left_out: np.ndarray, cscale: np.ndarray, 
     Jacobian twice and no solution, and was returned with |Φ₂| = 3 as an equilibrium."""
     if not left_out.size:
         return
-    G = to_dense(T.phi_q)[left_out] if isinstance(T.phi_q, np.ndarray) else to_csc(T.phi_q)[left_out]
-    floor = rounding_floor(G, q)
+    floor = rounding_floor(T.phi_q[left_out], q)
     excess = np.abs(T.phi[left_out]) / (tol * cscale[left_out] + floor)
     if np.any(excess > 1.0):
         worst = int(left_out[np.argmax(excess)])

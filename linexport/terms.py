@@ -68,22 +68,31 @@ class Evaluator:
 
     def __init__(self, fun: ca.Function, vectors: tuple[str, ...] = ()):
         self.fun = fun
+        self._vectors = vectors
         self._buffer, self._eval = fun.buffer()
-        self._args = []
-        for i in range(fun.n_in()):
-            a = np.zeros(fun.sparsity_in(i).nnz())
+        #: the inputs' numbers of non-zeros (what :meth:`evaluate` takes for each)
+        self.nnz_in = [fun.nnz_in(i) for i in range(fun.n_in())]
+        self._args = [np.zeros(k) for k in self.nnz_in]
+        for i, a in enumerate(self._args):
             self._buffer.set_arg(i, memoryview(a))
-            self._args.append(a)
-        self._res, self._patterns = [], []
-        for j in range(fun.n_out()):
-            spj = fun.sparsity_out(j)
-            r = np.zeros(spj.nnz())
+        self._res = [np.zeros(fun.nnz_out(j)) for j in range(fun.n_out())]
+        for j, r in enumerate(self._res):
             self._buffer.set_res(j, memoryview(r))
-            self._res.append(r)
-            colind, row = spj.get_ccs()
-            row, colind = np.array(row, dtype=np.int32), np.array(colind, dtype=np.int32)
-            self._patterns.append((spj.shape, row, colind, fun.name_out(j) in vectors))
+        self._pattern_cache = None
         self._flat = None
+
+    @property
+    def _patterns(self) -> list:
+        """(shape, rows, column pointers, is_vector) per output, made on first use (a caller that only reads
+        :attr:`nonzeros` never pays for converting CasADi's patterns: 0.1 s for the pendulum at n_p = 10,000)."""
+        if self._pattern_cache is None:
+            self._pattern_cache = []
+            for j in range(self.fun.n_out()):
+                spj = self.fun.sparsity_out(j)
+                colind, row = spj.get_ccs()
+                self._pattern_cache.append((spj.shape, np.array(row, dtype=np.int32), np.array(colind, dtype=np.int32),
+                                            self.fun.name_out(j) in self._vectors))
+        return self._pattern_cache
 
     def dense(self, *args) -> list[np.ndarray]:
         """The outputs as dense 2-D arrays (no scipy.sparse object: for small models' hot paths)."""

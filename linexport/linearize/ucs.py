@@ -125,13 +125,18 @@ class UCSOptions(MethodOptions):
         recorded = op.options.get("alpha") if op.kind == "penalty" else None
         if recorded and len(set(recorded)) == 1:  # a penalty equilibrium: the alpha it was computed for
             return dataclasses.replace(self, alpha=float(recorded[0]))
-        T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam)
+        T = first_order_terms(mech, op.q, op.qd, op.u, op.t, op.lam, dense=use_dense(mech.n))
         g = float(abs(T.phi_q).max()) if mech.m else 0.0
         alpha = ALPHA_RATIO * float(abs(T.M).max()) / g**2 if g > 0 else 1.0
         if mech.m:  # the mechanism's stiffness along each constraint normal: negative ones the penalty must beat
-            G = to_csc(T.phi_q)
-            kappa = np.asarray((G @ to_csc(T.H - T.f_q)).multiply(G).sum(axis=1)).ravel()  # ∇Φ_i K ∇Φ_iᵀ
-            normal = np.asarray(G.multiply(G).sum(axis=1)).ravel() ** 2  # |∇Φ_i|⁴
+            if use_dense(mech.n):  # the matrix layer's policy: a sparse product costs 15-100 µs, a dense one 1-5
+                G = to_dense(T.phi_q)
+                kappa = np.sum((G @ to_dense(T.H - T.f_q)) * G, axis=1)  # ∇Φ_i K ∇Φ_iᵀ
+                normal = np.sum(G * G, axis=1) ** 2  # |∇Φ_i|⁴
+            else:
+                G = to_csc(T.phi_q)
+                kappa = np.asarray((G @ to_csc(T.H - T.f_q)).multiply(G).sum(axis=1)).ravel()
+                normal = np.asarray(G.multiply(G).sum(axis=1)).ravel() ** 2
             soft = (kappa < 0) & (normal > 0)
             if np.any(soft):
                 need = NEGATIVE_STIFFNESS_RATIO * float(np.max(-kappa[soft] / normal[soft])) / self.omega ** 2

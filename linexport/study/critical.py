@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -140,11 +141,11 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
         # undamped: the eigenvalues sit on the imaginary axis until a divergence (s² through 0) or a flutter
         # (two imaginary pairs coalesce), so their real parts change sign at neither smoothly
         def decided(ind):  # a sign change of the indicator beyond its rounding at both ends
-            ga, gb = ind(Sa, scale)[0], ind(Sb, scale)[0]
+            ga, gb = ind.evaluate(Sa, scale)[0], ind.evaluate(Sb, scale)[0]
             floor = BOUND_ULPS * np.finfo(float).eps * ind.unit(scale)
             return min(abs(ga), abs(gb)) > floor and np.sign(ga) != np.sign(gb)
 
-        chosen = [ind for ind in (_divergence, _flutter) if decided(ind)]
+        chosen = [ind for ind in (_DIVERGENCE, _FLUTTER) if decided(ind)]
         if not chosen or verdicts[a] == verdicts[b]:
             raise MethodError(
                 f"critical: at {parameter} = {a:g} the equilibrium is {verdicts[a]}, at {b:g} {verdicts[b]}: no "
@@ -153,15 +154,15 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
                 "rounding at an end: a free coordinate's zero); bracket a clear change, or add damping")
         indicator = chosen[0]
     else:
-        indicator = _rightmost
-        ga, gb = (indicator(S, scale)[0] for S in (Sa, Sb))
+        indicator = _RIGHTMOST
+        ga, gb = (indicator.evaluate(S, scale)[0] for S in (Sa, Sb))
         if verdicts[a] == verdicts[b]:
             raise MethodError(f"critical: max Re s is {ga:.6g} at {parameter} = {a:g} and {gb:.6g} at {b:g}, of "
                               f"the same sign (both {verdicts[a]}): no crossing bracketed")
-    glo = indicator(Sa, scale)[0]
+    glo = indicator.evaluate(Sa, scale)[0]
     lo, hi = a, b
     p, op = b, opb
-    g, dg, z, dz = indicator(Sb, scale)
+    g, dg, z, dz = indicator.evaluate(Sb, scale)
     for it in range(1, max_iter + 1):
         step = -g / dg if dg != 0 and np.isfinite(dg) else math.inf
         new = p + step
@@ -169,7 +170,7 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
             new = 0.5 * (lo + hi)  # Newton left the bracket: bisect
         S, op = evaluate(new)
         g_prev = g
-        g, dg, z, dz = indicator(S, scale)
+        g, dg, z, dz = indicator.evaluate(S, scale)
         if np.sign(g) == np.sign(glo):
             lo, glo = new, g
         else:
@@ -183,7 +184,7 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
                     f"critical: the crossing indicator jumps from one sign to the other between {parameter} = "
                     f"{min(lo, hi):.15g} and {max(lo, hi):.15g} without passing 0 ({g:.3g} there): a "
                     "discontinuity, e.g. the equilibrium jumping to another branch, not a crossing")
-            if indicator is _rightmost:
+            if indicator.kind is None:
                 kind = "flutter" if abs(z.imag) > 1e3 * np.finfo(float).eps * max(abs(z), 1.0) else "divergence"
             else:
                 kind = indicator.kind
@@ -207,13 +208,25 @@ def critical(mech: Mechanism, parameter: str, bracket: tuple[float, float], *, g
     raise ConvergenceError(f"critical: {parameter} not converged in {max_iter} steps (bracket {lo:.15g}..{hi:.15g})")
 
 
+
+@dataclass(frozen=True)
+class _Indicator:
+    """A function g(p) whose sign change is the crossing sought: ``evaluate(S, scale)`` gives (g, dg/dp, the
+    eigenvalue it concerns, its ds/dp) from a :class:`~.sensitivity.Sensitivity`; g's unit is the
+    spectrum's scale to the power ``power``; ``kind`` is the crossing's, None where the eigenvalue decides."""
+
+    evaluate: Callable
+    power: int
+    kind: str | None = None
+
+    def unit(self, scale: float) -> float:
+        return scale ** self.power
+
+
 def _rightmost(S, scale: float):
     """(Re s, Re ds/dp, s, ds/dp) of the rightmost eigenvalue: its real part crosses 0 at a damped crossing."""
     k = int(np.argmax(S.eigenvalues.real))
     return S.eigenvalues[k].real, S.d_eigenvalues[k, 0].real, S.eigenvalues[k], S.d_eigenvalues[k, 0]
-
-
-_rightmost.unit = lambda scale: scale
 
 
 def _squares(S, scale: float):
@@ -230,12 +243,10 @@ def _divergence(S, scale: float):
     """(max Re μ, its Re dμ/dp, s, ds/dp) over μ = s²: an undamped mode's μ = −ω² < 0 passes 0 at a divergence
     (its ±s meet at 0 and part along the real axis), smoothly where s itself does not."""
     mu, dmu, s, ds = _squares(S, scale)
+    if not mu.size:
+        return -math.inf, 0.0, 0j, 0j
     k = int(np.argmax(mu.real))
     return mu[k].real, dmu[k].real, s[k], ds[k]
-
-
-_divergence.unit = lambda scale: scale ** 2
-_divergence.kind = "divergence"
 
 
 def _flutter(S, scale: float):
@@ -252,5 +263,6 @@ def _flutter(S, scale: float):
     return -gap[k].real, -dgap.real, s[i[k]], ds[i[k]]
 
 
-_flutter.unit = lambda scale: scale ** 4
-_flutter.kind = "flutter"
+_RIGHTMOST = _Indicator(_rightmost, 1)
+_DIVERGENCE = _Indicator(_divergence, 2, "divergence")
+_FLUTTER = _Indicator(_flutter, 4, "flutter")
