@@ -411,7 +411,8 @@ class _Assembled:
         group's terms (its own SX function, mapped, evaluated into buffers) scatter-added into the global
         patterns by a constant 0/1 matrix — the large models' path, where the global MX function of
         :meth:`first_order` cost 1.2 s to build and 33 ms per call for the pendulum at n_p = 10,000
-        (this: 0.49 s for the plan, once, and 31 ms per call, 20 of them the elements' own evaluation).  With ``k`` (penalty gains) λ = k ∘ Φ(q) is taken instead of the
+        (this: 0.41 s for the plan and its first call, once, and 31 ms per call, 20 of them the elements' own
+        evaluation).  With ``k`` (penalty gains) λ = k ∘ Φ(q) is taken instead of the
         values' λ (the penalty terms, Eq. 15 at rest), and returned after the terms.  Returns (M, f, f_q,
         f_q̇, f_u, Φ, Φ_q, H) as ``csc_array`` and 1-D arrays."""
         q, qd, u, p, t, lam = (np.ravel(np.asarray(v, dtype=float)) for v in values)
